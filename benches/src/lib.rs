@@ -1,0 +1,1 @@
+//! Shared helpers for the benches (none yet beyond the crate itself).
