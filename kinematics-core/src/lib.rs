@@ -9,3 +9,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod math;
+pub mod ekf;
+#[cfg(feature = "alloc")]
+pub mod graph;
+pub mod se3;

@@ -1,0 +1,3 @@
+//! Benches of `kinematics_core::joints` (filled in by the module work).
+
+fn main() {}

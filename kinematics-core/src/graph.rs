@@ -1,0 +1,1 @@
+//! Weighted undirected graphs, Stoer–Wagner minimum cut and HCS clustering (in progress).

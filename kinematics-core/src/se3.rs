@@ -1,0 +1,1 @@
+//! SE(3) and SO(3) Lie groups (in progress).
