@@ -8,8 +8,8 @@ extern crate alloc;
 #[cfg(feature = "std")]
 extern crate std;
 
-pub mod math;
 pub mod ekf;
 #[cfg(feature = "alloc")]
 pub mod graph;
+pub mod math;
 pub mod se3;
