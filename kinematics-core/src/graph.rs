@@ -1,1 +1,1173 @@
-//! Weighted undirected graphs, Stoer–Wagner minimum cut and HCS clustering (in progress).
+//! Weighted undirected graphs, Stoer–Wagner global minimum cut and HCS clustering.
+//!
+//! In ipercept the nodes are tracked features and an edge weight says how consistently two features
+//! move together; clusters of the graph are candidate rigid bodies, and features that fit no cluster
+//! are tracking noise.
+//!
+//! - [`Graph`]: nodes `0..n`, non-negative finite weights, parallel edges summed.
+//! - [`stoer_wagner`] / [`StoerWagner`]: global minimum cut (Stoer & Wagner 1997), dense `O(n³)` time
+//!   and `O(n²)` memory (an `n × n` matrix of `f64`: 2 MB at 500 nodes), no allocation inside a phase.
+//! - [`hcs`]: highly connected subgraphs clustering (Hartuv & Shamir 2000), generalised to weights.
+//!
+//! # Weighted HCS rule
+//!
+//! Hartuv & Shamir call a graph on `n` nodes *highly connected* when its edge connectivity exceeds
+//! `n / 2`. With weights, a subgraph `H` with `n` nodes, `m` edges of total weight `W` and minimum
+//! cut `λ(H)` is highly connected when
+//!
+//! ```text
+//! λ(H) > connectivity · (n / 2) · (W / m)        (W / m = mean edge weight of H)
+//! ```
+//!
+//! which for unit weights and `connectivity = 1` is the classic `λ(H) > n / 2`. The rule does not
+//! change when all weights are scaled. Equality (up to [`HC_REL_TOL`]) is *not* highly connected, as
+//! in the paper.
+//!
+//! # Example
+//!
+//! ```
+//! use kinematics_core::graph::{hcs, stoer_wagner, Graph, HcsParams};
+//!
+//! // Two triangles joined by one weak edge.
+//! let mut g = Graph::new(6);
+//! for (a, b) in [(0, 1), (1, 2), (0, 2), (3, 4), (4, 5), (3, 5)] {
+//!     g.add_edge(a, b, 1.0)?;
+//! }
+//! g.add_edge(2, 3, 0.1)?;
+//!
+//! let cut = stoer_wagner(&g).ok_or("fewer than two nodes")?;
+//! assert!((cut.weight - 0.1).abs() < 1e-12);
+//! assert_eq!(cut.side, [0, 1, 2]);
+//!
+//! let found = hcs(&g, &HcsParams::default())?;
+//! assert_eq!(found.clusters, [vec![0, 1, 2], vec![3, 4, 5]]);
+//! assert!(found.noise.is_empty());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+use alloc::vec;
+use alloc::vec::Vec;
+use core::fmt;
+
+/// Largest total edge weight a [`Graph`] accepts.
+///
+/// A quarter of `f64::MAX`, so that every partial sum the algorithms form, in whatever order,
+/// stays finite.
+pub const MAX_TOTAL_WEIGHT: f64 = f64::MAX / 4.0;
+
+/// Relative margin by which a minimum cut must exceed the HCS threshold.
+///
+/// Keeps cases that are equal in exact arithmetic (e.g. a 4-cycle: cut 2 = n/2) on the "not highly
+/// connected" side despite rounding in the weight sums.
+pub const HC_REL_TOL: f64 = 1e-12;
+
+/// Marks "no node" in the internal index arrays.
+const NO_NODE: usize = usize::MAX;
+
+/// Errors of the graph module.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum GraphError {
+    /// A node id is not below the node count.
+    NodeOutOfRange {
+        /// The offending id.
+        node: usize,
+        /// Number of nodes of the graph.
+        node_count: usize,
+    },
+    /// An edge joins a node to itself; self-loops never cross a cut and are rejected.
+    SelfLoop {
+        /// The node.
+        node: usize,
+    },
+    /// An edge weight is NaN, infinite or negative.
+    InvalidWeight {
+        /// First end of the edge.
+        a: usize,
+        /// Second end of the edge.
+        b: usize,
+        /// The rejected weight.
+        weight: f64,
+    },
+    /// Adding the edge would raise the total weight above [`MAX_TOTAL_WEIGHT`].
+    TotalWeightOverflow {
+        /// First end of the edge.
+        a: usize,
+        /// Second end of the edge.
+        b: usize,
+    },
+    /// [`HcsParams::connectivity`] is NaN, infinite or negative.
+    InvalidConnectivity {
+        /// The rejected value.
+        connectivity: f64,
+    },
+}
+
+impl fmt::Display for GraphError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::NodeOutOfRange { node, node_count } => {
+                write!(
+                    f,
+                    "node {node} out of range for a graph of {node_count} nodes"
+                )
+            }
+            Self::SelfLoop { node } => write!(f, "self-loop on node {node}"),
+            Self::InvalidWeight { a, b, weight } => write!(
+                f,
+                "edge ({a}, {b}) has weight {weight}; weights must be finite and non-negative"
+            ),
+            Self::TotalWeightOverflow { a, b } => write!(
+                f,
+                "edge ({a}, {b}) would raise the total weight above {MAX_TOTAL_WEIGHT:e}"
+            ),
+            Self::InvalidConnectivity { connectivity } => write!(
+                f,
+                "HCS connectivity {connectivity} must be finite and non-negative"
+            ),
+        }
+    }
+}
+
+impl core::error::Error for GraphError {}
+
+/// Weighted undirected graph over nodes `0..node_count`.
+///
+/// Weights are finite and non-negative; adding an edge that exists adds to its weight; zero-weight
+/// edges are not stored (for cuts an edge of weight zero and no edge are the same). Adjacency lists
+/// are kept sorted, so every iteration order is deterministic.
+#[derive(Debug, Clone, Default)]
+pub struct Graph {
+    /// `adj[a]`: `(b, weight)` sorted by `b`; each edge appears in both lists.
+    adj: Vec<Vec<(usize, f64)>>,
+    edge_count: usize,
+    total_weight: f64,
+}
+
+/// An induced subgraph with its nodes' ids in the parent graph.
+#[derive(Debug, Clone)]
+pub struct Subgraph {
+    /// The subgraph, over local nodes `0..original_from_local.len()`.
+    pub graph: Graph,
+    /// `original_from_local[i]` is the parent graph's id of local node `i`; ascending.
+    pub original_from_local: Vec<usize>,
+}
+
+impl Graph {
+    /// Graph with `node_count` nodes and no edges.
+    #[must_use]
+    pub fn new(node_count: usize) -> Self {
+        Self {
+            adj: vec![Vec::new(); node_count],
+            edge_count: 0,
+            total_weight: 0.0,
+        }
+    }
+
+    /// Adds `weight` to the undirected edge `(a, b)`, creating it if absent.
+    ///
+    /// A zero weight is accepted and changes nothing.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::NodeOutOfRange`], [`GraphError::SelfLoop`] for `a == b`,
+    /// [`GraphError::InvalidWeight`] for a NaN, infinite or negative weight, and
+    /// [`GraphError::TotalWeightOverflow`]. The graph is unchanged on error.
+    pub fn add_edge(&mut self, a: usize, b: usize, weight: f64) -> Result<(), GraphError> {
+        let total = self.check_edge(a, b, weight)?;
+        if weight == 0.0 {
+            return Ok(());
+        }
+        self.total_weight = total;
+        let created = add_half_edge(&mut self.adj[a], b, weight);
+        add_half_edge(&mut self.adj[b], a, weight);
+        if created {
+            self.edge_count += 1;
+        }
+        Ok(())
+    }
+
+    /// Validates an edge and returns the total weight after adding it.
+    fn check_edge(&self, a: usize, b: usize, weight: f64) -> Result<f64, GraphError> {
+        let node_count = self.node_count();
+        for node in [a, b] {
+            if node >= node_count {
+                return Err(GraphError::NodeOutOfRange { node, node_count });
+            }
+        }
+        if a == b {
+            return Err(GraphError::SelfLoop { node: a });
+        }
+        if !(weight.is_finite() && weight >= 0.0) {
+            return Err(GraphError::InvalidWeight { a, b, weight });
+        }
+        let total = self.total_weight + weight;
+        if total > MAX_TOTAL_WEIGHT {
+            return Err(GraphError::TotalWeightOverflow { a, b });
+        }
+        Ok(total)
+    }
+
+    /// Number of nodes.
+    #[inline]
+    #[must_use]
+    pub fn node_count(&self) -> usize {
+        self.adj.len()
+    }
+
+    /// Number of (undirected, distinct) edges with positive weight.
+    #[inline]
+    #[must_use]
+    pub fn edge_count(&self) -> usize {
+        self.edge_count
+    }
+
+    /// Sum of all edge weights.
+    #[inline]
+    #[must_use]
+    pub fn total_weight(&self) -> f64 {
+        self.total_weight
+    }
+
+    /// Weight of edge `(a, b)`; `None` if there is no such edge or a node is out of range.
+    #[must_use]
+    pub fn edge_weight(&self, a: usize, b: usize) -> Option<f64> {
+        let list = self.adj.get(a)?;
+        let i = list.binary_search_by_key(&b, |&(v, _)| v).ok()?;
+        list.get(i).map(|&(_, w)| w)
+    }
+
+    /// Neighbours of `node` with the edge weights, by ascending id; empty for a node out of range.
+    ///
+    /// `.len()` is the degree.
+    pub fn neighbours(&self, node: usize) -> impl ExactSizeIterator<Item = (usize, f64)> + '_ {
+        self.adj
+            .get(node)
+            .map_or(&[][..], Vec::as_slice)
+            .iter()
+            .copied()
+    }
+
+    /// Every edge once as `(a, b, weight)` with `a < b`, in lexicographic order.
+    pub fn edges(&self) -> impl Iterator<Item = (usize, usize, f64)> + '_ {
+        self.adj.iter().enumerate().flat_map(|(a, list)| {
+            let above = list.partition_point(|&(b, _)| b <= a);
+            list.get(above..)
+                .unwrap_or_default()
+                .iter()
+                .map(move |&(b, w)| (a, b, w))
+        })
+    }
+
+    /// Connected components (through edges of positive weight), each sorted, ordered by their
+    /// smallest node. Isolated nodes are components of their own.
+    #[must_use]
+    pub fn connected_components(&self) -> Vec<Vec<usize>> {
+        let n = self.node_count();
+        let mut seen = vec![false; n];
+        let mut stack = Vec::new();
+        let mut components = Vec::new();
+        for start in 0..n {
+            if seen[start] {
+                continue;
+            }
+            let mut component = Vec::new();
+            flood(self, start, &mut seen, &mut stack, &mut component);
+            component.sort_unstable();
+            components.push(component);
+        }
+        components
+    }
+
+    /// Subgraph induced by `nodes` (duplicates ignored, any order), with local ids assigned in
+    /// ascending order of the original ids.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::NodeOutOfRange`] if a node is not in this graph.
+    pub fn induced_subgraph(&self, nodes: &[usize]) -> Result<Subgraph, GraphError> {
+        let node_count = self.node_count();
+        let mut original_from_local = nodes.to_vec();
+        original_from_local.sort_unstable();
+        original_from_local.dedup();
+        if let Some(&node) = original_from_local.last() {
+            if node >= node_count {
+                return Err(GraphError::NodeOutOfRange { node, node_count });
+            }
+        }
+        let mut local_from_original = vec![NO_NODE; node_count];
+        for (local, &original) in original_from_local.iter().enumerate() {
+            local_from_original[original] = local;
+        }
+        let mut adj = Vec::with_capacity(original_from_local.len());
+        let mut edge_count = 0;
+        let mut total_weight = 0.0;
+        for (local, &original) in original_from_local.iter().enumerate() {
+            // Local ids are monotone in original ids, so the filtered list stays sorted.
+            let list: Vec<(usize, f64)> = self.adj[original]
+                .iter()
+                .filter_map(|&(v, w)| {
+                    let l = local_from_original[v];
+                    (l != NO_NODE).then_some((l, w))
+                })
+                .collect();
+            for &(_, w) in list.iter().filter(|&&(l, _)| l > local) {
+                edge_count += 1;
+                total_weight += w;
+            }
+            adj.push(list);
+        }
+        Ok(Subgraph {
+            graph: Graph {
+                adj,
+                edge_count,
+                total_weight,
+            },
+            original_from_local,
+        })
+    }
+}
+
+/// Adds `weight` to `other` in a sorted adjacency list; returns whether the entry is new.
+fn add_half_edge(list: &mut Vec<(usize, f64)>, other: usize, weight: f64) -> bool {
+    match list.binary_search_by_key(&other, |&(v, _)| v) {
+        Ok(i) => {
+            if let Some(entry) = list.get_mut(i) {
+                entry.1 += weight;
+            }
+            false
+        }
+        Err(i) => {
+            list.insert(i, (other, weight));
+            true
+        }
+    }
+}
+
+/// Depth-first flood fill from `start`, appending the reached unseen nodes to `out`.
+fn flood(
+    graph: &Graph,
+    start: usize,
+    seen: &mut [bool],
+    stack: &mut Vec<usize>,
+    out: &mut Vec<usize>,
+) {
+    seen[start] = true;
+    stack.clear();
+    stack.push(start);
+    while let Some(v) = stack.pop() {
+        out.push(v);
+        for &(u, _) in &graph.adj[v] {
+            if !seen[u] {
+                seen[u] = true;
+                stack.push(u);
+            }
+        }
+    }
+}
+
+/// A global minimum cut.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MinCut {
+    /// Total weight of the edges crossing the cut.
+    pub weight: f64,
+    /// Nodes of the side that contains node 0, sorted; never all nodes. For a disconnected graph
+    /// this is exactly the connected component of node 0 and `weight` is 0.
+    pub side: Vec<usize>,
+}
+
+impl MinCut {
+    /// Nodes of the other side, sorted, for a graph of `node_count` nodes.
+    #[must_use]
+    pub fn other_side(&self, node_count: usize) -> Vec<usize> {
+        let mut side = self.side.iter().copied().peekable();
+        (0..node_count)
+            .filter(|&v| {
+                if side.peek() == Some(&v) {
+                    side.next();
+                    false
+                } else {
+                    true
+                }
+            })
+            .collect()
+    }
+}
+
+/// Global minimum cut of `graph` by Stoer–Wagner; `None` for fewer than two nodes.
+///
+/// Allocates its scratch on each call; use [`StoerWagner`] to reuse it.
+///
+/// # Panics
+///
+/// Only if the `n × n` matrix of `f64` cannot be allocated (as any allocation failure).
+#[must_use]
+pub fn stoer_wagner(graph: &Graph) -> Option<MinCut> {
+    StoerWagner::new().min_cut(graph)
+}
+
+/// Stoer–Wagner minimum cut with reusable scratch buffers.
+///
+/// Dense implementation: each phase grows the maximum-adjacency order by a linear scan over a flat
+/// `n × n` weight matrix, so a cut costs `O(n³)` time and `8 n²` bytes, independent of the edge count.
+/// The scan starts each phase from slot 0 and takes the first maximum, so results are deterministic.
+#[derive(Debug, Clone, Default)]
+pub struct StoerWagner {
+    /// Row-major `n × n` weights between the super-nodes in slots `0..k` (stride `n`).
+    weights: Vec<f64>,
+    /// Weight from each slot to the nodes already added in this phase; `-∞` once added.
+    attach: Vec<f64>,
+    /// Original nodes of each slot, as linked lists: `head`/`tail` per slot, `next` per node.
+    head: Vec<usize>,
+    tail: Vec<usize>,
+    next: Vec<usize>,
+    /// Flood-fill scratch.
+    seen: Vec<bool>,
+    stack: Vec<usize>,
+}
+
+impl StoerWagner {
+    /// Empty scratch; buffers grow on first use.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Global minimum cut of `graph`; `None` for fewer than two nodes.
+    ///
+    /// # Panics
+    ///
+    /// Only if the `n × n` matrix of `f64` cannot be allocated (as any allocation failure).
+    #[must_use]
+    pub fn min_cut(&mut self, graph: &Graph) -> Option<MinCut> {
+        let n = graph.node_count();
+        if n < 2 {
+            return None;
+        }
+        // A disconnected graph has a zero cut; answering it here keeps `side` one component.
+        self.seen.clear();
+        self.seen.resize(n, false);
+        let mut component = Vec::new();
+        flood(graph, 0, &mut self.seen, &mut self.stack, &mut component);
+        if component.len() < n {
+            component.sort_unstable();
+            return Some(MinCut {
+                weight: 0.0,
+                side: component,
+            });
+        }
+        Some(self.dense_min_cut(graph))
+    }
+
+    /// Stoer–Wagner on a connected graph with at least two nodes.
+    fn dense_min_cut(&mut self, graph: &Graph) -> MinCut {
+        let n = graph.node_count();
+        let w = &mut self.weights;
+        w.clear();
+        // Saturating: an unrepresentable size becomes an allocation failure, not a short matrix.
+        w.resize(n.saturating_mul(n), 0.0);
+        for (a, list) in graph.adj.iter().enumerate() {
+            for &(b, weight) in list {
+                w[a * n + b] = weight;
+            }
+        }
+        self.head.clear();
+        self.head.extend(0..n);
+        self.tail.clear();
+        self.tail.extend(0..n);
+        self.next.clear();
+        self.next.resize(n, NO_NODE);
+        self.attach.clear();
+        self.attach.resize(n, 0.0);
+
+        let mut best_weight = f64::INFINITY;
+        let mut best_side = Vec::new();
+        let mut k = n;
+        while k > 1 {
+            // One phase: maximum-adjacency order from slot 0; `s`, `t` are the last two added.
+            let attach = &mut self.attach[..k];
+            attach.fill(0.0);
+            attach[0] = f64::NEG_INFINITY;
+            let (mut s, mut t) = (0, 0);
+            let mut cut_of_phase = 0.0;
+            for _ in 1..k {
+                let (next, value) = add_and_argmax(attach, &w[t * n..t * n + k]);
+                attach[next] = f64::NEG_INFINITY;
+                s = t;
+                t = next;
+                cut_of_phase = value;
+            }
+            if cut_of_phase < best_weight {
+                best_weight = cut_of_phase;
+                best_side.clear();
+                let mut v = self.head[t];
+                while v != NO_NODE {
+                    best_side.push(v);
+                    v = self.next[v];
+                }
+            }
+
+            // Merge t into s.
+            for j in 0..k {
+                w[s * n + j] += w[t * n + j];
+            }
+            w[s * n + s] = 0.0;
+            for j in 0..k {
+                w[j * n + s] = w[s * n + j];
+            }
+            self.next[self.tail[s]] = self.head[t];
+            self.tail[s] = self.tail[t];
+
+            // Move the last slot into t's place so the live slots stay 0..k-1.
+            let last = k - 1;
+            if t != last {
+                w.copy_within(last * n..last * n + k, t * n);
+                for j in 0..last {
+                    w[j * n + t] = w[j * n + last];
+                }
+                w[t * n + t] = 0.0;
+                self.head[t] = self.head[last];
+                self.tail[t] = self.tail[last];
+            }
+            k -= 1;
+        }
+
+        // Report the side containing node 0.
+        if !best_side.contains(&0) {
+            self.seen.clear();
+            self.seen.resize(n, false);
+            for &v in &best_side {
+                self.seen[v] = true;
+            }
+            best_side.clear();
+            best_side.extend((0..n).filter(|&v| !self.seen[v]));
+        }
+        best_side.sort_unstable();
+        MinCut {
+            weight: best_weight,
+            side: best_side,
+        }
+    }
+}
+
+/// Independent running maxima in [`add_and_argmax`]; breaks the compare-and-select dependency
+/// chain so the scan is not latency bound.
+const ARGMAX_LANES: usize = 4;
+
+/// `attach += row`, returning the first index of the largest new value and that value.
+///
+/// Added slots hold `-∞` and stay there (row entries are finite), so the scan needs no mask. Each
+/// lane keeps its first maximum and the reduction prefers the smaller index on ties, so the result
+/// is exactly that of a sequential first-maximum scan.
+#[inline]
+fn add_and_argmax(attach: &mut [f64], row: &[f64]) -> (usize, f64) {
+    let mut best = [f64::NEG_INFINITY; ARGMAX_LANES];
+    let mut best_i = [0usize; ARGMAX_LANES];
+    let mut a_chunks = attach.chunks_exact_mut(ARGMAX_LANES);
+    let mut r_chunks = row.chunks_exact(ARGMAX_LANES);
+    let mut base = 0;
+    for (a, r) in (&mut a_chunks).zip(&mut r_chunks) {
+        for lane in 0..ARGMAX_LANES {
+            let v = a[lane] + r[lane];
+            a[lane] = v;
+            if v > best[lane] {
+                best[lane] = v;
+                best_i[lane] = base + lane;
+            }
+        }
+        base += ARGMAX_LANES;
+    }
+    let a_tail = a_chunks.into_remainder();
+    for (lane, (a, &r)) in a_tail.iter_mut().zip(r_chunks.remainder()).enumerate() {
+        let v = *a + r;
+        *a = v;
+        if v > best[lane] {
+            best[lane] = v;
+            best_i[lane] = base + lane;
+        }
+    }
+    let mut result = (best_i[0], best[0]);
+    for lane in 1..ARGMAX_LANES {
+        let (i, v) = (best_i[lane], best[lane]);
+        if v > result.1 || (v == result.1 && i < result.0) {
+            result = (i, v);
+        }
+    }
+    result
+}
+
+/// Parameters of [`hcs`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HcsParams {
+    /// Smallest cluster kept; smaller highly connected pieces are returned as noise. Values below 2
+    /// act as 2: a single node is never a cluster. Default 3, the smallest size at which "highly
+    /// connected" means more than "joined by an edge".
+    pub min_cluster_size: usize,
+    /// Factor on the HCS threshold (see the [module docs](self)); 1.0 (default) is Hartuv & Shamir's
+    /// rule, larger values demand denser clusters, 0.0 accepts every connected piece.
+    pub connectivity: f64,
+}
+
+impl Default for HcsParams {
+    fn default() -> Self {
+        Self {
+            min_cluster_size: 3,
+            connectivity: 1.0,
+        }
+    }
+}
+
+impl HcsParams {
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    ///
+    /// [`GraphError::InvalidConnectivity`] if `connectivity` is NaN, infinite or negative.
+    pub fn validate(&self) -> Result<(), GraphError> {
+        let c = self.connectivity;
+        if c.is_finite() && c >= 0.0 {
+            Ok(())
+        } else {
+            Err(GraphError::InvalidConnectivity { connectivity: c })
+        }
+    }
+}
+
+/// Result of [`hcs`], in the graph's node ids.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Clusters {
+    /// Clusters, each sorted, ordered by their first (smallest) node.
+    pub clusters: Vec<Vec<usize>>,
+    /// Nodes in no cluster, sorted.
+    pub noise: Vec<usize>,
+}
+
+/// HCS clustering: splits `graph` along minimum cuts until every piece is highly connected
+/// (rule in the [module docs](self)); pieces smaller than `min_cluster_size` become noise.
+///
+/// Connected components are separated first; the recursion runs on an explicit work stack. Every
+/// node ends up in exactly one cluster or in `noise`. Deterministic. Worst case `O(n⁴)` (a min cut per
+/// split, up to `n` splits); in practice a few cuts per cluster.
+///
+/// # Errors
+///
+/// [`GraphError::InvalidConnectivity`] from [`HcsParams::validate`].
+pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
+    params.validate()?;
+    let min_size = params.min_cluster_size.max(2);
+    let mut cutter = StoerWagner::new();
+    let mut out = Clusters::default();
+    let mut work = graph.connected_components();
+    work.reverse();
+    while let Some(nodes) = work.pop() {
+        if nodes.len() < min_size {
+            // No piece of it can reach the minimum size.
+            out.noise.extend_from_slice(&nodes);
+            continue;
+        }
+        let sub = graph.induced_subgraph(&nodes)?;
+        let to_original = |local: Vec<usize>| -> Vec<usize> {
+            local
+                .into_iter()
+                .map(|l| sub.original_from_local[l])
+                .collect()
+        };
+        let components = sub.graph.connected_components();
+        if components.len() > 1 {
+            work.extend(components.into_iter().rev().map(to_original));
+            continue;
+        }
+        let Some(cut) = cutter.min_cut(&sub.graph) else {
+            out.noise.extend_from_slice(&nodes);
+            continue;
+        };
+        if is_highly_connected(&sub.graph, cut.weight, params.connectivity) {
+            out.clusters.push(nodes);
+        } else {
+            let other = cut.other_side(sub.graph.node_count());
+            work.push(to_original(other));
+            work.push(to_original(cut.side));
+        }
+    }
+    out.noise.sort_unstable();
+    out.clusters.sort_unstable_by_key(|c| c.first().copied());
+    Ok(out)
+}
+
+/// The weighted HCS rule of the module docs.
+#[inline]
+#[must_use]
+fn is_highly_connected(graph: &Graph, cut_weight: f64, connectivity: f64) -> bool {
+    let m = graph.edge_count();
+    if m == 0 {
+        return false;
+    }
+    let mean_weight = graph.total_weight() / m as f64;
+    let threshold = connectivity * 0.5 * graph.node_count() as f64 * mean_weight;
+    cut_weight > threshold * (1.0 + HC_REL_TOL)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::format;
+    use proptest::prelude::*;
+    use rand::seq::SliceRandom;
+    use rand::{Rng, SeedableRng};
+    use rand_pcg::Pcg64;
+
+    /// Absolute-plus-relative tolerance on cut weights (sums of at most ~50 weights below 10).
+    const CUT_TOL: f64 = 1e-9;
+
+    fn close(a: f64, b: f64) -> bool {
+        crate::math::abs(a - b) <= CUT_TOL * (1.0 + crate::math::abs(a).max(crate::math::abs(b)))
+    }
+
+    fn graph_from(n: usize, edges: &[(usize, usize, f64)]) -> Graph {
+        let mut g = Graph::new(n);
+        for &(a, b, w) in edges {
+            g.add_edge(a, b, w).unwrap();
+        }
+        g
+    }
+
+    /// Weight of the edges with exactly one end in `side`, from the raw edge list.
+    fn cut_weight(n: usize, edges: &[(usize, usize, f64)], side: &[usize]) -> f64 {
+        let mut inside = vec![false; n];
+        for &v in side {
+            inside[v] = true;
+        }
+        edges
+            .iter()
+            .filter(|&&(a, b, _)| inside[a] != inside[b])
+            .map(|&(_, _, w)| w)
+            .sum()
+    }
+
+    /// Minimum over all 2^(n-1) - 1 bipartitions (node 0 fixed on the side not in the mask).
+    fn brute_force_min_cut(n: usize, edges: &[(usize, usize, f64)]) -> f64 {
+        let mut best = f64::INFINITY;
+        for mask in 1u32..(1 << (n - 1)) {
+            let in_b = |v: usize| v > 0 && mask & (1 << (v - 1)) != 0;
+            let w: f64 = edges
+                .iter()
+                .filter(|&&(a, b, _)| in_b(a) != in_b(b))
+                .map(|&(_, _, w)| w)
+                .sum();
+            best = best.min(w);
+        }
+        best
+    }
+
+    fn weight_strategy() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(0.0),
+            (1u8..=3).prop_map(f64::from),
+            0.0f64..10.0,
+            1e-6f64..1e-3,
+        ]
+    }
+
+    /// Random graphs of 2..=max_n nodes: each pair present with a random density (so sparse and
+    /// disconnected graphs are common), plus a few repeated edges to exercise weight summation.
+    fn graph_strategy(max_n: usize) -> impl Strategy<Value = (usize, Vec<(usize, usize, f64)>)> {
+        (2usize..=max_n, 0.0f64..=1.0).prop_flat_map(|(n, density)| {
+            let pairs = n * (n - 1) / 2;
+            (
+                Just(n),
+                proptest::collection::vec((0.0f64..1.0, weight_strategy()), pairs),
+                proptest::collection::vec((0..n, 0..n, weight_strategy()), 0..4),
+            )
+                .prop_map(move |(n, cells, extra)| {
+                    let mut edges = Vec::new();
+                    let mut cell = cells.into_iter();
+                    for a in 0..n {
+                        for b in a + 1..n {
+                            if let Some((u, w)) = cell.next() {
+                                if u < density {
+                                    edges.push((a, b, w));
+                                }
+                            }
+                        }
+                    }
+                    edges.extend(extra.into_iter().filter(|&(a, b, _)| a != b));
+                    (n, edges)
+                })
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn stoer_wagner_matches_brute_force((n, edges) in graph_strategy(10)) {
+            let g = graph_from(n, &edges);
+            let cut = stoer_wagner(&g).unwrap();
+            let brute = brute_force_min_cut(n, &edges);
+            prop_assert!(close(cut.weight, brute), "sw {} brute {}", cut.weight, brute);
+            prop_assert!(close(cut_weight(n, &edges, &cut.side), cut.weight));
+            prop_assert!(!cut.side.is_empty() && cut.side.len() < n);
+            prop_assert_eq!(cut.side[0], 0);
+            prop_assert!(cut.side.windows(2).all(|p| p[0] < p[1]));
+            let other = cut.other_side(n);
+            prop_assert_eq!(other.len() + cut.side.len(), n);
+            prop_assert!(other.iter().all(|v| cut.side.binary_search(v).is_err()));
+        }
+
+        #[test]
+        fn reused_scratch_gives_same_cut((n, edges) in graph_strategy(10)) {
+            let g = graph_from(n, &edges);
+            let mut big = Graph::new(12);
+            for a in 0..12 {
+                for b in a + 1..12 {
+                    big.add_edge(a, b, 1.0).unwrap();
+                }
+            }
+            let mut sw = StoerWagner::new();
+            let _ = sw.min_cut(&big);
+            prop_assert_eq!(sw.min_cut(&g), stoer_wagner(&g));
+            prop_assert_eq!(sw.min_cut(&g), stoer_wagner(&g));
+        }
+
+        #[test]
+        fn hcs_partitions_into_highly_connected_clusters((n, edges) in graph_strategy(24)) {
+            let g = graph_from(n, &edges);
+            let params = HcsParams::default();
+            let found = hcs(&g, &params).unwrap();
+            prop_assert_eq!(&found, &hcs(&g, &params).unwrap());
+            let mut all: Vec<usize> = found.clusters.iter().flatten().copied().collect();
+            all.extend(&found.noise);
+            all.sort_unstable();
+            prop_assert_eq!(all, (0..n).collect::<Vec<_>>());
+            prop_assert!(found.noise.windows(2).all(|p| p[0] < p[1]));
+            prop_assert!(found.clusters.windows(2).all(|p| p[0][0] < p[1][0]));
+            for cluster in &found.clusters {
+                prop_assert!(cluster.len() >= params.min_cluster_size);
+                prop_assert!(cluster.windows(2).all(|p| p[0] < p[1]));
+                let sub = g.induced_subgraph(cluster).unwrap();
+                let cut = stoer_wagner(&sub.graph).unwrap();
+                prop_assert!(is_highly_connected(&sub.graph, cut.weight, params.connectivity));
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn lane_argmax_matches_sequential_first_maximum(
+            cells in proptest::collection::vec((0u8..4, 0u8..3, any::<bool>()), 1..23),
+        ) {
+            // Small integer values force ties; `added` slots hold -inf as in a phase.
+            let mut attach: Vec<f64> = cells
+                .iter()
+                .map(|&(a, _, added)| if added { f64::NEG_INFINITY } else { f64::from(a) })
+                .collect();
+            prop_assume!(attach.iter().any(|v| v.is_finite()));
+            let row: Vec<f64> = cells.iter().map(|&(_, r, _)| f64::from(r)).collect();
+            let expected: Vec<f64> = attach.iter().zip(&row).map(|(a, r)| a + r).collect();
+            let mut first_max = 0;
+            for (i, &v) in expected.iter().enumerate() {
+                if v > expected[first_max] {
+                    first_max = i;
+                }
+            }
+            let got = add_and_argmax(&mut attach, &row);
+            prop_assert_eq!(got, (first_max, expected[first_max]));
+            prop_assert_eq!(attach, expected);
+        }
+    }
+
+    #[test]
+    fn graph_accessors() {
+        let mut g = Graph::new(4);
+        g.add_edge(0, 1, 1.0).unwrap();
+        g.add_edge(1, 0, 0.5).unwrap();
+        g.add_edge(2, 1, 2.0).unwrap();
+        g.add_edge(0, 3, 0.0).unwrap();
+        assert_eq!(g.node_count(), 4);
+        assert_eq!(g.edge_count(), 2);
+        assert_eq!(g.total_weight(), 3.5);
+        assert_eq!(g.edge_weight(0, 1), Some(1.5));
+        assert_eq!(g.edge_weight(1, 0), Some(1.5));
+        assert_eq!(g.edge_weight(0, 3), None);
+        assert_eq!(g.edge_weight(9, 0), None);
+        assert_eq!(g.neighbours(1).collect::<Vec<_>>(), [(0, 1.5), (2, 2.0)]);
+        assert_eq!(g.neighbours(1).len(), 2);
+        assert_eq!(g.neighbours(7).len(), 0);
+        assert_eq!(g.edges().collect::<Vec<_>>(), [(0, 1, 1.5), (1, 2, 2.0)]);
+        assert_eq!(g.connected_components(), [vec![0, 1, 2], vec![3]]);
+    }
+
+    #[test]
+    fn bad_edges_are_rejected_and_leave_graph_unchanged() {
+        let mut g = Graph::new(3);
+        g.add_edge(0, 1, 1.0).unwrap();
+        assert!(matches!(
+            g.add_edge(0, 1, f64::NAN),
+            Err(GraphError::InvalidWeight { a: 0, b: 1, weight }) if weight.is_nan()
+        ));
+        assert_eq!(
+            g.add_edge(1, 2, -1.0),
+            Err(GraphError::InvalidWeight {
+                a: 1,
+                b: 2,
+                weight: -1.0
+            })
+        );
+        assert!(matches!(
+            g.add_edge(1, 2, f64::INFINITY),
+            Err(GraphError::InvalidWeight { .. })
+        ));
+        assert_eq!(g.add_edge(2, 2, 1.0), Err(GraphError::SelfLoop { node: 2 }));
+        assert_eq!(
+            g.add_edge(0, 3, 1.0),
+            Err(GraphError::NodeOutOfRange {
+                node: 3,
+                node_count: 3
+            })
+        );
+        g.add_edge(1, 2, MAX_TOTAL_WEIGHT / 2.0).unwrap();
+        assert_eq!(
+            g.add_edge(0, 2, MAX_TOTAL_WEIGHT),
+            Err(GraphError::TotalWeightOverflow { a: 0, b: 2 })
+        );
+        assert_eq!(g.edge_count(), 2);
+        assert_eq!(g.edge_weight(0, 1), Some(1.0));
+        assert_eq!(g.edge_weight(0, 2), None);
+        let msg = format!(
+            "{}",
+            GraphError::InvalidWeight {
+                a: 4,
+                b: 7,
+                weight: -2.0
+            }
+        );
+        assert!(msg.contains("(4, 7)") && msg.contains("-2"), "{msg}");
+    }
+
+    #[test]
+    fn induced_subgraph_maps_ids_and_weights() {
+        let g = graph_from(
+            5,
+            &[
+                (0, 1, 1.0),
+                (1, 3, 2.0),
+                (3, 4, 3.0),
+                (0, 4, 4.0),
+                (2, 3, 5.0),
+            ],
+        );
+        let sub = g.induced_subgraph(&[4, 1, 3, 1]).unwrap();
+        assert_eq!(sub.original_from_local, [1, 3, 4]);
+        assert_eq!(sub.graph.node_count(), 3);
+        assert_eq!(sub.graph.edge_count(), 2);
+        assert_eq!(sub.graph.total_weight(), 5.0);
+        assert_eq!(
+            sub.graph.edges().collect::<Vec<_>>(),
+            [(0, 1, 2.0), (1, 2, 3.0)]
+        );
+        assert_eq!(
+            g.induced_subgraph(&[0, 5]).unwrap_err(),
+            GraphError::NodeOutOfRange {
+                node: 5,
+                node_count: 5
+            }
+        );
+        assert_eq!(g.induced_subgraph(&[]).unwrap().graph.node_count(), 0);
+    }
+
+    #[test]
+    fn stoer_wagner_edge_cases() {
+        assert_eq!(stoer_wagner(&Graph::new(0)), None);
+        assert_eq!(stoer_wagner(&Graph::new(1)), None);
+        // Two nodes, no edge: disconnected, zero cut.
+        let cut = stoer_wagner(&Graph::new(2)).unwrap();
+        assert_eq!((cut.weight, cut.side), (0.0, vec![0]));
+        let cut = stoer_wagner(&graph_from(2, &[(0, 1, 2.5)])).unwrap();
+        assert_eq!((cut.weight, cut.side), (2.5, vec![0]));
+        // Disconnected: the side is exactly node 0's component.
+        let g = graph_from(6, &[(0, 4, 1.0), (4, 5, 1.0), (1, 2, 9.0)]);
+        let cut = stoer_wagner(&g).unwrap();
+        assert_eq!((cut.weight, cut.side), (0.0, vec![0, 4, 5]));
+    }
+
+    #[test]
+    fn stoer_wagner_paper_example() {
+        // Stoer & Wagner (1997), Fig. 1 (nodes renumbered from 0): minimum cut 4, {3, 4, 7, 8}.
+        let edges = [
+            (0, 1, 2.0),
+            (0, 4, 3.0),
+            (1, 2, 3.0),
+            (1, 4, 2.0),
+            (1, 5, 2.0),
+            (2, 3, 4.0),
+            (2, 6, 2.0),
+            (3, 6, 2.0),
+            (3, 7, 2.0),
+            (4, 5, 3.0),
+            (5, 6, 1.0),
+            (6, 7, 3.0),
+        ];
+        let cut = stoer_wagner(&graph_from(8, &edges)).unwrap();
+        assert_eq!(cut.weight, 4.0);
+        assert_eq!(cut.other_side(8), [2, 3, 6, 7]);
+    }
+
+    #[test]
+    fn hcs_edge_cases() {
+        let params = HcsParams::default();
+        assert_eq!(hcs(&Graph::new(0), &params).unwrap(), Clusters::default());
+        let one = hcs(&Graph::new(1), &params).unwrap();
+        assert!(one.clusters.is_empty());
+        assert_eq!(one.noise, [0]);
+        // A single edge is never a cluster, whatever the minimum size.
+        let tiny = HcsParams {
+            min_cluster_size: 0,
+            ..params
+        };
+        let pair = hcs(&graph_from(2, &[(0, 1, 1.0)]), &tiny).unwrap();
+        assert_eq!(pair.noise, [0, 1]);
+        for connectivity in [f64::NAN, -1.0, f64::INFINITY] {
+            let bad = HcsParams {
+                connectivity,
+                ..params
+            };
+            assert!(matches!(
+                hcs(&Graph::new(3), &bad),
+                Err(GraphError::InvalidConnectivity { .. })
+            ));
+        }
+    }
+
+    fn clique_edges(nodes: &[usize]) -> Vec<(usize, usize, f64)> {
+        let mut edges = Vec::new();
+        for (i, &a) in nodes.iter().enumerate() {
+            for &b in &nodes[i + 1..] {
+                edges.push((a, b, 1.0));
+            }
+        }
+        edges
+    }
+
+    #[test]
+    fn hcs_classic_unit_weights() {
+        let params = HcsParams::default();
+        // Two K4 (cut 3 > 4/2) joined by a bridge, plus a pendant node and an isolated one.
+        let mut edges = clique_edges(&[0, 1, 2, 3]);
+        edges.extend(clique_edges(&[4, 5, 6, 7]));
+        edges.extend([(3, 4, 1.0), (7, 8, 1.0)]);
+        let found = hcs(&graph_from(10, &edges), &params).unwrap();
+        assert_eq!(found.clusters, [vec![0, 1, 2, 3], vec![4, 5, 6, 7]]);
+        assert_eq!(found.noise, [8, 9]);
+
+        // A 4-cycle: cut 2 is not > 4/2, and its halves are too small.
+        let cycle = graph_from(4, &[(0, 1, 1.0), (1, 2, 1.0), (2, 3, 1.0), (3, 0, 1.0)]);
+        let found = hcs(&cycle, &params).unwrap();
+        assert!(found.clusters.is_empty());
+        assert_eq!(found.noise, [0, 1, 2, 3]);
+
+        // K4 minus an edge: cut 2 is not > 2; a degree-2 node is cut off, the triangle stays.
+        let diamond = graph_from(
+            4,
+            &[
+                (0, 1, 1.0),
+                (0, 2, 1.0),
+                (1, 2, 1.0),
+                (1, 3, 1.0),
+                (2, 3, 1.0),
+            ],
+        );
+        let found = hcs(&diamond, &params).unwrap();
+        assert_eq!(found.clusters.len(), 1);
+        assert_eq!(found.clusters[0].len(), 3);
+        assert_eq!(found.noise.len(), 1);
+
+        // Scaling all weights changes nothing.
+        let scaled: Vec<_> = edges.iter().map(|&(a, b, w)| (a, b, 0.1 * w)).collect();
+        let found = hcs(&graph_from(10, &scaled), &params).unwrap();
+        assert_eq!(found.clusters, [vec![0, 1, 2, 3], vec![4, 5, 6, 7]]);
+
+        // connectivity 0 keeps every connected piece of at least the minimum size.
+        let loose = HcsParams {
+            connectivity: 0.0,
+            ..params
+        };
+        let found = hcs(&cycle, &loose).unwrap();
+        assert_eq!(found.clusters, [vec![0, 1, 2, 3]]);
+    }
+
+    /// Planted-cluster scene: dense clusters with random weights, a few weak random links between
+    /// each pair of clusters, isolated nodes, a noise pair and weakly attached stragglers; node ids
+    /// shuffled. Returns the graph, the true clusters (sorted) and the true noise (sorted).
+    fn planted_scene(seed: u64) -> (Graph, Vec<Vec<usize>>, Vec<usize>) {
+        const P_INTRA: f64 = 0.95;
+        let mut rng = Pcg64::seed_from_u64(seed);
+        let sizes: Vec<usize> = (0..rng.random_range(3..=4))
+            .map(|_| rng.random_range(8..=30))
+            .collect();
+        let clustered: usize = sizes.iter().sum();
+        let (isolated, stragglers) = (3, 2);
+        let n = clustered + isolated + 2 + stragglers;
+        let mut ids: Vec<usize> = (0..n).collect();
+        ids.shuffle(&mut rng);
+
+        let mut edges = Vec::new();
+        let mut clusters = Vec::new();
+        let mut start = 0;
+        for &size in &sizes {
+            let members = &ids[start..start + size];
+            for (i, &a) in members.iter().enumerate() {
+                for &b in &members[i + 1..] {
+                    if rng.random_bool(P_INTRA) {
+                        edges.push((a, b, rng.random_range(0.5..1.5)));
+                    }
+                }
+            }
+            let mut sorted = members.to_vec();
+            sorted.sort_unstable();
+            clusters.push(sorted);
+            start += size;
+        }
+        for i in 0..clusters.len() {
+            for j in i + 1..clusters.len() {
+                for _ in 0..rng.random_range(1..=2) {
+                    let a = clusters[i][rng.random_range(0..clusters[i].len())];
+                    let b = clusters[j][rng.random_range(0..clusters[j].len())];
+                    edges.push((a, b, rng.random_range(0.05..0.2)));
+                }
+            }
+        }
+        let noise_ids = &ids[clustered..];
+        // noise_ids[..isolated] stay isolated; then a pair; then stragglers hanging off clusters.
+        edges.push((noise_ids[isolated], noise_ids[isolated + 1], 1.0));
+        for &straggler in &noise_ids[isolated + 2..] {
+            let c = &clusters[rng.random_range(0..clusters.len())];
+            edges.push((
+                straggler,
+                c[rng.random_range(0..c.len())],
+                rng.random_range(0.05..0.2),
+            ));
+        }
+        let mut noise = noise_ids.to_vec();
+        noise.sort_unstable();
+        clusters.sort_unstable();
+        (graph_from(n, &edges), clusters, noise)
+    }
+
+    #[test]
+    fn hcs_recovers_planted_clusters() {
+        let params = HcsParams::default();
+        for seed in 0..8 {
+            let (g, clusters, noise) = planted_scene(seed);
+            // The planted clusters must themselves pass the rule, or the scene is not a fair test.
+            for c in &clusters {
+                let sub = g.induced_subgraph(c).unwrap();
+                let cut = stoer_wagner(&sub.graph).unwrap();
+                assert!(
+                    is_highly_connected(&sub.graph, cut.weight, 1.0),
+                    "seed {seed}"
+                );
+            }
+            let found = hcs(&g, &params).unwrap();
+            assert_eq!(found.clusters, clusters, "seed {seed}");
+            assert_eq!(found.noise, noise, "seed {seed}");
+        }
+    }
+}
