@@ -11,5 +11,11 @@ extern crate std;
 pub mod ekf;
 #[cfg(feature = "alloc")]
 pub mod graph;
+pub mod joints;
+#[cfg(feature = "alloc")]
+pub mod kinematic_model;
 pub mod math;
+#[cfg(feature = "alloc")]
+pub mod multi_body;
+pub mod rigid_body;
 pub mod se3;

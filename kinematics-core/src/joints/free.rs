@@ -1,0 +1,161 @@
+//! The two joint models without an axis: rigid (no relative motion) and disconnected (free
+//! relative motion).
+
+use nalgebra::{Matrix6, SMatrix, Vector6};
+
+use super::{
+    check_dt, innovation, JointError, JointEstimate, JointKind, JointParams, RelativeMotion,
+};
+use crate::ekf::joseph_correction;
+use crate::rigid_body::{predict_constant_velocity, BodyState, Matrix12};
+use crate::se3::{Se3, Twist};
+
+/// Rigid connection: a constant relative displacement, a priori the identity within
+/// [`JointParams::rigid_prior_std`], allowed to creep by [`JointParams::rigid_walk_psd`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidFilter {
+    params: JointParams,
+    offset: Se3,
+    cov: Matrix6<f64>,
+}
+
+impl RigidFilter {
+    /// A rigid connection at the identity.
+    #[must_use]
+    pub fn new(params: JointParams) -> Self {
+        let [sa, sl] = params.rigid_prior_std;
+        let cov = Matrix6::from_diagonal(&Vector6::new(
+            sa * sa,
+            sa * sa,
+            sa * sa,
+            sl * sl,
+            sl * sl,
+            sl * sl,
+        ));
+        Self {
+            params,
+            offset: Se3::IDENTITY,
+            cov,
+        }
+    }
+
+    fn predicted_cov(&self, dt: f64) -> Matrix6<f64> {
+        let [wa, wl] = self.params.rigid_walk_psd;
+        self.cov + Matrix6::from_diagonal(&Vector6::new(wa, wa, wa, wl, wl, wl)) * dt
+    }
+
+    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+        check_dt(dt_secs)?;
+        let cov = self.predicted_cov(dt_secs);
+        let y = innovation(m, &self.offset);
+        let c = joseph_correction(
+            &cov,
+            &y,
+            &Matrix6::identity(),
+            &self.params.measurement_cov(m),
+        )?;
+        self.offset = Se3::exp(&Twist::from_vector(&c.dx)) * self.offset;
+        self.cov = c.cov;
+        Ok(c.report.log_likelihood)
+    }
+
+    pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
+        check_dt(dt_secs)?;
+        Ok(RelativeMotion {
+            pose: self.offset,
+            cov: self.predicted_cov(dt_secs),
+        })
+    }
+
+    /// The current estimate (no axis; value 0).
+    #[must_use]
+    pub fn estimate(&self) -> JointEstimate {
+        JointEstimate {
+            kind: JointKind::Rigid,
+            axis: None,
+            axis_cov: None,
+            point: None,
+            point_cov: None,
+            value: 0.0,
+            value_std: 0.0,
+            rate: 0.0,
+            initialized: true,
+        }
+    }
+
+    /// The estimated constant relative displacement.
+    #[must_use]
+    pub fn offset(&self) -> &Se3 {
+        &self.offset
+    }
+}
+
+/// Disconnected bodies: free 6-DoF relative motion with constant velocity and white acceleration
+/// of density [`JointParams::free_accel_psd`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisconnectedFilter {
+    params: JointParams,
+    state: BodyState,
+}
+
+impl DisconnectedFilter {
+    /// Free motion starting at the identity, at rest within [`JointParams::rate_prior_std`].
+    #[must_use]
+    pub fn new(params: JointParams) -> Self {
+        let s = params.rate_prior_std;
+        Self {
+            params,
+            state: BodyState::at_rest([s, s]),
+        }
+    }
+
+    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+        check_dt(dt_secs)?;
+        let pred = predict_constant_velocity(&self.state, self.params.free_accel_psd, dt_secs);
+        let y = innovation(m, &pred.pose);
+        let mut h = SMatrix::<f64, 6, 12>::zeros();
+        h.fixed_view_mut::<6, 6>(0, 0)
+            .copy_from(&Matrix6::identity());
+        let c = joseph_correction(&pred.cov, &y, &h, &self.params.measurement_cov(m))?;
+        let dpose: Vector6<f64> = c.dx.fixed_rows::<6>(0).into_owned();
+        let dvel: Vector6<f64> = c.dx.fixed_rows::<6>(6).into_owned();
+        let cov: Matrix12 = c.cov;
+        self.state = BodyState {
+            pose: Se3::exp(&Twist::from_vector(&dpose)) * pred.pose,
+            velocity: Twist::from_vector(&(pred.velocity.to_vector() + dvel)),
+            cov,
+        };
+        Ok(c.report.log_likelihood)
+    }
+
+    pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
+        check_dt(dt_secs)?;
+        let pred = predict_constant_velocity(&self.state, self.params.free_accel_psd, dt_secs);
+        Ok(RelativeMotion {
+            pose: pred.pose,
+            cov: pred.pose_cov(),
+        })
+    }
+
+    /// The current estimate (no axis; value = rotation angle of the relative displacement).
+    #[must_use]
+    pub fn estimate(&self) -> JointEstimate {
+        JointEstimate {
+            kind: JointKind::Disconnected,
+            axis: None,
+            axis_cov: None,
+            point: None,
+            point_cov: None,
+            value: self.state.pose.magnitude().0,
+            value_std: 0.0,
+            rate: self.state.velocity.angular.norm(),
+            initialized: true,
+        }
+    }
+
+    /// The filtered relative pose and velocity.
+    #[must_use]
+    pub fn state(&self) -> &BodyState {
+        &self.state
+    }
+}

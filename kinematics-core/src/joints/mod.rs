@@ -1,0 +1,519 @@
+//! Joint filters between two rigid bodies and the selection of the joint type (paper 004, §IV-C).
+//!
+//! # Measurement
+//!
+//! Every filter is fed the same [`RelativeMotion`]: the displacement of the *child* body relative
+//! to the *parent* body since a reference time (when the pair was formed), expressed in the
+//! parent's frame at that time (for a static parent: the camera frame), with its 6×6 covariance as
+//! a left perturbation in the `[ω; v]` order of [`crate::se3`]. Innovations are taken on the group,
+//! `y = log(D_measured · D_predicted⁻¹)`, so large motions are no problem.
+//!
+//! # Filters
+//!
+//! * [`PrismaticFilter`]: axis `o` on the unit sphere, joint value `q` (m) and rate `q̇`;
+//!   predicts `D = (I, q·o)` (eq. 2).
+//! * [`RevoluteFilter`]: axis `o`, a point `p` on the axis, `q` (rad) and `q̇`; predicts the
+//!   rotation by `q` about the line `(p, o)`, whose twist is `[q·o; −q·o × p]` (eq. 3).
+//! * [`RigidFilter`]: a constant relative displacement near identity (no motion).
+//! * [`DisconnectedFilter`]: free 6-DoF relative motion with constant velocity and white
+//!   acceleration: the model for "none of the above".
+//!
+//! The paper and OMIP parametrise axes by azimuth and elevation, which is singular at the poles
+//! (an axis along the camera's y axis is common: a door hinge). Here the axis lives on the sphere
+//! with a 2-D error in its tangent plane; [`JointEstimate`] still reports azimuth/elevation.
+//!
+//! # Model selection
+//!
+//! Each filter scores every frame by its *predictive* density of the measurement,
+//! `log N(y; 0, S)` before the update. The running sum of those terms is the model's log marginal
+//! likelihood (prequential evidence): a model with more free parameters spreads its predictions
+//! wider and pays for it automatically — a Bayesian Occam factor, where OMIP averages densities with
+//! hard-coded σ and scores "disconnected" by a constant. Two guards make the evidence usable online:
+//! a per-frame floor ([`SelectionParams::outlier_nats`] below the best model, a Gaussian + outlier
+//! mixture in effect, so one bad frame cannot bury a model) and exponential forgetting
+//! ([`SelectionParams::forgetting`]) so a model can win back when the mechanism changes.
+//! Probabilities are the softmax of the evidence plus the log prior.
+
+mod free;
+mod prismatic;
+mod revolute;
+
+pub use free::{DisconnectedFilter, RigidFilter};
+pub use prismatic::PrismaticFilter;
+pub use revolute::RevoluteFilter;
+
+use core::fmt;
+
+use nalgebra::{Matrix2, Matrix3, Matrix6, Vector3};
+
+use crate::ekf::EkfError;
+use crate::math;
+use crate::se3::Se3;
+
+/// The four joint types.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum JointKind {
+    /// Rigidly connected: no relative motion.
+    Rigid,
+    /// Translation along an axis.
+    Prismatic,
+    /// Rotation about an axis.
+    Revolute,
+    /// No constraint between the bodies.
+    Disconnected,
+}
+
+impl JointKind {
+    /// All kinds, in the index order used by probability arrays.
+    pub const ALL: [JointKind; 4] = [
+        JointKind::Rigid,
+        JointKind::Prismatic,
+        JointKind::Revolute,
+        JointKind::Disconnected,
+    ];
+
+    /// Index into probability arrays.
+    #[inline]
+    #[must_use]
+    pub fn index(self) -> usize {
+        match self {
+            JointKind::Rigid => 0,
+            JointKind::Prismatic => 1,
+            JointKind::Revolute => 2,
+            JointKind::Disconnected => 3,
+        }
+    }
+
+    /// Lower-case name as in `model.json`.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            JointKind::Rigid => "rigid",
+            JointKind::Prismatic => "prismatic",
+            JointKind::Revolute => "revolute",
+            JointKind::Disconnected => "disconnected",
+        }
+    }
+}
+
+impl fmt::Display for JointKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Why a joint-filter step failed. The filter is unchanged when an error is returned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum JointError {
+    /// `dt_secs` is negative or not finite.
+    InvalidDt {
+        /// The offending time step.
+        dt_secs: f64,
+    },
+    /// The relative motion or its covariance is not finite.
+    NonFiniteMeasurement,
+    /// The numerical update failed.
+    Ekf(EkfError),
+}
+
+impl fmt::Display for JointError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidDt { dt_secs } => {
+                write!(f, "invalid time step {dt_secs} s: must be finite and >= 0")
+            }
+            Self::NonFiniteMeasurement => write!(f, "relative motion is not finite"),
+            Self::Ekf(e) => write!(f, "joint update failed: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for JointError {}
+
+impl From<EkfError> for JointError {
+    fn from(e: EkfError) -> Self {
+        Self::Ekf(e)
+    }
+}
+
+/// Displacement of the child relative to the parent since the reference time, with covariance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RelativeMotion {
+    /// `D = parent_displacement⁻¹ · child_displacement`.
+    pub pose: Se3,
+    /// 6×6 covariance of `D` (left perturbation, `[ω; v]`).
+    pub cov: Matrix6<f64>,
+}
+
+impl RelativeMotion {
+    /// The relative motion of `child` with respect to `parent`, both displacements since the
+    /// reference time in the same frame, with independent covariances (left perturbations):
+    /// `D = P⁻¹ C`, `Σ_D = Ad(P⁻¹) (Σ_P + Σ_C) Ad(P⁻¹)ᵀ`.
+    #[must_use]
+    pub fn between(
+        parent: &Se3,
+        parent_cov: &Matrix6<f64>,
+        child: &Se3,
+        child_cov: &Matrix6<f64>,
+    ) -> Self {
+        let p_inv = parent.inverse();
+        let ad = p_inv.adjoint();
+        let cov = ad * (parent_cov + child_cov) * ad.transpose();
+        Self {
+            pose: p_inv * *child,
+            cov: (cov + cov.transpose()) * 0.5,
+        }
+    }
+
+    /// `true` when pose and covariance are finite.
+    #[must_use]
+    pub fn is_finite(&self) -> bool {
+        self.pose.is_finite() && self.cov.iter().all(|x| x.is_finite())
+    }
+}
+
+/// What a joint filter reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointEstimate {
+    /// The joint type of the filter.
+    pub kind: JointKind,
+    /// Unit axis (prismatic, revolute), parent frame at the reference time.
+    pub axis: Option<Vector3<f64>>,
+    /// 2×2 covariance of the axis in its tangent plane (rad²), with the basis vectors used.
+    pub axis_cov: Option<(Matrix2<f64>, [Vector3<f64>; 2])>,
+    /// Point on the axis (revolute): the one closest to the filter's reference point.
+    pub point: Option<Vector3<f64>>,
+    /// 3×3 covariance of the point, restricted to the plane orthogonal to the axis.
+    pub point_cov: Option<Matrix3<f64>>,
+    /// Joint value `q` since the reference (m or rad).
+    pub value: f64,
+    /// Standard deviation of `q`.
+    pub value_std: f64,
+    /// Joint rate `q̇`.
+    pub rate: f64,
+    /// `true` once the filter has seen enough motion to set its axis from data.
+    pub initialized: bool,
+}
+
+impl JointEstimate {
+    /// Largest axis standard deviation (degrees), from the tangent covariance.
+    #[must_use]
+    pub fn axis_std_deg(&self) -> Option<f64> {
+        self.axis_cov
+            .map(|(c, _)| math::sqrt(max_eig2(&c)).to_degrees())
+    }
+
+    /// Largest standard deviation of the axis point orthogonal to the axis (m).
+    #[must_use]
+    pub fn point_std_m(&self) -> Option<f64> {
+        self.point_cov.map(|c| {
+            let e = nalgebra::SymmetricEigen::new(c).eigenvalues;
+            math::sqrt(e.max().max(0.0))
+        })
+    }
+
+    /// Azimuth and elevation (rad) of the axis: `o = (cos e cos a, cos e sin a, sin e)`.
+    #[must_use]
+    pub fn azimuth_elevation(&self) -> Option<(f64, f64)> {
+        self.axis
+            .map(|o| (math::atan2(o.y, o.x), math::asin_clamped(o.z)))
+    }
+
+    /// Squared Mahalanobis distance (2 dof) of a true axis from the estimate, sign-agnostic; for
+    /// calibration checks (inside the 95 % region iff below 5.991).
+    #[must_use]
+    pub fn axis_mahalanobis_sq(&self, truth: &Vector3<f64>) -> Option<f64> {
+        let o = self.axis?;
+        let (c, [b1, b2]) = self.axis_cov?;
+        let t = if truth.dot(&o) < 0.0 { -truth } else { *truth };
+        let e = nalgebra::Vector2::new(t.dot(&b1), t.dot(&b2));
+        let chol = nalgebra::Cholesky::new(c)?;
+        Some(e.dot(&chol.solve(&e)))
+    }
+}
+
+/// Largest eigenvalue of a symmetric 2×2 matrix.
+fn max_eig2(c: &Matrix2<f64>) -> f64 {
+    let m = 0.5 * (c[(0, 0)] + c[(1, 1)]);
+    let d = 0.5 * (c[(0, 0)] - c[(1, 1)]);
+    let off = 0.5 * (c[(0, 1)] + c[(1, 0)]);
+    (m + math::sqrt(d * d + off * off)).max(0.0)
+}
+
+/// Orthonormal basis of the plane orthogonal to the unit vector `o`, chosen deterministically.
+#[must_use]
+pub(crate) fn tangent_basis(o: &Vector3<f64>) -> [Vector3<f64>; 2] {
+    let a = o.map(math::abs);
+    let e = if a.x <= a.y && a.x <= a.z {
+        Vector3::x()
+    } else if a.y <= a.z {
+        Vector3::y()
+    } else {
+        Vector3::z()
+    };
+    let b1 = o.cross(&e);
+    let b1 = b1 / b1.norm();
+    [b1, o.cross(&b1)]
+}
+
+/// Moves the unit axis `o` by the tangent step `d` and returns the new axis and the 2×2 matrix
+/// that carries tangent coordinates from the old basis to the new one.
+pub(crate) fn retract_axis(
+    o: &Vector3<f64>,
+    d: &nalgebra::Vector2<f64>,
+) -> (Vector3<f64>, Matrix2<f64>) {
+    let [b1, b2] = tangent_basis(o);
+    let moved = o + b1 * d.x + b2 * d.y;
+    let n = moved.norm();
+    let new = if n.is_finite() && n > 0.0 {
+        moved / n
+    } else {
+        *o
+    };
+    let [c1, c2] = tangent_basis(&new);
+    let t = Matrix2::new(c1.dot(&b1), c1.dot(&b2), c2.dot(&b1), c2.dot(&b2));
+    (new, t)
+}
+
+/// Noise and initialisation parameters shared by the joint filters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointParams {
+    /// Spectral density of the joint acceleration for revolute joints, `(rad/s²)²·s` (default 4).
+    pub revolute_accel_psd: f64,
+    /// Spectral density of the joint acceleration for prismatic joints, `(m/s²)²·s` (default 0.5).
+    pub prismatic_accel_psd: f64,
+    /// Spectral densities `[angular, linear]` of the free relative acceleration of the
+    /// disconnected model (default `[4, 0.5]`, the same prior as a rigid body's motion).
+    pub free_accel_psd: [f64; 2],
+    /// Random-walk density of the axis direction, rad²/s (default 1e-6: axes are fixed).
+    pub axis_walk_psd: f64,
+    /// Random-walk density of the revolute axis point, m²/s (default 1e-6).
+    pub point_walk_psd: f64,
+    /// Random-walk density `[rad²/s, m²/s]` of a rigid connection's offset (default `[1e-6, 1e-7]`).
+    pub rigid_walk_psd: [f64; 2],
+    /// Prior standard deviations `[rad, m]` of a rigid connection's offset (default `[0.01, 0.003]`).
+    pub rigid_prior_std: [f64; 2],
+    /// Extra measurement noise `[rad, m]` for what the models leave out (default `[1e-3, 5e-4]`).
+    pub slack_std: [f64; 2],
+    /// A motion initialises a filter's axis once it exceeds this many standard deviations of the
+    /// measurement (default 8).
+    pub init_sigmas: f64,
+    /// ... and at least this much rotation, rad (default 3°).
+    pub init_min_angle_rad: f64,
+    /// ... or translation, m (default 1 cm).
+    pub init_min_translation_m: f64,
+    /// Factor applied to the standard deviations derived from the initialising measurement
+    /// (default 3: an axis from one noisy displacement is a prior, not a measurement).
+    pub init_inflation: f64,
+    /// Prior standard deviation of the joint rate before it is observed (default 1 rad/s or m/s).
+    pub rate_prior_std: f64,
+    /// Prior standard deviation of the axis point along the axis, m (unobservable; default 1).
+    pub point_along_axis_std_m: f64,
+}
+
+impl Default for JointParams {
+    fn default() -> Self {
+        Self {
+            revolute_accel_psd: 4.0,
+            prismatic_accel_psd: 0.5,
+            free_accel_psd: [4.0, 0.5],
+            axis_walk_psd: 1e-6,
+            point_walk_psd: 1e-6,
+            rigid_walk_psd: [1e-6, 1e-7],
+            rigid_prior_std: [0.01, 0.003],
+            slack_std: [1e-3, 5e-4],
+            init_sigmas: 8.0,
+            init_min_angle_rad: 3f64.to_radians(),
+            init_min_translation_m: 0.01,
+            init_inflation: 3.0,
+            rate_prior_std: 1.0,
+            point_along_axis_std_m: 1.0,
+        }
+    }
+}
+
+impl JointParams {
+    /// Measurement covariance with the slack added.
+    pub(crate) fn measurement_cov(&self, m: &RelativeMotion) -> Matrix6<f64> {
+        let mut r = m.cov;
+        let [sa, sl] = self.slack_std;
+        for i in 0..3 {
+            r[(i, i)] += sa * sa;
+            r[(i + 3, i + 3)] += sl * sl;
+        }
+        r
+    }
+}
+
+pub(crate) fn check_dt(dt_secs: f64) -> Result<(), JointError> {
+    if dt_secs.is_finite() && dt_secs >= 0.0 {
+        Ok(())
+    } else {
+        Err(JointError::InvalidDt { dt_secs })
+    }
+}
+
+/// Parameters of the model selection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SelectionParams {
+    /// Prior probabilities `[rigid, prismatic, revolute, disconnected]` (default uniform, as the
+    /// paper's 1/4).
+    pub prior: [f64; 4],
+    /// A model's per-frame log-likelihood is floored at this many nats below the best model's
+    /// (default 25).
+    pub outlier_nats: f64,
+    /// Per-frame exponential forgetting of the accumulated evidence, in `(0, 1]` (default 0.995:
+    /// a memory of ~200 frames).
+    pub forgetting: f64,
+}
+
+impl Default for SelectionParams {
+    fn default() -> Self {
+        Self {
+            prior: [0.25; 4],
+            outlier_nats: 25.0,
+            forgetting: 0.995,
+        }
+    }
+}
+
+/// The four joint filters of one body pair and the selection among them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointPair {
+    rigid: RigidFilter,
+    prismatic: PrismaticFilter,
+    revolute: RevoluteFilter,
+    disconnected: DisconnectedFilter,
+    selection: SelectionParams,
+    log_evidence: [f64; 4],
+    frames: usize,
+}
+
+impl JointPair {
+    /// A pair whose relative motion starts now. `reference_point` (parent frame, m), typically the
+    /// child's centroid, fixes which point on a revolute axis is reported.
+    #[must_use]
+    pub fn new(
+        params: JointParams,
+        selection: SelectionParams,
+        reference_point: Vector3<f64>,
+    ) -> Self {
+        Self {
+            rigid: RigidFilter::new(params),
+            prismatic: PrismaticFilter::new(params),
+            revolute: RevoluteFilter::new(params, reference_point),
+            disconnected: DisconnectedFilter::new(params),
+            selection,
+            log_evidence: [0.0; 4],
+            frames: 0,
+        }
+    }
+
+    /// Predicts every filter `dt_secs` ahead and updates it with `m`; returns the new type
+    /// probabilities `[rigid, prismatic, revolute, disconnected]`.
+    ///
+    /// # Errors
+    /// Invalid `dt`, a non-finite measurement or a numerical failure; nothing changes then.
+    pub fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<[f64; 4], JointError> {
+        check_dt(dt_secs)?;
+        if !m.is_finite() {
+            return Err(JointError::NonFiniteMeasurement);
+        }
+        let mut next = *self;
+        let ll = [
+            next.rigid.step(dt_secs, m)?,
+            next.prismatic.step(dt_secs, m)?,
+            next.revolute.step(dt_secs, m)?,
+            next.disconnected.step(dt_secs, m)?,
+        ];
+        let best = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let lambda = self.selection.forgetting.clamp(0.0, 1.0);
+        for (e, l) in next.log_evidence.iter_mut().zip(ll) {
+            *e = lambda * *e + l.max(best - self.selection.outlier_nats);
+        }
+        next.frames += 1;
+        *self = next;
+        Ok(self.probabilities())
+    }
+
+    /// Type probabilities `[rigid, prismatic, revolute, disconnected]`.
+    #[must_use]
+    pub fn probabilities(&self) -> [f64; 4] {
+        let mut logp = [0.0; 4];
+        for ((l, e), prior) in logp
+            .iter_mut()
+            .zip(self.log_evidence)
+            .zip(self.selection.prior)
+        {
+            *l = e + if prior > 0.0 {
+                math::ln(prior)
+            } else {
+                f64::NEG_INFINITY
+            };
+        }
+        let max = logp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
+            return [0.25; 4];
+        }
+        let mut p = logp.map(|l| math::exp(l - max));
+        let sum: f64 = p.iter().sum();
+        p.iter_mut().for_each(|x| *x /= sum);
+        p
+    }
+
+    /// Accumulated log evidence `[rigid, prismatic, revolute, disconnected]`.
+    #[must_use]
+    pub fn log_evidence(&self) -> [f64; 4] {
+        self.log_evidence
+    }
+
+    /// Number of frames fed.
+    #[must_use]
+    pub fn frames(&self) -> usize {
+        self.frames
+    }
+
+    /// The most probable type.
+    #[must_use]
+    pub fn most_likely(&self) -> JointKind {
+        let p = self.probabilities();
+        let mut best = 0;
+        for i in 1..4 {
+            if p[i] > p[best] {
+                best = i;
+            }
+        }
+        JointKind::ALL[best]
+    }
+
+    /// The estimate of the filter of `kind`.
+    #[must_use]
+    pub fn estimate(&self, kind: JointKind) -> JointEstimate {
+        match kind {
+            JointKind::Rigid => self.rigid.estimate(),
+            JointKind::Prismatic => self.prismatic.estimate(),
+            JointKind::Revolute => self.revolute.estimate(),
+            JointKind::Disconnected => self.disconnected.estimate(),
+        }
+    }
+
+    /// The relative motion the filter of `kind` predicts `dt_secs` ahead (mean and covariance):
+    /// the kinematic level's prediction for the rigid-body level.
+    ///
+    /// # Errors
+    /// [`JointError::InvalidDt`].
+    pub fn predict(&self, kind: JointKind, dt_secs: f64) -> Result<RelativeMotion, JointError> {
+        match kind {
+            JointKind::Rigid => self.rigid.predict_motion(dt_secs),
+            JointKind::Prismatic => self.prismatic.predict_motion(dt_secs),
+            JointKind::Revolute => self.revolute.predict_motion(dt_secs),
+            JointKind::Disconnected => self.disconnected.predict_motion(dt_secs),
+        }
+    }
+}
+
+/// Log density of the innovation under `N(0, S)` and the update, shared by the joint EKFs.
+pub(crate) fn innovation(m: &RelativeMotion, predicted: &Se3) -> nalgebra::Vector6<f64> {
+    (m.pose * predicted.inverse()).log().to_vector()
+}

@@ -1,0 +1,185 @@
+//! Prismatic joint filter: state `[δa (2, axis tangent), q, q̇]`.
+
+use nalgebra::{Matrix2, SMatrix, Vector2, Vector3, Vector6};
+
+use super::{
+    check_dt, innovation, retract_axis, tangent_basis, JointError, JointEstimate, JointKind,
+    JointParams, RelativeMotion,
+};
+use crate::ekf::joseph_correction;
+use crate::math;
+use crate::se3::{Se3, Twist};
+
+type M4 = SMatrix<f64, 4, 4>;
+
+/// Prismatic joint filter (paper 004, eq. 2).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PrismaticFilter {
+    params: JointParams,
+    axis: Vector3<f64>,
+    q: f64,
+    rate: f64,
+    cov: M4,
+    initialized: bool,
+    elapsed_secs: f64,
+}
+
+impl PrismaticFilter {
+    /// A filter with no motion seen yet (axis guess: the camera's z axis, q = 0).
+    #[must_use]
+    pub fn new(params: JointParams) -> Self {
+        let mut cov = M4::zeros();
+        cov[(0, 0)] = 1.0;
+        cov[(1, 1)] = 1.0;
+        cov[(2, 2)] = 1e-8;
+        cov[(3, 3)] = params.rate_prior_std * params.rate_prior_std;
+        Self {
+            params,
+            axis: Vector3::z(),
+            q: 0.0,
+            rate: 0.0,
+            cov,
+            initialized: false,
+            elapsed_secs: 0.0,
+        }
+    }
+
+    fn predicted_pose(&self, axis: &Vector3<f64>, q: f64) -> Se3 {
+        Se3::from_translation(axis * q)
+    }
+
+    fn predict_state(&self, dt: f64) -> (f64, f64, M4) {
+        let mut f = M4::identity();
+        f[(2, 3)] = dt;
+        let mut qn = M4::zeros();
+        let wa = self.params.axis_walk_psd * dt;
+        qn[(0, 0)] = wa;
+        qn[(1, 1)] = wa;
+        let psd = self.params.prismatic_accel_psd;
+        qn[(2, 2)] = psd * dt * dt * dt / 3.0;
+        qn[(2, 3)] = psd * dt * dt / 2.0;
+        qn[(3, 2)] = qn[(2, 3)];
+        qn[(3, 3)] = psd * dt;
+        let cov = f * self.cov * f.transpose() + qn;
+        (
+            self.q + self.rate * dt,
+            self.rate,
+            (cov + cov.transpose()) * 0.5,
+        )
+    }
+
+    /// Predict `dt_secs`, score `m` by its predictive log density, update (or initialise the axis
+    /// from `m` once the translation is significant). Returns the predictive log density.
+    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+        check_dt(dt_secs)?;
+        let (q, rate, cov) = self.predict_state(dt_secs);
+        let pred = self.predicted_pose(&self.axis, q);
+        let y = innovation(m, &pred);
+        let h = self.jacobian(q);
+        let r = self.params.measurement_cov(m);
+        let c = joseph_correction(&cov, &y, &h, &r)?;
+        let ll = c.report.log_likelihood;
+        self.elapsed_secs += dt_secs;
+        if !self.initialized {
+            let t = m.pose.translation;
+            let sigma_t = math::sqrt((m.cov[(3, 3)] + m.cov[(4, 4)] + m.cov[(5, 5)]) / 3.0);
+            let norm = t.norm();
+            if norm > self.params.init_min_translation_m && norm > self.params.init_sigmas * sigma_t
+            {
+                self.initialize(t, sigma_t);
+                return Ok(ll);
+            }
+        }
+        let (axis, carry) = retract_axis(&self.axis, &Vector2::new(c.dx[0], c.dx[1]));
+        let mut new_cov = c.cov;
+        carry_tangent(&mut new_cov, &carry);
+        self.axis = axis;
+        self.q = q + c.dx[2];
+        self.rate = rate + c.dx[3];
+        self.cov = new_cov;
+        Ok(ll)
+    }
+
+    fn initialize(&mut self, t: Vector3<f64>, sigma_t: f64) {
+        let norm = t.norm();
+        let inflate = self.params.init_inflation;
+        let sa = (sigma_t / norm * inflate).min(1.0);
+        self.axis = t / norm;
+        self.q = norm;
+        // The mean rate since the reference is the best guess of the current rate.
+        self.rate = if self.elapsed_secs > 0.0 {
+            norm / self.elapsed_secs
+        } else {
+            0.0
+        };
+        self.cov = M4::zeros();
+        self.cov[(0, 0)] = sa * sa;
+        self.cov[(1, 1)] = sa * sa;
+        self.cov[(2, 2)] = (sigma_t * inflate) * (sigma_t * inflate);
+        self.cov[(3, 3)] = self.params.rate_prior_std * self.params.rate_prior_std;
+        self.initialized = true;
+    }
+
+    /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx: only the translation rows are non-zero.
+    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, 4> {
+        let [b1, b2] = tangent_basis(&self.axis);
+        let mut h = SMatrix::<f64, 6, 4>::zeros();
+        for i in 0..3 {
+            h[(3 + i, 0)] = q * b1[i];
+            h[(3 + i, 1)] = q * b2[i];
+            h[(3 + i, 2)] = self.axis[i];
+        }
+        h
+    }
+
+    /// The relative motion predicted `dt_secs` ahead.
+    pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
+        check_dt(dt_secs)?;
+        let (q, _, cov) = self.predict_state(dt_secs);
+        let h = self.jacobian(q);
+        Ok(RelativeMotion {
+            pose: self.predicted_pose(&self.axis, q),
+            cov: h * cov * h.transpose(),
+        })
+    }
+
+    /// The current estimate.
+    #[must_use]
+    pub fn estimate(&self) -> JointEstimate {
+        JointEstimate {
+            kind: JointKind::Prismatic,
+            axis: Some(self.axis),
+            axis_cov: Some((
+                self.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+                tangent_basis(&self.axis),
+            )),
+            point: None,
+            point_cov: None,
+            value: self.q,
+            value_std: math::sqrt(self.cov[(2, 2)].max(0.0)),
+            rate: self.rate,
+            initialized: self.initialized,
+        }
+    }
+
+    /// Twist of the predicted displacement per unit `q` (for feedback users): `[0; o]`.
+    #[must_use]
+    pub fn unit_twist(&self) -> Twist {
+        Twist::from_vector(&Vector6::new(
+            0.0,
+            0.0,
+            0.0,
+            self.axis.x,
+            self.axis.y,
+            self.axis.z,
+        ))
+    }
+}
+
+/// Re-expresses the first two (tangent) coordinates of a covariance in a new tangent basis.
+pub(crate) fn carry_tangent<const N: usize>(cov: &mut SMatrix<f64, N, N>, carry: &Matrix2<f64>) {
+    let mut t = SMatrix::<f64, N, N>::identity();
+    t.fixed_view_mut::<2, 2>(0, 0).copy_from(carry);
+    let c = t * *cov * t.transpose();
+    *cov = (c + c.transpose()) * 0.5;
+}

@@ -1,0 +1,216 @@
+//! Revolute joint filter: state `[δa (2, axis tangent), δp (3, axis point), q, q̇]`.
+
+use nalgebra::{Matrix3, SMatrix, Vector2, Vector3, Vector6};
+
+use super::prismatic::carry_tangent;
+use super::{
+    check_dt, innovation, retract_axis, tangent_basis, JointError, JointEstimate, JointKind,
+    JointParams, RelativeMotion,
+};
+use crate::ekf::joseph_correction;
+use crate::math;
+use crate::se3::{hat, se3_left_jacobian, Se3, Twist};
+
+type M7 = SMatrix<f64, 7, 7>;
+
+/// Revolute joint filter (paper 004, eq. 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RevoluteFilter {
+    params: JointParams,
+    reference: Vector3<f64>,
+    axis: Vector3<f64>,
+    point: Vector3<f64>,
+    q: f64,
+    rate: f64,
+    cov: M7,
+    initialized: bool,
+    elapsed_secs: f64,
+}
+
+impl RevoluteFilter {
+    /// A filter with no motion seen yet: axis guess the camera's y axis through `reference`.
+    #[must_use]
+    pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
+        let mut cov = M7::zeros();
+        cov[(0, 0)] = 1.0;
+        cov[(1, 1)] = 1.0;
+        for i in 2..5 {
+            cov[(i, i)] = params.point_along_axis_std_m * params.point_along_axis_std_m;
+        }
+        cov[(5, 5)] = 1e-8;
+        cov[(6, 6)] = params.rate_prior_std * params.rate_prior_std;
+        let reference = if reference.iter().all(|x| x.is_finite()) {
+            reference
+        } else {
+            Vector3::zeros()
+        };
+        Self {
+            params,
+            reference,
+            axis: Vector3::y(),
+            point: reference,
+            q: 0.0,
+            rate: 0.0,
+            cov,
+            initialized: false,
+            elapsed_secs: 0.0,
+        }
+    }
+
+    fn twist(axis: &Vector3<f64>, point: &Vector3<f64>, q: f64) -> Twist {
+        let w = axis * q;
+        Twist::new(w, point.cross(&w))
+    }
+
+    fn predict_state(&self, dt: f64) -> (f64, f64, M7) {
+        let mut f = M7::identity();
+        f[(5, 6)] = dt;
+        let mut qn = M7::zeros();
+        let wa = self.params.axis_walk_psd * dt;
+        qn[(0, 0)] = wa;
+        qn[(1, 1)] = wa;
+        for i in 2..5 {
+            qn[(i, i)] = self.params.point_walk_psd * dt;
+        }
+        let psd = self.params.revolute_accel_psd;
+        qn[(5, 5)] = psd * dt * dt * dt / 3.0;
+        qn[(5, 6)] = psd * dt * dt / 2.0;
+        qn[(6, 5)] = qn[(5, 6)];
+        qn[(6, 6)] = psd * dt;
+        let cov = f * self.cov * f.transpose() + qn;
+        (
+            self.q + self.rate * dt,
+            self.rate,
+            (cov + cov.transpose()) * 0.5,
+        )
+    }
+
+    /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx = J_l(η) ∂η/∂x with η = [q o; q p × o].
+    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, 7> {
+        let o = self.axis;
+        let p = self.point;
+        let [b1, b2] = tangent_basis(&o);
+        let mut g = SMatrix::<f64, 6, 7>::zeros();
+        let pb1 = p.cross(&b1);
+        let pb2 = p.cross(&b2);
+        let ho = hat(&o) * (-q);
+        let po = p.cross(&o);
+        for i in 0..3 {
+            g[(i, 0)] = q * b1[i];
+            g[(i, 1)] = q * b2[i];
+            g[(3 + i, 0)] = q * pb1[i];
+            g[(3 + i, 1)] = q * pb2[i];
+            for j in 0..3 {
+                g[(3 + i, 2 + j)] = ho[(i, j)];
+            }
+            g[(i, 5)] = o[i];
+            g[(3 + i, 5)] = po[i];
+        }
+        se3_left_jacobian(&Self::twist(&o, &p, q)) * g
+    }
+
+    /// Predict `dt_secs`, score `m`, update (or initialise from `m` once the rotation is
+    /// significant). Returns the predictive log density.
+    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+        check_dt(dt_secs)?;
+        let (q, rate, cov) = self.predict_state(dt_secs);
+        let pred = Se3::exp(&Self::twist(&self.axis, &self.point, q));
+        let y = innovation(m, &pred);
+        let h = self.jacobian(q);
+        let r = self.params.measurement_cov(m);
+        let c = joseph_correction(&cov, &y, &h, &r)?;
+        let ll = c.report.log_likelihood;
+        self.elapsed_secs += dt_secs;
+        if !self.initialized {
+            let xi = m.pose.log();
+            let sigma_w = math::sqrt((m.cov[(0, 0)] + m.cov[(1, 1)] + m.cov[(2, 2)]) / 3.0);
+            let sigma_v = math::sqrt((m.cov[(3, 3)] + m.cov[(4, 4)] + m.cov[(5, 5)]) / 3.0);
+            let angle = xi.angular.norm();
+            if angle > self.params.init_min_angle_rad && angle > self.params.init_sigmas * sigma_w {
+                self.initialize(&xi, sigma_w, sigma_v);
+                return Ok(ll);
+            }
+        }
+        let (axis, carry) = retract_axis(&self.axis, &Vector2::new(c.dx[0], c.dx[1]));
+        let mut new_cov = c.cov;
+        carry_tangent(&mut new_cov, &carry);
+        self.axis = axis;
+        self.point += Vector3::new(c.dx[2], c.dx[3], c.dx[4]);
+        self.q = q + c.dx[5];
+        self.rate = rate + c.dx[6];
+        self.cov = new_cov;
+        Ok(ll)
+    }
+
+    fn initialize(&mut self, xi: &Twist, sigma_w: f64, sigma_v: f64) {
+        let w = xi.angular;
+        let angle = w.norm();
+        let o = w / angle;
+        // For a rotation about the line (p, o): v = −ω × p, so the part of p orthogonal to ω is
+        // ω × v / |ω|².
+        let p_perp = w.cross(&xi.linear) / (angle * angle);
+        let point = p_perp + o * (self.reference - p_perp).dot(&o);
+        let k = self.params.init_inflation;
+        let sa = (k * sigma_w / angle).min(1.0);
+        let sp = k * (sigma_v + p_perp.norm() * sigma_w) / angle;
+        let along = self.params.point_along_axis_std_m;
+        let oo = o * o.transpose();
+        let pcov = (Matrix3::identity() - oo) * (sp * sp) + oo * (along * along);
+        self.axis = o;
+        self.point = point;
+        self.q = angle;
+        self.rate = if self.elapsed_secs > 0.0 {
+            angle / self.elapsed_secs
+        } else {
+            0.0
+        };
+        self.cov = M7::zeros();
+        self.cov[(0, 0)] = sa * sa;
+        self.cov[(1, 1)] = sa * sa;
+        self.cov.fixed_view_mut::<3, 3>(2, 2).copy_from(&pcov);
+        self.cov[(5, 5)] = (k * sigma_w) * (k * sigma_w);
+        self.cov[(6, 6)] = self.params.rate_prior_std * self.params.rate_prior_std;
+        self.initialized = true;
+    }
+
+    /// The relative motion predicted `dt_secs` ahead.
+    pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
+        check_dt(dt_secs)?;
+        let (q, _, cov) = self.predict_state(dt_secs);
+        let h = self.jacobian(q);
+        Ok(RelativeMotion {
+            pose: Se3::exp(&Self::twist(&self.axis, &self.point, q)),
+            cov: h * cov * h.transpose(),
+        })
+    }
+
+    /// The current estimate; the point is the one on the axis closest to the reference point.
+    #[must_use]
+    pub fn estimate(&self) -> JointEstimate {
+        let o = self.axis;
+        let point = self.point + o * (self.reference - self.point).dot(&o);
+        let proj = Matrix3::identity() - o * o.transpose();
+        let pcov = proj * self.cov.fixed_view::<3, 3>(2, 2) * proj;
+        JointEstimate {
+            kind: JointKind::Revolute,
+            axis: Some(o),
+            axis_cov: Some((
+                self.cov.fixed_view::<2, 2>(0, 0).into_owned(),
+                tangent_basis(&o),
+            )),
+            point: Some(point),
+            point_cov: Some(pcov),
+            value: self.q,
+            value_std: math::sqrt(self.cov[(5, 5)].max(0.0)),
+            rate: self.rate,
+            initialized: self.initialized,
+        }
+    }
+
+    /// Twist of the predicted displacement per unit `q`: `[o; p × o]`.
+    #[must_use]
+    pub fn unit_twist(&self) -> Twist {
+        let v: Vector6<f64> = Self::twist(&self.axis, &self.point, 1.0).to_vector();
+        Twist::from_vector(&v)
+    }
+}

@@ -1,0 +1,267 @@
+//! The kinematic model of a scene: bodies and, for every pair of bodies, the four joint filters and
+//! the selected joint (paper 004, §IV-C-4).
+//!
+//! Joints are decided pair by pair, so branching mechanisms and closed chains come out naturally:
+//! nothing forces the selected joints into a tree. [`KinematicModel::joints`] lists every pair
+//! with its probabilities; [`KinematicModel::connections`] keeps the pairs whose most likely type
+//! is not "disconnected".
+//!
+//! Each body reports, per frame, its displacement since its own birth (camera frame) with a 6×6
+//! covariance, ideally the single-frame pose of
+//! [`StepReport::frame_pose`](crate::rigid_body::StepReport::frame_pose) so that the joint filters
+//! see independent errors. A pair is formed when its younger body is added; its relative motion is
+//! measured from that moment, in the camera frame of that moment.
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use nalgebra::{Matrix6, Vector3};
+
+use crate::joints::{
+    JointError, JointEstimate, JointKind, JointPair, JointParams, RelativeMotion, SelectionParams,
+};
+use crate::se3::Se3;
+
+/// A body's displacement since its birth and its covariance (left perturbation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyMeasurement {
+    /// Displacement since birth, camera frame.
+    pub pose: Se3,
+    /// 6×6 covariance.
+    pub cov: Matrix6<f64>,
+}
+
+impl BodyMeasurement {
+    /// An exactly known displacement (e.g. the static environment seen by a fixed camera).
+    #[must_use]
+    pub fn exact(pose: Se3) -> Self {
+        Self {
+            pose,
+            cov: Matrix6::zeros(),
+        }
+    }
+}
+
+/// Why the model could not be updated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum ModelError {
+    /// A body id was added twice.
+    DuplicateBody {
+        /// The id.
+        id: usize,
+    },
+    /// A joint filter failed for the pair `(parent, child)`; other pairs were still updated.
+    Joint {
+        /// Parent body id.
+        parent: usize,
+        /// Child body id.
+        child: usize,
+        /// The cause.
+        error: JointError,
+    },
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::DuplicateBody { id } => write!(f, "body {id} already exists"),
+            Self::Joint {
+                parent,
+                child,
+                error,
+            } => write!(f, "joint between bodies {parent} and {child}: {error}"),
+        }
+    }
+}
+
+impl core::error::Error for ModelError {}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Body {
+    id: usize,
+    last: Option<BodyMeasurement>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Pair {
+    parent: usize,
+    child: usize,
+    parent_ref: Option<Se3>,
+    child_ref: Option<Se3>,
+    filters: JointPair,
+    pending_dt: f64,
+}
+
+/// One pair of bodies with its selection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointSummary {
+    /// Parent body id (the older body).
+    pub parent: usize,
+    /// Child body id.
+    pub child: usize,
+    /// The most probable type.
+    pub kind: JointKind,
+    /// Probabilities `[rigid, prismatic, revolute, disconnected]`.
+    pub probabilities: [f64; 4],
+    /// The estimate of the most probable type's filter.
+    pub estimate: JointEstimate,
+    /// Frames fed to the pair.
+    pub frames: usize,
+}
+
+/// Bodies and pairwise joints of a scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct KinematicModel {
+    joint_params: JointParams,
+    selection: SelectionParams,
+    bodies: Vec<Body>,
+    pairs: Vec<Pair>,
+}
+
+impl KinematicModel {
+    /// An empty model.
+    #[must_use]
+    pub fn new(joint_params: JointParams, selection: SelectionParams) -> Self {
+        Self {
+            joint_params,
+            selection,
+            bodies: Vec::new(),
+            pairs: Vec::new(),
+        }
+    }
+
+    /// Adds a body and a pair with every existing body. `centroid` (camera frame now) is the
+    /// reference point reported on revolute axes.
+    ///
+    /// # Errors
+    /// [`ModelError::DuplicateBody`].
+    pub fn add_body(&mut self, id: usize, centroid: Vector3<f64>) -> Result<(), ModelError> {
+        if self.bodies.iter().any(|b| b.id == id) {
+            return Err(ModelError::DuplicateBody { id });
+        }
+        for b in &self.bodies {
+            self.pairs.push(Pair {
+                parent: b.id,
+                child: id,
+                parent_ref: None,
+                child_ref: None,
+                filters: JointPair::new(self.joint_params, self.selection, centroid),
+                pending_dt: 0.0,
+            });
+        }
+        self.bodies.push(Body { id, last: None });
+        Ok(())
+    }
+
+    /// Ids of the bodies, in insertion order.
+    pub fn body_ids(&self) -> impl Iterator<Item = usize> + '_ {
+        self.bodies.iter().map(|b| b.id)
+    }
+
+    /// Feeds one frame: `dt_secs` since the previous frame and the measurements of the bodies seen
+    /// in it (bodies not listed are skipped; their pairs wait and accumulate `dt`).
+    ///
+    /// # Errors
+    /// The first pair that failed ([`ModelError::Joint`]); every other pair is still updated and
+    /// the failed pair keeps its previous state.
+    pub fn update(
+        &mut self,
+        dt_secs: f64,
+        measurements: &[(usize, BodyMeasurement)],
+    ) -> Result<(), ModelError> {
+        let find = |id: usize| measurements.iter().find(|(i, _)| *i == id).map(|(_, m)| m);
+        for b in &mut self.bodies {
+            if let Some(m) = find(b.id) {
+                b.last = Some(*m);
+            }
+        }
+        let mut first_error = None;
+        for pair in &mut self.pairs {
+            pair.pending_dt += dt_secs;
+            let (Some(p), Some(c)) = (find(pair.parent), find(pair.child)) else {
+                continue;
+            };
+            let parent_ref = *pair.parent_ref.get_or_insert(p.pose);
+            let child_ref = *pair.child_ref.get_or_insert(c.pose);
+            let rel = RelativeMotion::between(
+                &(p.pose * parent_ref.inverse()),
+                &p.cov,
+                &(c.pose * child_ref.inverse()),
+                &c.cov,
+            );
+            match pair.filters.step(pair.pending_dt, &rel) {
+                Ok(_) => pair.pending_dt = 0.0,
+                Err(error) => {
+                    first_error.get_or_insert(ModelError::Joint {
+                        parent: pair.parent,
+                        child: pair.child,
+                        error,
+                    });
+                }
+            }
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+
+    /// Every pair with its probabilities and the estimate of its most likely type.
+    pub fn joints(&self) -> impl Iterator<Item = JointSummary> + '_ {
+        self.pairs.iter().map(|p| {
+            let kind = p.filters.most_likely();
+            JointSummary {
+                parent: p.parent,
+                child: p.child,
+                kind,
+                probabilities: p.filters.probabilities(),
+                estimate: p.filters.estimate(kind),
+                frames: p.filters.frames(),
+            }
+        })
+    }
+
+    /// The pairs whose most likely type is not disconnected: the edges of the kinematic structure.
+    pub fn connections(&self) -> impl Iterator<Item = JointSummary> + '_ {
+        self.joints().filter(|j| j.kind != JointKind::Disconnected)
+    }
+
+    /// The joint filters of a pair, for inspection of every hypothesis.
+    #[must_use]
+    pub fn pair(&self, parent: usize, child: usize) -> Option<&JointPair> {
+        self.pairs
+            .iter()
+            .find(|p| p.parent == parent && p.child == child)
+            .map(|p| &p.filters)
+    }
+
+    /// The kinematic level's prediction of `child`'s displacement since its birth, `dt_secs`
+    /// ahead, through its most likely connection to `parent` whose own prediction is given: the
+    /// "third process model" of the rigid-body level. `None` when the pair is unknown, has no
+    /// reference yet, or is most likely disconnected.
+    #[must_use]
+    pub fn predict_child(
+        &self,
+        parent: usize,
+        child: usize,
+        parent_predicted: &Se3,
+        dt_secs: f64,
+    ) -> Option<BodyMeasurement> {
+        let pair = self
+            .pairs
+            .iter()
+            .find(|p| p.parent == parent && p.child == child)?;
+        let kind = pair.filters.most_likely();
+        if kind == JointKind::Disconnected {
+            return None;
+        }
+        let (pref, cref) = (pair.parent_ref?, pair.child_ref?);
+        let rel = pair.filters.predict(kind, pair.pending_dt + dt_secs).ok()?;
+        // C C_ref⁻¹ = (P P_ref⁻¹) D  ⇒  C = P P_ref⁻¹ D C_ref.
+        let parent_motion = *parent_predicted * pref.inverse();
+        let pose = parent_motion * rel.pose * cref;
+        let ad = parent_motion.adjoint();
+        Some(BodyMeasurement {
+            pose,
+            cov: ad * rel.cov * ad.transpose(),
+        })
+    }
+}

@@ -1,0 +1,309 @@
+//! Levels 2 and 3 of paper 004 for bodies whose features are already assigned: one rigid-body
+//! filter per body, the kinematic model over all pairs, and the feedback from the kinematic level
+//! to the rigid-body level (the third process model).
+//!
+//! The online estimator of `vision-core` adds feature tracking, assignment and body discovery on
+//! top; tests, benches and the point-cloud demo use this directly.
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::joints::{JointParams, SelectionParams};
+use crate::kinematic_model::{BodyMeasurement, KinematicModel, ModelError};
+use crate::rigid_body::{
+    BodyState, FeatureObservation, Matrix12, ProcessKind, RigidBodyError, RigidBodyFilter,
+    RigidBodyParams,
+};
+
+/// Why a step failed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum MultiBodyError {
+    /// A body id was added twice.
+    DuplicateBody {
+        /// The id.
+        id: usize,
+    },
+    /// Observations name a body that does not exist.
+    UnknownBody {
+        /// The id.
+        id: usize,
+    },
+    /// A body's observations do not match its feature count.
+    FeatureCount {
+        /// Body id.
+        id: usize,
+        /// Features the body has.
+        expected: usize,
+        /// Observations given.
+        got: usize,
+    },
+    /// The rigid-body filter of `id` failed (the body keeps its previous state).
+    Body {
+        /// Body id.
+        id: usize,
+        /// The cause.
+        error: RigidBodyError,
+    },
+    /// The kinematic level failed for one pair.
+    Model(ModelError),
+}
+
+impl fmt::Display for MultiBodyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::DuplicateBody { id } => write!(f, "body {id} already exists"),
+            Self::UnknownBody { id } => write!(f, "no body with id {id}"),
+            Self::FeatureCount { id, expected, got } => write!(
+                f,
+                "body {id} has {expected} features but {got} observations were given"
+            ),
+            Self::Body { id, error } => write!(f, "body {id}: {error}"),
+            Self::Model(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for MultiBodyError {}
+
+/// A feature's current position (camera frame, m) and covariance; `None` when not observed.
+pub type FeatureSample = Option<(Vector3<f64>, Matrix3<f64>)>;
+
+#[derive(Debug, Clone)]
+struct TrackedBody {
+    id: usize,
+    filter: RigidBodyFilter,
+    features: Vec<FeatureObservation>,
+    mask: Vec<bool>,
+    last_process: Option<ProcessKind>,
+    last_inliers: usize,
+}
+
+/// What one body did in a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyReport {
+    /// Body id.
+    pub id: usize,
+    /// Winning process model, `None` when the body was not updated this frame.
+    pub process: Option<ProcessKind>,
+    /// Inliers used.
+    pub inliers: usize,
+}
+
+/// Rigid-body filters plus the kinematic model, with feedback.
+#[derive(Debug, Clone)]
+pub struct MultiBodyEstimator {
+    rigid: RigidBodyParams,
+    bodies: Vec<TrackedBody>,
+    model: KinematicModel,
+}
+
+impl MultiBodyEstimator {
+    /// An estimator with no bodies.
+    #[must_use]
+    pub fn new(rigid: RigidBodyParams, joints: JointParams, selection: SelectionParams) -> Self {
+        Self {
+            rigid,
+            bodies: Vec::new(),
+            model: KinematicModel::new(joints, selection),
+        }
+    }
+
+    /// Adds a body born now with features at `birth` (camera frame), each with covariance
+    /// `birth_cov`, at rest within `velocity_std = [rad/s, m/s]`.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::DuplicateBody`].
+    pub fn add_body(
+        &mut self,
+        id: usize,
+        birth: &[Vector3<f64>],
+        birth_cov: Matrix3<f64>,
+        velocity_std: [f64; 2],
+    ) -> Result<(), MultiBodyError> {
+        if self.bodies.iter().any(|b| b.id == id) {
+            return Err(MultiBodyError::DuplicateBody { id });
+        }
+        let n = birth.len().max(1) as f64;
+        let centroid = birth.iter().sum::<Vector3<f64>>() / n;
+        let filter = RigidBodyFilter::new(self.rigid, BodyState::at_rest(velocity_std))
+            .map_err(|error| MultiBodyError::Body { id, error })?;
+        self.model
+            .add_body(id, centroid)
+            .map_err(MultiBodyError::Model)?;
+        self.bodies.push(TrackedBody {
+            id,
+            filter,
+            features: birth
+                .iter()
+                .map(|b| FeatureObservation {
+                    birth: *b,
+                    birth_cov,
+                    current: *b,
+                    cov: birth_cov,
+                })
+                .collect(),
+            mask: alloc::vec![false; birth.len()],
+            last_process: None,
+            last_inliers: 0,
+        });
+        Ok(())
+    }
+
+    /// One frame: `dt_secs` since the last one and, per body, the current positions of its
+    /// features in birth order (`None` = not observed this frame) with a covariance each.
+    /// Parents are updated before children so the kinematic prediction of a child uses the
+    /// parent's fresh state.
+    ///
+    /// # Errors
+    /// The first failure; bodies and pairs that could be updated were updated.
+    pub fn step(
+        &mut self,
+        dt_secs: f64,
+        observations: &[(usize, &[FeatureSample])],
+    ) -> Result<(), MultiBodyError> {
+        let mut first_error: Option<MultiBodyError> = None;
+        let mut measured: Vec<(usize, BodyMeasurement)> = Vec::with_capacity(self.bodies.len());
+        for bi in 0..self.bodies.len() {
+            let id = self.bodies[bi].id;
+            let Some((_, obs)) = observations.iter().find(|(i, _)| *i == id) else {
+                continue;
+            };
+            if obs.len() != self.bodies[bi].features.len() {
+                first_error.get_or_insert(MultiBodyError::FeatureCount {
+                    id,
+                    expected: self.bodies[bi].features.len(),
+                    got: obs.len(),
+                });
+                continue;
+            }
+            let external = self.external_prediction(bi, dt_secs, &measured);
+            let body = &mut self.bodies[bi];
+            // Compact the observed features to the front (swaps, undone below) so the filter
+            // sees a contiguous slice without copying into a second buffer.
+            let mut count = 0;
+            for (k, o) in obs.iter().enumerate() {
+                if let Some((p, cov)) = o {
+                    body.features.swap(count, k);
+                    body.features[count].current = *p;
+                    body.features[count].cov = *cov;
+                    count += 1;
+                }
+            }
+            let result = body.filter.step(
+                dt_secs,
+                external.as_ref(),
+                &body.features[..count],
+                &mut body.mask[..count],
+            );
+            // Restore birth order.
+            restore_order(&mut body.features, obs);
+            match result {
+                Ok(rep) => {
+                    body.last_process = Some(rep.process);
+                    body.last_inliers = rep.inliers;
+                    if let Some((pose, cov)) = rep.frame_pose {
+                        measured.push((id, BodyMeasurement { pose, cov }));
+                    }
+                }
+                Err(error) => {
+                    body.last_process = None;
+                    body.last_inliers = 0;
+                    first_error.get_or_insert(MultiBodyError::Body { id, error });
+                }
+            }
+        }
+        for (id, _) in observations {
+            if !self.bodies.iter().any(|b| b.id == *id) {
+                first_error.get_or_insert(MultiBodyError::UnknownBody { id: *id });
+            }
+        }
+        if let Err(e) = self.model.update(dt_secs, &measured) {
+            first_error.get_or_insert(MultiBodyError::Model(e));
+        }
+        first_error.map_or(Ok(()), Err)
+    }
+
+    /// The kinematic prediction of body `bi` from an already-updated parent, as a full state.
+    fn external_prediction(
+        &self,
+        bi: usize,
+        dt_secs: f64,
+        measured: &[(usize, BodyMeasurement)],
+    ) -> Option<BodyState> {
+        let child = &self.bodies[bi];
+        let cv = child.filter.predict_constant_velocity(dt_secs).ok()?;
+        // The most confident connection to a parent updated this frame.
+        let best = self
+            .model
+            .connections()
+            .filter(|j| j.child == child.id)
+            .filter_map(|j| {
+                let parent = self.bodies.iter().find(|b| b.id == j.parent)?;
+                measured
+                    .iter()
+                    .any(|(id, _)| *id == j.parent)
+                    .then_some((j, parent))
+            })
+            .max_by(|a, b| {
+                a.0.probabilities[a.0.kind.index()].total_cmp(&b.0.probabilities[b.0.kind.index()])
+            })?;
+        let (joint, parent) = best;
+        let parent_pose = parent.filter.state().pose;
+        // The joint predicts from the parent's displacement at the same instant: the parent has
+        // been updated already, so ask for the relative motion `dt` ahead of the pair's last frame.
+        let pred = self
+            .model
+            .predict_child(joint.parent, joint.child, &parent_pose, dt_secs)?;
+        let mut cov = Matrix12::zeros();
+        cov.fixed_view_mut::<6, 6>(0, 0).copy_from(&pred.cov);
+        cov.fixed_view_mut::<6, 6>(6, 6)
+            .copy_from(&cv.cov.fixed_view::<6, 6>(6, 6));
+        let state = BodyState {
+            pose: pred.pose,
+            velocity: cv.velocity,
+            cov,
+        };
+        state.is_finite().then_some(state)
+    }
+
+    /// The kinematic model.
+    #[must_use]
+    pub fn model(&self) -> &KinematicModel {
+        &self.model
+    }
+
+    /// The filtered state of body `id`.
+    #[must_use]
+    pub fn body_state(&self, id: usize) -> Option<&BodyState> {
+        self.bodies
+            .iter()
+            .find(|b| b.id == id)
+            .map(|b| b.filter.state())
+    }
+
+    /// What each body did in the last step.
+    pub fn body_reports(&self) -> impl Iterator<Item = BodyReport> + '_ {
+        self.bodies.iter().map(|b| BodyReport {
+            id: b.id,
+            process: b.last_process,
+            inliers: b.last_inliers,
+        })
+    }
+}
+
+/// Undo the compaction of observed features: entries `0..count` hold the observed features in
+/// order; move them back to their birth slots (walking backwards so nothing is overwritten).
+fn restore_order(features: &mut [FeatureObservation], obs: &[FeatureSample]) {
+    let mut count = obs.iter().filter(|o| o.is_some()).count();
+    for k in (0..obs.len()).rev() {
+        if obs[k].is_some() {
+            count -= 1;
+            if count != k {
+                features.swap(count, k);
+            }
+        }
+    }
+}
