@@ -87,9 +87,12 @@ struct Body {
 struct Pair {
     parent: usize,
     child: usize,
-    parent_ref: Option<Se3>,
-    child_ref: Option<Se3>,
-    filters: JointPair,
+    /// Displacements of the bodies when the pair was formed, with their uncertainty.
+    parent_ref: Option<BodyMeasurement>,
+    child_ref: BodyMeasurement,
+    reference_point: Vector3<f64>,
+    /// Created once both references are known.
+    filters: Option<JointPair>,
     pending_dt: f64,
 }
 
@@ -131,27 +134,56 @@ impl KinematicModel {
         }
     }
 
-    /// Adds a body and a pair with every existing body. `centroid` (camera frame now) is the
-    /// reference point reported on revolute axes.
+    /// Adds a body born now and a pair with every existing body. `centroid` (camera frame now)
+    /// is the reference point reported on revolute axes. `birth_cov` is the uncertainty of the
+    /// new body's frame (the pose covariance its birth observations support: all later poses are
+    /// measured against them). `existing` gives the current displacement estimates of existing
+    /// bodies; a pair with a body missing there takes its reference from that body's next
+    /// measurement.
     ///
     /// # Errors
     /// [`ModelError::DuplicateBody`].
-    pub fn add_body(&mut self, id: usize, centroid: Vector3<f64>) -> Result<(), ModelError> {
+    pub fn add_body(
+        &mut self,
+        id: usize,
+        centroid: Vector3<f64>,
+        birth_cov: Matrix6<f64>,
+        existing: &[(usize, BodyMeasurement)],
+    ) -> Result<(), ModelError> {
         if self.bodies.iter().any(|b| b.id == id) {
             return Err(ModelError::DuplicateBody { id });
         }
         for b in &self.bodies {
-            self.pairs.push(Pair {
+            let parent_ref = existing.iter().find(|(i, _)| *i == b.id).map(|(_, m)| *m);
+            let mut pair = Pair {
                 parent: b.id,
                 child: id,
-                parent_ref: None,
-                child_ref: None,
-                filters: JointPair::new(self.joint_params, self.selection, centroid),
+                parent_ref,
+                child_ref: BodyMeasurement {
+                    pose: Se3::IDENTITY,
+                    cov: birth_cov,
+                },
+                reference_point: centroid,
+                filters: None,
                 pending_dt: 0.0,
-            });
+            };
+            if let Some(pr) = parent_ref {
+                pair.filters = Some(self.pair_filters(&pr, &pair.child_ref, centroid));
+            }
+            self.pairs.push(pair);
         }
         self.bodies.push(Body { id, last: None });
         Ok(())
+    }
+
+    fn pair_filters(
+        &self,
+        parent_ref: &BodyMeasurement,
+        child_ref: &BodyMeasurement,
+        reference_point: Vector3<f64>,
+    ) -> JointPair {
+        JointPair::new(self.joint_params, self.selection, reference_point)
+            .with_reference_cov(parent_ref.cov, child_ref.cov)
     }
 
     /// Ids of the bodies, in insertion order.
@@ -177,20 +209,30 @@ impl KinematicModel {
             }
         }
         let mut first_error = None;
-        for pair in &mut self.pairs {
-            pair.pending_dt += dt_secs;
-            let (Some(p), Some(c)) = (find(pair.parent), find(pair.child)) else {
+        for k in 0..self.pairs.len() {
+            self.pairs[k].pending_dt += dt_secs;
+            let (Some(p), Some(c)) = (find(self.pairs[k].parent), find(self.pairs[k].child)) else {
                 continue;
             };
-            let parent_ref = *pair.parent_ref.get_or_insert(p.pose);
-            let child_ref = *pair.child_ref.get_or_insert(c.pose);
+            if self.pairs[k].filters.is_none() {
+                let pair = &self.pairs[k];
+                let parent_ref = *p;
+                let filters = self.pair_filters(&parent_ref, &pair.child_ref, pair.reference_point);
+                let pair = &mut self.pairs[k];
+                pair.parent_ref = Some(parent_ref);
+                pair.filters = Some(filters);
+            }
+            let pair = &mut self.pairs[k];
+            let (Some(parent_ref), Some(filters)) = (pair.parent_ref, pair.filters.as_mut()) else {
+                continue;
+            };
             let rel = RelativeMotion::between(
-                &(p.pose * parent_ref.inverse()),
+                &(p.pose * parent_ref.pose.inverse()),
                 &p.cov,
-                &(c.pose * child_ref.inverse()),
+                &(c.pose * pair.child_ref.pose.inverse()),
                 &c.cov,
             );
-            match pair.filters.step(pair.pending_dt, &rel) {
+            match filters.step(pair.pending_dt, &rel) {
                 Ok(_) => pair.pending_dt = 0.0,
                 Err(error) => {
                     first_error.get_or_insert(ModelError::Joint {
@@ -204,18 +246,20 @@ impl KinematicModel {
         first_error.map_or(Ok(()), Err)
     }
 
-    /// Every pair with its probabilities and the estimate of its most likely type.
+    /// Every pair (once both references are known) with its probabilities and the estimate of
+    /// its most likely type.
     pub fn joints(&self) -> impl Iterator<Item = JointSummary> + '_ {
-        self.pairs.iter().map(|p| {
-            let kind = p.filters.most_likely();
-            JointSummary {
+        self.pairs.iter().filter_map(|p| {
+            let filters = p.filters.as_ref()?;
+            let kind = filters.most_likely();
+            Some(JointSummary {
                 parent: p.parent,
                 child: p.child,
                 kind,
-                probabilities: p.filters.probabilities(),
-                estimate: p.filters.estimate(kind),
-                frames: p.filters.frames(),
-            }
+                probabilities: filters.probabilities(),
+                estimate: filters.estimate(kind),
+                frames: filters.frames(),
+            })
         })
     }
 
@@ -230,7 +274,7 @@ impl KinematicModel {
         self.pairs
             .iter()
             .find(|p| p.parent == parent && p.child == child)
-            .map(|p| &p.filters)
+            .and_then(|p| p.filters.as_ref())
     }
 
     /// The kinematic level's prediction of `child`'s displacement since its birth, `dt_secs`
@@ -249,12 +293,13 @@ impl KinematicModel {
             .pairs
             .iter()
             .find(|p| p.parent == parent && p.child == child)?;
-        let kind = pair.filters.most_likely();
+        let filters = pair.filters.as_ref()?;
+        let kind = filters.most_likely();
         if kind == JointKind::Disconnected {
             return None;
         }
-        let (pref, cref) = (pair.parent_ref?, pair.child_ref?);
-        let rel = pair.filters.predict(kind, pair.pending_dt + dt_secs).ok()?;
+        let (pref, cref) = (pair.parent_ref?.pose, pair.child_ref.pose);
+        let rel = filters.predict(kind, pair.pending_dt + dt_secs).ok()?;
         // C C_ref⁻¹ = (P P_ref⁻¹) D  ⇒  C = P P_ref⁻¹ D C_ref.
         let parent_motion = *parent_predicted * pref.inverse();
         let pose = parent_motion * rel.pose * cref;

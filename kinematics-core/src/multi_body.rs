@@ -8,7 +8,7 @@
 use alloc::vec::Vec;
 use core::fmt;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::{Matrix3, Matrix6, Vector3};
 
 use crate::joints::{JointParams, SelectionParams};
 use crate::kinematic_model::{BodyMeasurement, KinematicModel, ModelError};
@@ -16,6 +16,7 @@ use crate::rigid_body::{
     BodyState, FeatureObservation, Matrix12, ProcessKind, RigidBodyError, RigidBodyFilter,
     RigidBodyParams,
 };
+use crate::se3::{point_left_jacobian, Se3};
 
 /// Why a step failed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -77,6 +78,9 @@ struct TrackedBody {
     filter: RigidBodyFilter,
     features: Vec<FeatureObservation>,
     mask: Vec<bool>,
+    /// How uncertain the body's frame is, given its noisy birth observations.
+    birth_frame_cov: Matrix6<f64>,
+    stepped: bool,
     last_process: Option<ProcessKind>,
     last_inliers: usize,
 }
@@ -130,8 +134,29 @@ impl MultiBodyEstimator {
         let centroid = birth.iter().sum::<Vector3<f64>>() / n;
         let filter = RigidBodyFilter::new(self.rigid, BodyState::at_rest(velocity_std))
             .map_err(|error| MultiBodyError::Body { id, error })?;
+        let birth_cov6 = birth_frame_cov(birth, &birth_cov);
+        // The other bodies' frames now: a body that has not been updated yet is still at its own
+        // birth and as uncertain as its birth observations.
+        let existing: Vec<(usize, BodyMeasurement)> = self
+            .bodies
+            .iter()
+            .map(|b| {
+                let m = if b.last_process.is_none() && !b.stepped {
+                    BodyMeasurement {
+                        pose: Se3::IDENTITY,
+                        cov: b.birth_frame_cov,
+                    }
+                } else {
+                    BodyMeasurement {
+                        pose: b.filter.state().pose,
+                        cov: b.filter.state().pose_cov(),
+                    }
+                };
+                (b.id, m)
+            })
+            .collect();
         self.model
-            .add_body(id, centroid)
+            .add_body(id, centroid, birth_cov6, &existing)
             .map_err(MultiBodyError::Model)?;
         self.bodies.push(TrackedBody {
             id,
@@ -146,6 +171,8 @@ impl MultiBodyEstimator {
                 })
                 .collect(),
             mask: alloc::vec![false; birth.len()],
+            birth_frame_cov: birth_cov6,
+            stepped: false,
             last_process: None,
             last_inliers: 0,
         });
@@ -200,6 +227,7 @@ impl MultiBodyEstimator {
             );
             // Restore birth order.
             restore_order(&mut body.features, obs);
+            body.stepped = true;
             match result {
                 Ok(rep) => {
                     body.last_process = Some(rep.process);
@@ -292,6 +320,25 @@ impl MultiBodyEstimator {
             inliers: b.last_inliers,
         })
     }
+}
+
+/// Covariance of the frame defined by noisy birth observations: the pose covariance that points
+/// with covariance `cov` at `birth` support, `(Σ Jᵢᵀ cov⁻¹ Jᵢ)⁻¹`. Degenerate sets (fewer than
+/// three non-collinear points) get a large isotropic covariance instead.
+fn birth_frame_cov(birth: &[Vector3<f64>], cov: &Matrix3<f64>) -> Matrix6<f64> {
+    let fallback = Matrix6::identity() * 1.0;
+    let Some(r_inv) = nalgebra::Cholesky::new(*cov).map(|c| c.inverse()) else {
+        return fallback;
+    };
+    let mut info = Matrix6::zeros();
+    for b in birth {
+        let j = point_left_jacobian(b);
+        info += j.transpose() * r_inv * j;
+    }
+    nalgebra::Cholesky::new(info)
+        .map(|c| c.inverse())
+        .filter(|m| m.iter().all(|x| x.is_finite()))
+        .unwrap_or(fallback)
 }
 
 /// Undo the compaction of observed features: entries `0..count` hold the observed features in

@@ -262,7 +262,9 @@ pub struct StepReport {
     /// Normalised innovation squared of the inliers' stacked measurement.
     pub nis: f64,
     /// The pose supported by this frame's inliers alone, with its 6×6 covariance (left
-    /// perturbation). `None` when the inliers do not fix a pose (e.g. collinear).
+    /// perturbation) from this frame's noise only, without the birth noise shared by all frames
+    /// ([`fit_pose`] with `include_birth_noise = false`). `None` when the inliers do not fix a
+    /// pose (e.g. collinear).
     pub frame_pose: Option<(Se3, Matrix6<f64>)>,
 }
 
@@ -422,7 +424,7 @@ impl RigidBodyFilter {
             inliers.iter_mut().for_each(|m| *m = false);
             return Err(RigidBodyError::NonFiniteState);
         }
-        let frame_pose = fit_pose(&pred.pose, features, inliers);
+        let frame_pose = fit_pose(&pred.pose, features, inliers, false);
         self.state = new_state;
         Ok(StepReport {
             process,
@@ -539,11 +541,18 @@ fn gate_feature(state: &BodyState, f: &FeatureObservation) -> Option<Gate> {
 /// covariance, over the features with `inliers[i]`, started at `start`; with its 6×6 covariance
 /// (left perturbation). `None` when the features do not determine a pose (fewer than three,
 /// collinear, non-finite).
+///
+/// With `include_birth_noise = false` the weights use the current covariances only: the error
+/// of the birth positions is the same in every frame, a constant offset of the body's frame that
+/// the joint level models as such (see
+/// [`JointPair::with_reference_cov`](crate::joints::JointPair::with_reference_cov)), so it must
+/// not be counted again as per-frame noise.
 #[must_use]
 pub fn fit_pose(
     start: &Se3,
     features: &[FeatureObservation],
     inliers: &[bool],
+    include_birth_noise: bool,
 ) -> Option<(Se3, Matrix6<f64>)> {
     let mut pose = *start;
     let mut info = Matrix6::zeros();
@@ -553,7 +562,12 @@ pub fn fit_pose(
         for (f, _) in features.iter().zip(inliers).filter(|(_, &m)| m) {
             let q = pose * f.birth;
             let j = point_left_jacobian(&q);
-            let r_inv = nalgebra::Cholesky::new(effective_cov(&pose, f))?.inverse();
+            let r = if include_birth_noise {
+                effective_cov(&pose, f)
+            } else {
+                f.cov
+            };
+            let r_inv = nalgebra::Cholesky::new(r)?.inverse();
             let jt_rinv = j.transpose() * r_inv;
             info += jt_rinv * j;
             b += jt_rinv * (f.current - q);
@@ -710,7 +724,7 @@ mod tests {
         }; 50];
         observe(&mut rng, &truth, &birth[..50], &mut obs);
         let mask = [true; 50];
-        let (pose, cov) = fit_pose(&Se3::IDENTITY, &obs, &mask).unwrap();
+        let (pose, cov) = fit_pose(&Se3::IDENTITY, &obs, &mask, true).unwrap();
         let err = (pose * truth.inverse()).log().to_vector();
         // NEES of one 6-D estimate is below the 99.9 % χ²₆ quantile.
         let nees = err.dot(&(cov.try_inverse().unwrap() * err));

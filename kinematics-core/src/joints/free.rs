@@ -39,6 +39,11 @@ impl RigidFilter {
         }
     }
 
+    /// Adds the reference offset's prior to the rigid offset's (before any step).
+    pub(crate) fn set_offset_prior(&mut self, cov: &Matrix6<f64>) {
+        self.cov = RigidFilter::new(self.params).cov + cov;
+    }
+
     fn predicted_cov(&self, dt: f64) -> Matrix6<f64> {
         let [wa, wl] = self.params.rigid_walk_psd;
         self.cov + Matrix6::from_diagonal(&Vector6::new(wa, wa, wa, wl, wl, wl)) * dt
@@ -107,6 +112,11 @@ impl DisconnectedFilter {
             params,
             state: BodyState::at_rest([s, s]),
         }
+    }
+
+    /// The free relative pose starts at the reference offset's prior (before any step).
+    pub(crate) fn set_offset_prior(&mut self, cov: &Matrix6<f64>) {
+        self.state.cov.fixed_view_mut::<6, 6>(0, 0).copy_from(cov);
     }
 
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {

@@ -346,6 +346,15 @@ impl JointParams {
     }
 }
 
+/// Variance given to the reference offset when no reference uncertainty is known: tiny, so the
+/// covariance stays positive definite without letting the offset absorb anything.
+pub(crate) const OFFSET_PRIOR_FLOOR: f64 = 1e-14;
+
+/// Jacobian of `log(J(q) exp(ε̂ + dε) (J(q) exp(ε̂))⁻¹)` with respect to `dε`: `Ad(J(q)) J_l(ε̂)`.
+pub(crate) fn offset_jacobian(joint_pose: &Se3, offset: &nalgebra::Vector6<f64>) -> Matrix6<f64> {
+    joint_pose.adjoint() * crate::se3::se3_left_jacobian(&crate::se3::Twist::from_vector(offset))
+}
+
 pub(crate) fn check_dt(dt_secs: f64) -> Result<(), JointError> {
     if dt_secs.is_finite() && dt_secs >= 0.0 {
         Ok(())
@@ -388,6 +397,7 @@ pub struct JointPair {
     selection: SelectionParams,
     log_evidence: [f64; 4],
     frames: usize,
+    parent_reference_cov: Matrix6<f64>,
 }
 
 impl JointPair {
@@ -407,7 +417,33 @@ impl JointPair {
             selection,
             log_evidence: [0.0; 4],
             frames: 0,
+            parent_reference_cov: Matrix6::zeros(),
         }
+    }
+
+    /// Declares how uncertain the two bodies' frames were when the pair was formed (6×6, left
+    /// perturbations in the reference frame). Every later relative motion is measured against
+    /// those frames, so their errors are one constant offset shared by all measurements — not
+    /// noise that averages out. Each filter estimates that offset with this prior, and reported
+    /// axes and points include the parent's part (the frame they are expressed in). Call before
+    /// the first step.
+    #[must_use]
+    pub fn with_reference_cov(mut self, parent: Matrix6<f64>, child: Matrix6<f64>) -> Self {
+        let finite = parent.iter().chain(child.iter()).all(|x| x.is_finite());
+        if !finite {
+            return self;
+        }
+        let sum = parent + child;
+        let mut offset = (sum + sum.transpose()) * 0.5;
+        for i in 0..6 {
+            offset[(i, i)] += OFFSET_PRIOR_FLOOR;
+        }
+        self.rigid.set_offset_prior(&offset);
+        self.prismatic.set_offset_prior(&offset);
+        self.revolute.set_offset_prior(&offset);
+        self.disconnected.set_offset_prior(&offset);
+        self.parent_reference_cov = (parent + parent.transpose()) * 0.5;
+        self
     }
 
     /// Predicts every filter `dt_secs` ahead and updates it with `m`; returns the new type
@@ -490,12 +526,29 @@ impl JointPair {
     /// The estimate of the filter of `kind`.
     #[must_use]
     pub fn estimate(&self, kind: JointKind) -> JointEstimate {
-        match kind {
+        let mut e = match kind {
             JointKind::Rigid => self.rigid.estimate(),
             JointKind::Prismatic => self.prismatic.estimate(),
             JointKind::Revolute => self.revolute.estimate(),
             JointKind::Disconnected => self.disconnected.estimate(),
+        };
+        // The axis is expressed in the parent's frame at the reference time, itself uncertain.
+        let frame = &self.parent_reference_cov;
+        if let Some((c, [b1, b2])) = e.axis_cov.as_mut() {
+            let w = frame.fixed_view::<3, 3>(0, 0);
+            let b = nalgebra::Matrix3x2::from_columns(&[*b1, *b2]);
+            *c += b.transpose() * w * b;
         }
+        if let (Some(pc), Some(p), Some(o)) = (e.point_cov.as_mut(), e.point, e.axis) {
+            let mut j = nalgebra::SMatrix::<f64, 3, 6>::zeros();
+            j.fixed_view_mut::<3, 3>(0, 0)
+                .copy_from(&(-crate::se3::hat(&p)));
+            j.fixed_view_mut::<3, 3>(0, 3)
+                .copy_from(&Matrix3::identity());
+            let proj = Matrix3::identity() - o * o.transpose();
+            *pc += proj * j * frame * j.transpose() * proj;
+        }
+        e
     }
 
     /// The relative motion the filter of `kind` predicts `dt_secs` ahead (mean and covariance):
@@ -513,7 +566,7 @@ impl JointPair {
     }
 }
 
-/// Log density of the innovation under `N(0, S)` and the update, shared by the joint EKFs.
+/// The innovation on the group, `log(D_measured · D_predicted⁻¹)`.
 pub(crate) fn innovation(m: &RelativeMotion, predicted: &Se3) -> nalgebra::Vector6<f64> {
     (m.pose * predicted.inverse()).log().to_vector()
 }

@@ -1,16 +1,17 @@
-//! Prismatic joint filter: state `[δa (2, axis tangent), q, q̇]`.
+//! Prismatic joint filter: state `[δa (2, axis tangent), q, q̇, ε (6, reference offset)]`.
 
-use nalgebra::{Matrix2, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix2, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
 use super::{
-    check_dt, innovation, retract_axis, tangent_basis, JointError, JointEstimate, JointKind,
-    JointParams, RelativeMotion,
+    check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
+    JointKind, JointParams, RelativeMotion, OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
 use crate::se3::{Se3, Twist};
 
-type M4 = SMatrix<f64, 4, 4>;
+const N: usize = 10;
+type Mn = SMatrix<f64, N, N>;
 
 /// Prismatic joint filter (paper 004, eq. 2).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,7 +20,9 @@ pub struct PrismaticFilter {
     axis: Vector3<f64>,
     q: f64,
     rate: f64,
-    cov: M4,
+    cov: Mn,
+    offset: Vector6<f64>,
+    offset_prior: Matrix6<f64>,
     initialized: bool,
     elapsed_secs: f64,
 }
@@ -28,30 +31,45 @@ impl PrismaticFilter {
     /// A filter with no motion seen yet (axis guess: the camera's z axis, q = 0).
     #[must_use]
     pub fn new(params: JointParams) -> Self {
-        let mut cov = M4::zeros();
+        let mut cov = Mn::zeros();
         cov[(0, 0)] = 1.0;
         cov[(1, 1)] = 1.0;
         cov[(2, 2)] = 1e-8;
         cov[(3, 3)] = params.rate_prior_std * params.rate_prior_std;
+        for i in 4..N {
+            cov[(i, i)] = OFFSET_PRIOR_FLOOR;
+        }
         Self {
             params,
             axis: Vector3::z(),
             q: 0.0,
             rate: 0.0,
             cov,
+            offset: Vector6::zeros(),
+            offset_prior: Matrix6::identity() * OFFSET_PRIOR_FLOOR,
             initialized: false,
             elapsed_secs: 0.0,
         }
     }
 
-    fn predicted_pose(&self, axis: &Vector3<f64>, q: f64) -> Se3 {
-        Se3::from_translation(axis * q)
+    /// Sets the prior covariance of the constant reference offset (before any step).
+    pub(crate) fn set_offset_prior(&mut self, cov: &Matrix6<f64>) {
+        self.cov.fixed_view_mut::<6, 6>(4, 4).copy_from(cov);
+        self.offset_prior = *cov;
     }
 
-    fn predict_state(&self, dt: f64) -> (f64, f64, M4) {
-        let mut f = M4::identity();
+    fn joint_pose(&self, q: f64) -> Se3 {
+        Se3::from_translation(self.axis * q)
+    }
+
+    fn predicted_pose(&self, q: f64) -> Se3 {
+        self.joint_pose(q) * Se3::exp(&Twist::from_vector(&self.offset))
+    }
+
+    fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
+        let mut f = Mn::identity();
         f[(2, 3)] = dt;
-        let mut qn = M4::zeros();
+        let mut qn = Mn::zeros();
         let wa = self.params.axis_walk_psd * dt;
         qn[(0, 0)] = wa;
         qn[(1, 1)] = wa;
@@ -73,7 +91,7 @@ impl PrismaticFilter {
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let (q, rate, cov) = self.predict_state(dt_secs);
-        let pred = self.predicted_pose(&self.axis, q);
+        let pred = self.predicted_pose(q);
         let y = innovation(m, &pred);
         let h = self.jacobian(q);
         let r = self.params.measurement_cov(m);
@@ -96,6 +114,7 @@ impl PrismaticFilter {
         self.axis = axis;
         self.q = q + c.dx[2];
         self.rate = rate + c.dx[3];
+        self.offset += c.dx.fixed_rows::<6>(4);
         self.cov = new_cov;
         Ok(ll)
     }
@@ -112,7 +131,12 @@ impl PrismaticFilter {
         } else {
             0.0
         };
-        self.cov = M4::zeros();
+        // Before initialisation the model was mis-specified and the offset may have absorbed
+        // motion: start it afresh from its prior.
+        let offset_cov = self.offset_prior;
+        self.offset = Vector6::zeros();
+        self.cov = Mn::zeros();
+        self.cov.fixed_view_mut::<6, 6>(4, 4).copy_from(&offset_cov);
         self.cov[(0, 0)] = sa * sa;
         self.cov[(1, 1)] = sa * sa;
         self.cov[(2, 2)] = (sigma_t * inflate) * (sigma_t * inflate);
@@ -120,10 +144,12 @@ impl PrismaticFilter {
         self.initialized = true;
     }
 
-    /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx: only the translation rows are non-zero.
-    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, 4> {
+    /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx: the joint part acts on translation only.
+    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, N> {
         let [b1, b2] = tangent_basis(&self.axis);
-        let mut h = SMatrix::<f64, 6, 4>::zeros();
+        let mut h = SMatrix::<f64, 6, N>::zeros();
+        h.fixed_view_mut::<6, 6>(0, 4)
+            .copy_from(&offset_jacobian(&self.joint_pose(q), &self.offset));
         for i in 0..3 {
             h[(3 + i, 0)] = q * b1[i];
             h[(3 + i, 1)] = q * b2[i];
@@ -138,7 +164,7 @@ impl PrismaticFilter {
         let (q, _, cov) = self.predict_state(dt_secs);
         let h = self.jacobian(q);
         Ok(RelativeMotion {
-            pose: self.predicted_pose(&self.axis, q),
+            pose: self.predicted_pose(q),
             cov: h * cov * h.transpose(),
         })
     }

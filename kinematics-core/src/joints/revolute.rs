@@ -1,17 +1,19 @@
-//! Revolute joint filter: state `[δa (2, axis tangent), δp (3, axis point), q, q̇]`.
+//! Revolute joint filter: state `[δa (2, axis tangent), δp (3, axis point), q, q̇, ε (6, reference
+//! offset)]`.
 
-use nalgebra::{Matrix3, SMatrix, Vector2, Vector3, Vector6};
+use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
 use super::prismatic::carry_tangent;
 use super::{
-    check_dt, innovation, retract_axis, tangent_basis, JointError, JointEstimate, JointKind,
-    JointParams, RelativeMotion,
+    check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
+    JointKind, JointParams, RelativeMotion, OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
 use crate::se3::{hat, se3_left_jacobian, Se3, Twist};
 
-type M7 = SMatrix<f64, 7, 7>;
+const N: usize = 13;
+type Mn = SMatrix<f64, N, N>;
 
 /// Revolute joint filter (paper 004, eq. 3).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,7 +24,9 @@ pub struct RevoluteFilter {
     point: Vector3<f64>,
     q: f64,
     rate: f64,
-    cov: M7,
+    cov: Mn,
+    offset: Vector6<f64>,
+    offset_prior: Matrix6<f64>,
     initialized: bool,
     elapsed_secs: f64,
 }
@@ -31,7 +35,7 @@ impl RevoluteFilter {
     /// A filter with no motion seen yet: axis guess the camera's y axis through `reference`.
     #[must_use]
     pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
-        let mut cov = M7::zeros();
+        let mut cov = Mn::zeros();
         cov[(0, 0)] = 1.0;
         cov[(1, 1)] = 1.0;
         for i in 2..5 {
@@ -39,6 +43,9 @@ impl RevoluteFilter {
         }
         cov[(5, 5)] = 1e-8;
         cov[(6, 6)] = params.rate_prior_std * params.rate_prior_std;
+        for i in 7..N {
+            cov[(i, i)] = OFFSET_PRIOR_FLOOR;
+        }
         let reference = if reference.iter().all(|x| x.is_finite()) {
             reference
         } else {
@@ -52,9 +59,25 @@ impl RevoluteFilter {
             q: 0.0,
             rate: 0.0,
             cov,
+            offset: Vector6::zeros(),
+            offset_prior: Matrix6::identity() * OFFSET_PRIOR_FLOOR,
             initialized: false,
             elapsed_secs: 0.0,
         }
+    }
+
+    /// Sets the prior covariance of the constant reference offset (before any step).
+    pub(crate) fn set_offset_prior(&mut self, cov: &Matrix6<f64>) {
+        self.cov.fixed_view_mut::<6, 6>(7, 7).copy_from(cov);
+        self.offset_prior = *cov;
+    }
+
+    fn joint_pose(&self, q: f64) -> Se3 {
+        Se3::exp(&Self::twist(&self.axis, &self.point, q))
+    }
+
+    fn predicted_pose(&self, q: f64) -> Se3 {
+        self.joint_pose(q) * Se3::exp(&Twist::from_vector(&self.offset))
     }
 
     fn twist(axis: &Vector3<f64>, point: &Vector3<f64>, q: f64) -> Twist {
@@ -62,10 +85,10 @@ impl RevoluteFilter {
         Twist::new(w, point.cross(&w))
     }
 
-    fn predict_state(&self, dt: f64) -> (f64, f64, M7) {
-        let mut f = M7::identity();
+    fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
+        let mut f = Mn::identity();
         f[(5, 6)] = dt;
-        let mut qn = M7::zeros();
+        let mut qn = Mn::zeros();
         let wa = self.params.axis_walk_psd * dt;
         qn[(0, 0)] = wa;
         qn[(1, 1)] = wa;
@@ -86,7 +109,7 @@ impl RevoluteFilter {
     }
 
     /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx = J_l(η) ∂η/∂x with η = [q o; q p × o].
-    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, 7> {
+    fn jacobian(&self, q: f64) -> SMatrix<f64, 6, N> {
         let o = self.axis;
         let p = self.point;
         let [b1, b2] = tangent_basis(&o);
@@ -106,7 +129,12 @@ impl RevoluteFilter {
             g[(i, 5)] = o[i];
             g[(3 + i, 5)] = po[i];
         }
-        se3_left_jacobian(&Self::twist(&o, &p, q)) * g
+        let mut h = SMatrix::<f64, 6, N>::zeros();
+        h.fixed_view_mut::<6, 7>(0, 0)
+            .copy_from(&(se3_left_jacobian(&Self::twist(&o, &p, q)) * g));
+        h.fixed_view_mut::<6, 6>(0, 7)
+            .copy_from(&offset_jacobian(&self.joint_pose(q), &self.offset));
+        h
     }
 
     /// Predict `dt_secs`, score `m`, update (or initialise from `m` once the rotation is
@@ -114,7 +142,7 @@ impl RevoluteFilter {
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let (q, rate, cov) = self.predict_state(dt_secs);
-        let pred = Se3::exp(&Self::twist(&self.axis, &self.point, q));
+        let pred = self.predicted_pose(q);
         let y = innovation(m, &pred);
         let h = self.jacobian(q);
         let r = self.params.measurement_cov(m);
@@ -138,6 +166,7 @@ impl RevoluteFilter {
         self.point += Vector3::new(c.dx[2], c.dx[3], c.dx[4]);
         self.q = q + c.dx[5];
         self.rate = rate + c.dx[6];
+        self.offset += c.dx.fixed_rows::<6>(7);
         self.cov = new_cov;
         Ok(ll)
     }
@@ -164,7 +193,12 @@ impl RevoluteFilter {
         } else {
             0.0
         };
-        self.cov = M7::zeros();
+        // Before initialisation the model was mis-specified and the offset may have absorbed
+        // motion: start it afresh from its prior.
+        let offset_cov = self.offset_prior;
+        self.offset = Vector6::zeros();
+        self.cov = Mn::zeros();
+        self.cov.fixed_view_mut::<6, 6>(7, 7).copy_from(&offset_cov);
         self.cov[(0, 0)] = sa * sa;
         self.cov[(1, 1)] = sa * sa;
         self.cov.fixed_view_mut::<3, 3>(2, 2).copy_from(&pcov);
@@ -179,7 +213,7 @@ impl RevoluteFilter {
         let (q, _, cov) = self.predict_state(dt_secs);
         let h = self.jacobian(q);
         Ok(RelativeMotion {
-            pose: Se3::exp(&Self::twist(&self.axis, &self.point, q)),
+            pose: self.predicted_pose(q),
             cov: h * cov * h.transpose(),
         })
     }
