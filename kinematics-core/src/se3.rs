@@ -34,8 +34,12 @@ use nalgebra::{Matrix3, Matrix4, Matrix6, Rotation3, Vector3, Vector6};
 
 use crate::math;
 
-/// Below this rotation angle (rad) the closed forms switch to Taylor series.
-const SMALL_ANGLE: f64 = 1e-4;
+/// Below this rotation angle (rad) the SO(3) closed forms switch to Taylor series (to θ⁴, whose
+/// truncation error there is ~1e-23; the closed forms would lose ~ε/θ² to cancellation).
+const SMALL_ANGLE: f64 = 1e-3;
+/// The same switch for the coefficients of the SE(3) Jacobian block `Q`, whose closed forms
+/// divide by up to θ⁵ and lose ~ε/θ⁴: series to θ⁴ below 0.05 rad err by < 1e-14.
+const SMALL_ANGLE_Q: f64 = 0.05;
 /// Within this distance of π (rad) the SO(3) log uses the symmetric part of `R` for the axis.
 const NEAR_PI: f64 = 1e-3;
 
@@ -273,8 +277,10 @@ pub fn so3_left_jacobian_inverse(w: &Vector3<f64>) -> Matrix3<f64> {
     let d = if theta < SMALL_ANGLE {
         1.0 / 12.0 + theta_sq / 720.0 + theta_sq * theta_sq / 30240.0
     } else {
-        let (s, c) = (math::sin(theta), math::cos(theta));
-        1.0 / theta_sq - (1.0 + c) / (2.0 * theta * s)
+        // (1 + cos θ) / sin θ = cot(θ/2): the half-angle form keeps its precision near π, where
+        // 1 + cos θ cancels.
+        let half = 0.5 * theta;
+        1.0 / theta_sq - math::cos(half) / (2.0 * theta * math::sin(half))
     };
     let k = hat(w);
     Matrix3::identity() - k * 0.5 + k * k * d
@@ -301,11 +307,12 @@ fn se3_q(xi: &Twist) -> Matrix3<f64> {
     let r = hat(&xi.linear);
     let t2 = xi.angular.norm_squared();
     let theta = math::sqrt(t2);
-    let (c1, c2, c3) = if theta < SMALL_ANGLE {
+    let (c1, c2, c3) = if theta < SMALL_ANGLE_Q {
+        let t4 = t2 * t2;
         (
-            1.0 / 6.0 - t2 / 120.0,
-            1.0 / 24.0 - t2 / 720.0,
-            1.0 / 120.0 - t2 / 2520.0,
+            1.0 / 6.0 - t2 / 120.0 + t4 / 5040.0,
+            1.0 / 24.0 - t2 / 720.0 + t4 / 40320.0,
+            1.0 / 120.0 - t2 / 2520.0 + t4 / 120_960.0,
         )
     } else {
         let (s, c) = (math::sin(theta), math::cos(theta));

@@ -1,11 +1,15 @@
 //! The two joint models without an axis: rigid (no relative motion) and disconnected (free
 //! relative motion).
 
-use nalgebra::{Matrix6, SMatrix, Vector6};
+use nalgebra::{Matrix6, SMatrix, Vector3, Vector6};
 
 use super::{
-    check_dt, innovation, JointError, JointEstimate, JointKind, JointParams, RelativeMotion,
+    check_dt, cov_about, innovation, JointError, JointEstimate, JointKind, JointParams,
+    RelativeMotion, RestOffset,
 };
+
+/// χ² quantile with 6 degrees of freedom at 99.9 %.
+const CHI2_6DOF_999: f64 = 22.458;
 use crate::ekf::joseph_correction;
 use crate::rigid_body::{predict_constant_velocity, BodyState, Matrix12};
 use crate::se3::{Se3, Twist};
@@ -17,12 +21,14 @@ pub struct RigidFilter {
     params: JointParams,
     offset: Se3,
     cov: Matrix6<f64>,
+    walk: Matrix6<f64>,
+    last_nis: f64,
 }
 
 impl RigidFilter {
-    /// A rigid connection at the identity.
+    /// A rigid connection at the identity; its offset creeps (if at all) about `reference`.
     #[must_use]
-    pub fn new(params: JointParams) -> Self {
+    pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
         let [sa, sl] = params.rigid_prior_std;
         let cov = Matrix6::from_diagonal(&Vector6::new(
             sa * sa,
@@ -32,36 +38,57 @@ impl RigidFilter {
             sl * sl,
             sl * sl,
         ));
+        let [wa, wl] = params.rigid_walk_psd;
+        let reference = if reference.iter().all(|x| x.is_finite()) {
+            reference
+        } else {
+            Vector3::zeros()
+        };
         Self {
             params,
             offset: Se3::IDENTITY,
             cov,
+            walk: cov_about(&reference, wa, wl),
+            last_nis: 0.0,
         }
     }
 
     /// Adds the reference offset's prior to the rigid offset's (before any step).
     pub(crate) fn set_offset_prior(&mut self, cov: &Matrix6<f64>) {
-        self.cov = RigidFilter::new(self.params).cov + cov;
+        let [sa, sl] = self.params.rigid_prior_std;
+        let prior = Matrix6::from_diagonal(&Vector6::new(
+            sa * sa,
+            sa * sa,
+            sa * sa,
+            sl * sl,
+            sl * sl,
+            sl * sl,
+        ));
+        self.cov = prior + cov;
     }
 
     fn predicted_cov(&self, dt: f64) -> Matrix6<f64> {
-        let [wa, wl] = self.params.rigid_walk_psd;
-        self.cov + Matrix6::from_diagonal(&Vector6::new(wa, wa, wa, wl, wl, wl)) * dt
+        self.cov + self.walk * dt
     }
 
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let cov = self.predicted_cov(dt_secs);
         let y = innovation(m, &self.offset);
-        let c = joseph_correction(
-            &cov,
-            &y,
-            &Matrix6::identity(),
-            &self.params.measurement_cov(m),
-        )?;
+        let c = joseph_correction(&cov, &y, &Matrix6::identity(), &m.cov)?;
         self.offset = Se3::exp(&Twist::from_vector(&c.dx)) * self.offset;
         self.cov = c.cov;
+        self.last_nis = c.report.nis;
         Ok(c.report.log_likelihood)
+    }
+
+    /// The offset as a twist with its covariance, while the last measurement agreed with "no
+    /// motion" (NIS below the 99.9 % χ²₆ quantile); `None` once the pair moves.
+    pub(crate) fn rest_offset(&self) -> Option<RestOffset> {
+        (self.last_nis <= CHI2_6DOF_999).then(|| RestOffset {
+            mean: self.offset.log().to_vector(),
+            cov: self.cov,
+        })
     }
 
     pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
@@ -126,7 +153,7 @@ impl DisconnectedFilter {
         let mut h = SMatrix::<f64, 6, 12>::zeros();
         h.fixed_view_mut::<6, 6>(0, 0)
             .copy_from(&Matrix6::identity());
-        let c = joseph_correction(&pred.cov, &y, &h, &self.params.measurement_cov(m))?;
+        let c = joseph_correction(&pred.cov, &y, &h, &m.cov)?;
         let dpose: Vector6<f64> = c.dx.fixed_rows::<6>(0).into_owned();
         let dvel: Vector6<f64> = c.dx.fixed_rows::<6>(6).into_owned();
         let cov: Matrix12 = c.cov;

@@ -290,11 +290,14 @@ pub struct JointParams {
     pub axis_walk_psd: f64,
     /// Random-walk density of the revolute axis point, m²/s (default 1e-6).
     pub point_walk_psd: f64,
-    /// Random-walk density `[rad²/s, m²/s]` of a rigid connection's offset (default `[1e-6, 1e-7]`).
+    /// Random-walk density `[rad²/s, m²/s]` of a rigid connection's offset, about the pair's
+    /// reference point (default `[1e-8, 1e-9]`: a rigid connection does not creep, and a walk that
+    /// could follow slow motion would hide the onset of motion).
     pub rigid_walk_psd: [f64; 2],
     /// Prior standard deviations `[rad, m]` of a rigid connection's offset (default `[0.01, 0.003]`).
     pub rigid_prior_std: [f64; 2],
-    /// Extra measurement noise `[rad, m]` for what the models leave out (default `[1e-3, 5e-4]`).
+    /// Extra measurement noise `[rad, m]` for what the models leave out, about the pair's
+    /// reference point (default `[1e-3, 5e-4]`).
     pub slack_std: [f64; 2],
     /// A motion initialises a filter's axis once it exceeds this many standard deviations of the
     /// measurement (default 8).
@@ -320,7 +323,7 @@ impl Default for JointParams {
             free_accel_psd: [4.0, 0.5],
             axis_walk_psd: 1e-6,
             point_walk_psd: 1e-6,
-            rigid_walk_psd: [1e-6, 1e-7],
+            rigid_walk_psd: [1e-8, 1e-9],
             rigid_prior_std: [0.01, 0.003],
             slack_std: [1e-3, 5e-4],
             init_sigmas: 8.0,
@@ -334,16 +337,39 @@ impl Default for JointParams {
 }
 
 impl JointParams {
-    /// Measurement covariance with the slack added.
-    pub(crate) fn measurement_cov(&self, m: &RelativeMotion) -> Matrix6<f64> {
-        let mut r = m.cov;
+    /// The slack covariance [`JointParams::slack_std`] about `reference` (camera frame): angular
+    /// slack is a rotation about the reference point, not about the camera origin, where it would
+    /// move the object by the angle times its distance.
+    #[must_use]
+    pub fn slack_cov(&self, reference: &Vector3<f64>) -> Matrix6<f64> {
         let [sa, sl] = self.slack_std;
-        for i in 0..3 {
-            r[(i, i)] += sa * sa;
-            r[(i + 3, i + 3)] += sl * sl;
-        }
-        r
+        cov_about(reference, sa * sa, sl * sl)
     }
+}
+
+/// A diagonal twist covariance (`angular_var` I, `linear_var` I) about `point`, expressed in the
+/// camera frame: `Ad(T_point) diag Ad(T_point)ᵀ`.
+pub(crate) fn cov_about(point: &Vector3<f64>, angular_var: f64, linear_var: f64) -> Matrix6<f64> {
+    let d = Matrix6::from_diagonal(&nalgebra::Vector6::new(
+        angular_var,
+        angular_var,
+        angular_var,
+        linear_var,
+        linear_var,
+        linear_var,
+    ));
+    let ad = Se3::from_translation(*point).adjoint();
+    ad * d * ad.transpose()
+}
+
+/// The constant offset of the relative motion learnt while the pair was at rest: what the
+/// one-degree-of-freedom filters start from when motion reveals their axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct RestOffset {
+    /// Offset as a twist `[ω; v]`.
+    pub(crate) mean: nalgebra::Vector6<f64>,
+    /// Its covariance.
+    pub(crate) cov: Matrix6<f64>,
 }
 
 /// Variance given to the reference offset when no reference uncertainty is known: tiny, so the
@@ -398,11 +424,15 @@ pub struct JointPair {
     log_evidence: [f64; 4],
     frames: usize,
     parent_reference_cov: Matrix6<f64>,
+    rest_offset: Option<RestOffset>,
+    rest_frozen: bool,
+    slack: Matrix6<f64>,
 }
 
 impl JointPair {
     /// A pair whose relative motion starts now. `reference_point` (parent frame, m), typically the
-    /// child's centroid, fixes which point on a revolute axis is reported.
+    /// child's centroid, fixes which point on a revolute axis is reported and is the point whose
+    /// motion decides when a prismatic axis is initialised.
     #[must_use]
     pub fn new(
         params: JointParams,
@@ -410,14 +440,21 @@ impl JointPair {
         reference_point: Vector3<f64>,
     ) -> Self {
         Self {
-            rigid: RigidFilter::new(params),
-            prismatic: PrismaticFilter::new(params),
+            rigid: RigidFilter::new(params, reference_point),
+            prismatic: PrismaticFilter::new(params, reference_point),
             revolute: RevoluteFilter::new(params, reference_point),
             disconnected: DisconnectedFilter::new(params),
             selection,
             log_evidence: [0.0; 4],
             frames: 0,
             parent_reference_cov: Matrix6::zeros(),
+            rest_offset: None,
+            rest_frozen: false,
+            slack: params.slack_cov(&if reference_point.iter().all(|x| x.is_finite()) {
+                reference_point
+            } else {
+                Vector3::zeros()
+            }),
         }
     }
 
@@ -457,10 +494,24 @@ impl JointPair {
             return Err(JointError::NonFiniteMeasurement);
         }
         let mut next = *self;
+        let m = &RelativeMotion {
+            pose: m.pose,
+            cov: m.cov + self.slack,
+        };
+        let rigid_ll = next.rigid.step(dt_secs, m)?;
+        // Learn the offset while the pair is at rest, and stop for good at the first frame that
+        // contradicts rest: afterwards the rigid offset would creep along with slow motion.
+        if !next.rest_frozen {
+            match next.rigid.rest_offset() {
+                Some(rest) => next.rest_offset = Some(rest),
+                None => next.rest_frozen = true,
+            }
+        }
+        let rest = next.rest_offset.as_ref();
         let ll = [
-            next.rigid.step(dt_secs, m)?,
-            next.prismatic.step(dt_secs, m)?,
-            next.revolute.step(dt_secs, m)?,
+            rigid_ll,
+            next.prismatic.step(dt_secs, m, rest)?,
+            next.revolute.step(dt_secs, m, rest)?,
             next.disconnected.step(dt_secs, m)?,
         ];
         let best = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);

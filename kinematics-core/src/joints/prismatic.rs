@@ -4,7 +4,7 @@ use nalgebra::{Matrix2, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
 use super::{
     check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
-    JointKind, JointParams, RelativeMotion, OFFSET_PRIOR_FLOOR,
+    JointKind, JointParams, RelativeMotion, RestOffset, OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
@@ -17,6 +17,7 @@ type Mn = SMatrix<f64, N, N>;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PrismaticFilter {
     params: JointParams,
+    reference: Vector3<f64>,
     axis: Vector3<f64>,
     q: f64,
     rate: f64,
@@ -28,9 +29,11 @@ pub struct PrismaticFilter {
 }
 
 impl PrismaticFilter {
-    /// A filter with no motion seen yet (axis guess: the camera's z axis, q = 0).
+    /// A filter with no motion seen yet (axis guess: the camera's z axis, q = 0). The motion of
+    /// `reference` (typically the child's centroid) decides when the axis is initialised: the
+    /// camera origin is far from the object, where rotation noise looks like translation.
     #[must_use]
-    pub fn new(params: JointParams) -> Self {
+    pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
         let mut cov = Mn::zeros();
         cov[(0, 0)] = 1.0;
         cov[(1, 1)] = 1.0;
@@ -41,6 +44,11 @@ impl PrismaticFilter {
         }
         Self {
             params,
+            reference: if reference.iter().all(|x| x.is_finite()) {
+                reference
+            } else {
+                Vector3::zeros()
+            },
             axis: Vector3::z(),
             q: 0.0,
             rate: 0.0,
@@ -88,23 +96,32 @@ impl PrismaticFilter {
 
     /// Predict `dt_secs`, score `m` by its predictive log density, update (or initialise the axis
     /// from `m` once the translation is significant). Returns the predictive log density.
-    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+    pub(crate) fn step(
+        &mut self,
+        dt_secs: f64,
+        m: &RelativeMotion,
+        rest_offset: Option<&RestOffset>,
+    ) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let (q, rate, cov) = self.predict_state(dt_secs);
         let pred = self.predicted_pose(q);
         let y = innovation(m, &pred);
         let h = self.jacobian(q);
-        let r = self.params.measurement_cov(m);
+        let r = m.cov;
         let c = joseph_correction(&cov, &y, &h, &r)?;
         let ll = c.report.log_likelihood;
         self.elapsed_secs += dt_secs;
         if !self.initialized {
-            let t = m.pose.translation;
-            let sigma_t = math::sqrt((m.cov[(3, 3)] + m.cov[(4, 4)] + m.cov[(5, 5)]) / 3.0);
+            // Displacement of the reference point and its covariance, J Σ Jᵀ with J = [−(Dc)^ I].
+            let moved = m.pose.transform_point(&self.reference);
+            let t = moved - self.reference;
+            let j = crate::se3::point_left_jacobian(&moved);
+            let ct = j * m.cov * j.transpose();
+            let sigma_t = math::sqrt((ct[(0, 0)] + ct[(1, 1)] + ct[(2, 2)]) / 3.0);
             let norm = t.norm();
             if norm > self.params.init_min_translation_m && norm > self.params.init_sigmas * sigma_t
             {
-                self.initialize(t, sigma_t);
+                self.initialize(t, sigma_t, rest_offset);
                 return Ok(ll);
             }
         }
@@ -119,7 +136,7 @@ impl PrismaticFilter {
         Ok(ll)
     }
 
-    fn initialize(&mut self, t: Vector3<f64>, sigma_t: f64) {
+    fn initialize(&mut self, t: Vector3<f64>, sigma_t: f64, rest: Option<&RestOffset>) {
         let norm = t.norm();
         let inflate = self.params.init_inflation;
         let sa = (sigma_t / norm * inflate).min(1.0);
@@ -131,10 +148,11 @@ impl PrismaticFilter {
         } else {
             0.0
         };
-        // Before initialisation the model was mis-specified and the offset may have absorbed
-        // motion: start it afresh from its prior.
-        let offset_cov = self.offset_prior;
-        self.offset = Vector6::zeros();
+        // Before initialisation the model was mis-specified and its offset may have absorbed
+        // motion: take the offset the frames at rest support (the rigid model's), or the prior.
+        let (offset, offset_cov) =
+            rest.map_or((Vector6::zeros(), self.offset_prior), |r| (r.mean, r.cov));
+        self.offset = offset;
         self.cov = Mn::zeros();
         self.cov.fixed_view_mut::<6, 6>(4, 4).copy_from(&offset_cov);
         self.cov[(0, 0)] = sa * sa;

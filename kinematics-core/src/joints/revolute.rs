@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 use super::prismatic::carry_tangent;
 use super::{
     check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
-    JointKind, JointParams, RelativeMotion, OFFSET_PRIOR_FLOOR,
+    JointKind, JointParams, RelativeMotion, RestOffset, OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
@@ -139,13 +139,18 @@ impl RevoluteFilter {
 
     /// Predict `dt_secs`, score `m`, update (or initialise from `m` once the rotation is
     /// significant). Returns the predictive log density.
-    pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
+    pub(crate) fn step(
+        &mut self,
+        dt_secs: f64,
+        m: &RelativeMotion,
+        rest_offset: Option<&RestOffset>,
+    ) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let (q, rate, cov) = self.predict_state(dt_secs);
         let pred = self.predicted_pose(q);
         let y = innovation(m, &pred);
         let h = self.jacobian(q);
-        let r = self.params.measurement_cov(m);
+        let r = m.cov;
         let c = joseph_correction(&cov, &y, &h, &r)?;
         let ll = c.report.log_likelihood;
         self.elapsed_secs += dt_secs;
@@ -155,7 +160,7 @@ impl RevoluteFilter {
             let sigma_v = math::sqrt((m.cov[(3, 3)] + m.cov[(4, 4)] + m.cov[(5, 5)]) / 3.0);
             let angle = xi.angular.norm();
             if angle > self.params.init_min_angle_rad && angle > self.params.init_sigmas * sigma_w {
-                self.initialize(&xi, sigma_w, sigma_v);
+                self.initialize(&xi, sigma_w, sigma_v, rest_offset);
                 return Ok(ll);
             }
         }
@@ -171,7 +176,7 @@ impl RevoluteFilter {
         Ok(ll)
     }
 
-    fn initialize(&mut self, xi: &Twist, sigma_w: f64, sigma_v: f64) {
+    fn initialize(&mut self, xi: &Twist, sigma_w: f64, sigma_v: f64, rest: Option<&RestOffset>) {
         let w = xi.angular;
         let angle = w.norm();
         let o = w / angle;
@@ -193,10 +198,11 @@ impl RevoluteFilter {
         } else {
             0.0
         };
-        // Before initialisation the model was mis-specified and the offset may have absorbed
-        // motion: start it afresh from its prior.
-        let offset_cov = self.offset_prior;
-        self.offset = Vector6::zeros();
+        // Before initialisation the model was mis-specified and its offset may have absorbed
+        // motion: take the offset the frames at rest support (the rigid model's), or the prior.
+        let (offset, offset_cov) =
+            rest.map_or((Vector6::zeros(), self.offset_prior), |r| (r.mean, r.cov));
+        self.offset = offset;
         self.cov = Mn::zeros();
         self.cov.fixed_view_mut::<6, 6>(7, 7).copy_from(&offset_cov);
         self.cov[(0, 0)] = sa * sa;
