@@ -116,7 +116,7 @@ impl MultiBodyEstimator {
     }
 
     /// Adds a body born now with features at `birth` (camera frame), each with covariance
-    /// `birth_cov`, at rest within `velocity_std = [rad/s, m/s]`.
+    /// `birth_cov`, at rest within `velocity_std = [rad/s, m/s]` about the features' centroid.
     ///
     /// # Errors
     /// [`MultiBodyError::DuplicateBody`].
@@ -132,8 +132,12 @@ impl MultiBodyEstimator {
         }
         let n = birth.len().max(1) as f64;
         let centroid = birth.iter().sum::<Vector3<f64>>() / n;
-        let filter = RigidBodyFilter::new(self.rigid, BodyState::at_rest(velocity_std))
-            .map_err(|error| MultiBodyError::Body { id, error })?;
+        let filter = RigidBodyFilter::new(
+            self.rigid,
+            BodyState::at_rest(&centroid, velocity_std),
+            centroid,
+        )
+        .map_err(|error| MultiBodyError::Body { id, error })?;
         let birth_cov6 = birth_frame_cov(birth, &birth_cov);
         // The other bodies' frames now: a body that has not been updated yet is still at its own
         // birth and as uncertain as its birth observations.

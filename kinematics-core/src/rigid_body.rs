@@ -103,17 +103,22 @@ impl From<EkfError> for RigidBodyError {
 /// seen by an RGB-D camera at 15–30 Hz.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidBodyParams {
-    /// Spectral density of the angular acceleration white noise, `(rad/s²)²·s` (default 4.0: an
-    /// object can start or stop rotating within a fraction of a second).
+    /// Spectral density of the angular acceleration white noise about the body's pivot,
+    /// `(rad/s²)²·s` (default 4.0: an object can start or stop rotating within a fraction of a
+    /// second).
     pub angular_accel_psd: f64,
     /// Spectral density of the linear acceleration white noise, `(m/s²)²·s` (default 0.5).
     pub linear_accel_psd: f64,
-    /// Velocity standard deviations after a sudden stop, `[rad/s, m/s]` (default `[0.05, 0.01]`).
+    /// Velocity standard deviations about the pivot after a sudden stop, `[rad/s, m/s]` (default
+    /// `[0.05, 0.01]`).
     pub stop_velocity_std: [f64; 2],
     /// Mahalanobis gate (squared, 3 dof) for a feature to count as explained (default 99.9 %).
     pub gate_chi2: f64,
     /// Minimum number of inliers for an update (default 3: three non-collinear points fix a pose).
     pub min_inliers: usize,
+    /// The body counts as moving, and the sudden-stop model is tried, when its velocity differs
+    /// from zero by more than this squared Mahalanobis distance (6 dof; default 16.8, 99 %).
+    pub moving_chi2: f64,
 }
 
 impl Default for RigidBodyParams {
@@ -124,6 +129,7 @@ impl Default for RigidBodyParams {
             stop_velocity_std: [0.05, 0.01],
             gate_chi2: CHI2_3DOF_999,
             min_inliers: 3,
+            moving_chi2: 16.81,
         }
     }
 }
@@ -208,17 +214,20 @@ pub struct BodyState {
 }
 
 impl BodyState {
-    /// A body at rest at its birth pose with the given standard deviations of the initial
-    /// velocity `[rad/s, m/s]` and a tiny pose uncertainty.
+    /// A body at rest at its birth pose, with the standard deviations `[rad/s, m/s]` of the
+    /// initial velocity about `pivot` (camera frame, typically the centroid of its features) and
+    /// a tiny pose uncertainty.
     #[must_use]
-    pub fn at_rest(velocity_std: [f64; 2]) -> Self {
+    pub fn at_rest(pivot: &Vector3<f64>, velocity_std: [f64; 2]) -> Self {
         let mut cov = Matrix12::zeros();
-        for i in 0..3 {
+        for i in 0..6 {
             cov[(i, i)] = 1e-10;
-            cov[(i + 3, i + 3)] = 1e-10;
-            cov[(i + 6, i + 6)] = velocity_std[0] * velocity_std[0];
-            cov[(i + 9, i + 9)] = velocity_std[1] * velocity_std[1];
         }
+        cov.fixed_view_mut::<6, 6>(6, 6).copy_from(&twist_cov_about(
+            pivot,
+            velocity_std[0] * velocity_std[0],
+            velocity_std[1] * velocity_std[1],
+        ));
         Self {
             pose: Se3::IDENTITY,
             velocity: Twist::ZERO,
@@ -273,21 +282,36 @@ pub struct StepReport {
 pub struct RigidBodyFilter {
     params: RigidBodyParams,
     state: BodyState,
+    /// The point of the body (at birth, camera frame) about which accelerations are modelled.
+    pivot_birth: Vector3<f64>,
 }
 
 impl RigidBodyFilter {
-    /// A filter starting from `initial`.
+    /// A filter starting from `initial`; `pivot_birth` is a point of the body at its birth
+    /// (camera frame, typically the centroid of its features) about which accelerations and
+    /// sudden stops are modelled.
     ///
     /// # Errors
-    /// [`RigidBodyError::NonFiniteState`] when `initial` is not finite.
-    pub fn new(params: RigidBodyParams, initial: BodyState) -> Result<Self, RigidBodyError> {
-        if !initial.is_finite() {
+    /// [`RigidBodyError::NonFiniteState`] when `initial` or `pivot_birth` is not finite.
+    pub fn new(
+        params: RigidBodyParams,
+        initial: BodyState,
+        pivot_birth: Vector3<f64>,
+    ) -> Result<Self, RigidBodyError> {
+        if !initial.is_finite() || !pivot_birth.iter().all(|x| x.is_finite()) {
             return Err(RigidBodyError::NonFiniteState);
         }
         Ok(Self {
             params,
             state: initial,
+            pivot_birth,
         })
+    }
+
+    /// The pivot point now (camera frame).
+    #[must_use]
+    pub fn pivot(&self) -> Vector3<f64> {
+        self.state.pose.transform_point(&self.pivot_birth)
     }
 
     /// The current estimate.
@@ -311,6 +335,7 @@ impl RigidBodyFilter {
         Ok(predict_constant_velocity(
             &self.state,
             [self.params.angular_accel_psd, self.params.linear_accel_psd],
+            &self.pivot(),
             dt_secs,
         ))
     }
@@ -324,22 +349,31 @@ impl RigidBodyFilter {
         check_dt(dt_secs)?;
         let s = &self.state;
         let mut cov = Matrix12::zeros();
+        let pivot = self.pivot();
         let q = white_accel_noise(
             [self.params.angular_accel_psd, self.params.linear_accel_psd],
+            &pivot,
             dt_secs,
         );
         cov.fixed_view_mut::<6, 6>(0, 0)
             .copy_from(&(s.cov.fixed_view::<6, 6>(0, 0) + q.fixed_view::<6, 6>(0, 0)));
         let [sw, sv] = self.params.stop_velocity_std;
-        for i in 0..3 {
-            cov[(i + 6, i + 6)] = sw * sw;
-            cov[(i + 9, i + 9)] = sv * sv;
-        }
+        cov.fixed_view_mut::<6, 6>(6, 6)
+            .copy_from(&twist_cov_about(&pivot, sw * sw, sv * sv));
         Ok(BodyState {
             pose: s.pose,
             velocity: Twist::ZERO,
             cov,
         })
+    }
+
+    /// `true` when the velocity differs from zero by more than
+    /// [`RigidBodyParams::moving_chi2`] (squared Mahalanobis distance, 6 dof).
+    #[must_use]
+    pub fn is_moving(&self) -> bool {
+        let v = self.state.velocity.to_vector();
+        let p = symmetrize6(&self.state.cov.fixed_view::<6, 6>(6, 6).into_owned());
+        nalgebra::Cholesky::new(p).is_some_and(|c| v.dot(&c.solve(&v)) > self.params.moving_chi2)
     }
 
     /// Squared Mahalanobis distance of a feature under the current state (for assigning features
@@ -372,7 +406,14 @@ impl RigidBodyFilter {
         }
         inliers.iter_mut().for_each(|m| *m = false);
         let cv = self.predict_constant_velocity(dt_secs)?;
-        let stop = self.predict_stop(dt_secs)?;
+        // "Sudden stop" is a hypothesis about a body in motion: while the velocity is not
+        // significantly different from zero it only duplicates constant velocity with a tighter
+        // covariance, and letting it win would keep resetting the velocity the filter is learning.
+        let stop = if self.is_moving() {
+            Some(self.predict_stop(dt_secs)?)
+        } else {
+            None
+        };
         if let Some(e) = external {
             if !e.is_finite() {
                 return Err(RigidBodyError::NonFiniteState);
@@ -381,7 +422,7 @@ impl RigidBodyFilter {
         let mut best: Option<(ProcessKind, BodyState, f64, usize)> = None;
         let candidates = [
             (ProcessKind::ConstantVelocity, Some(cv)),
-            (ProcessKind::Stop, Some(stop)),
+            (ProcessKind::Stop, stop),
             (ProcessKind::External, external.copied()),
         ];
         for (kind, pred) in candidates {
@@ -458,17 +499,26 @@ impl RigidBodyFilter {
 }
 
 /// Constant-velocity prediction of a pose + velocity state `dt` ahead with white-acceleration
-/// noise of spectral densities `accel_psd = [angular, linear]`: `pose ← exp(v dt) pose`, `v ← v`,
-/// and the error-state Jacobian `⎡Ad(exp(v dt))  J_l(v dt) dt; 0 I⎤`.
+/// noise of spectral densities `accel_psd = [angular, linear]` about the point `pivot` (camera
+/// frame, e.g. the body's centroid now): `pose ← exp(v dt) pose`, `v ← v`, and the error-state
+/// Jacobian `⎡Ad(exp(v dt))  J_l(v dt) dt; 0 I⎤`.
+///
+/// The noise is defined about a point of the body because an angular acceleration about the
+/// camera origin, metres away, would also be a large linear acceleration of the body.
 #[must_use]
-pub fn predict_constant_velocity(state: &BodyState, accel_psd: [f64; 2], dt: f64) -> BodyState {
+pub fn predict_constant_velocity(
+    state: &BodyState,
+    accel_psd: [f64; 2],
+    pivot: &Vector3<f64>,
+    dt: f64,
+) -> BodyState {
     let step = state.velocity.scaled(dt);
     let delta = Se3::exp(&step);
     let mut f = Matrix12::identity();
     f.fixed_view_mut::<6, 6>(0, 0).copy_from(&delta.adjoint());
     f.fixed_view_mut::<6, 6>(0, 6)
         .copy_from(&(se3_left_jacobian(&step) * dt));
-    let cov = f * state.cov * f.transpose() + white_accel_noise(accel_psd, dt);
+    let cov = f * state.cov * f.transpose() + white_accel_noise(accel_psd, pivot, dt);
     BodyState {
         pose: delta * state.pose,
         velocity: state.velocity,
@@ -476,17 +526,34 @@ pub fn predict_constant_velocity(state: &BodyState, accel_psd: [f64; 2], dt: f64
     }
 }
 
-/// Discretised white-acceleration noise over `dt` for a `[pose; velocity]` error state.
-fn white_accel_noise(accel_psd: [f64; 2], dt: f64) -> Matrix12 {
+/// A diagonal twist covariance (`angular_var`·I, `linear_var`·I) about `pivot`, expressed in the
+/// camera frame: `Ad(T_pivot) diag Ad(T_pivot)ᵀ`.
+#[must_use]
+pub fn twist_cov_about(pivot: &Vector3<f64>, angular_var: f64, linear_var: f64) -> Matrix6<f64> {
+    let d = Matrix6::from_diagonal(&Vector6::new(
+        angular_var,
+        angular_var,
+        angular_var,
+        linear_var,
+        linear_var,
+        linear_var,
+    ));
+    let ad = Se3::from_translation(*pivot).adjoint();
+    ad * d * ad.transpose()
+}
+
+/// Discretised white-acceleration noise over `dt` for a `[pose; velocity]` error state, with the
+/// accelerations about `pivot`.
+fn white_accel_noise(accel_psd: [f64; 2], pivot: &Vector3<f64>, dt: f64) -> Matrix12 {
+    let d = twist_cov_about(pivot, accel_psd[0], accel_psd[1]);
     let mut q = Matrix12::zeros();
-    for (offset, psd) in [(0usize, accel_psd[0]), (3, accel_psd[1])] {
-        for i in offset..offset + 3 {
-            q[(i, i)] = psd * dt * dt * dt / 3.0;
-            q[(i, i + 6)] = psd * dt * dt / 2.0;
-            q[(i + 6, i)] = psd * dt * dt / 2.0;
-            q[(i + 6, i + 6)] = psd * dt;
-        }
-    }
+    q.fixed_view_mut::<6, 6>(0, 0)
+        .copy_from(&(d * (dt * dt * dt / 3.0)));
+    q.fixed_view_mut::<6, 6>(0, 6)
+        .copy_from(&(d * (dt * dt / 2.0)));
+    q.fixed_view_mut::<6, 6>(6, 0)
+        .copy_from(&(d * (dt * dt / 2.0)));
+    q.fixed_view_mut::<6, 6>(6, 6).copy_from(&(d * dt));
     q
 }
 
@@ -605,6 +672,8 @@ mod tests {
 
     const DT: f64 = 1.0 / 30.0;
     const SIGMA_M: f64 = 0.003;
+    /// Centre of the test clouds.
+    const CENTRE: Vector3<f64> = Vector3::new(0.0, 0.0, 1.2);
 
     fn cloud(rng: &mut Pcg64, n: usize) -> [Vector3<f64>; 64] {
         let mut pts = [Vector3::zeros(); 64];
@@ -643,9 +712,12 @@ mod tests {
         let mut rng = Pcg64::seed_from_u64(7);
         let birth = cloud(&mut rng, 50);
         let v_true = Twist::new(Vector3::new(0.0, 0.4, 0.1), Vector3::new(0.05, 0.0, -0.02));
-        let mut f =
-            RigidBodyFilter::new(RigidBodyParams::default(), BodyState::at_rest([1.0, 0.3]))
-                .unwrap();
+        let mut f = RigidBodyFilter::new(
+            RigidBodyParams::default(),
+            BodyState::at_rest(&CENTRE, [1.0, 0.3]),
+            CENTRE,
+        )
+        .unwrap();
         let mut obs = [FeatureObservation {
             birth: Vector3::zeros(),
             birth_cov: Matrix3::zeros(),
@@ -676,9 +748,12 @@ mod tests {
         let mut rng = Pcg64::seed_from_u64(3);
         let birth = cloud(&mut rng, 40);
         let v = Twist::new(Vector3::new(0.0, 0.0, 0.8), Vector3::new(0.2, 0.0, 0.0));
-        let mut f =
-            RigidBodyFilter::new(RigidBodyParams::default(), BodyState::at_rest([1.0, 0.3]))
-                .unwrap();
+        let mut f = RigidBodyFilter::new(
+            RigidBodyParams::default(),
+            BodyState::at_rest(&CENTRE, [1.0, 0.3]),
+            CENTRE,
+        )
+        .unwrap();
         let mut obs = [FeatureObservation {
             birth: Vector3::zeros(),
             birth_cov: Matrix3::zeros(),
@@ -733,9 +808,12 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error_and_leaves_state_unchanged() {
-        let mut f =
-            RigidBodyFilter::new(RigidBodyParams::default(), BodyState::at_rest([1.0, 0.3]))
-                .unwrap();
+        let mut f = RigidBodyFilter::new(
+            RigidBodyParams::default(),
+            BodyState::at_rest(&CENTRE, [1.0, 0.3]),
+            CENTRE,
+        )
+        .unwrap();
         let before = *f.state();
         let obs = [FeatureObservation {
             birth: Vector3::new(0.0, 0.0, 1.0),
@@ -761,6 +839,6 @@ mod tests {
         bad.cov[(0, 0)] = f64::INFINITY;
         assert!(f.step(DT, Some(&bad), &obs, &mut mask).is_err());
         assert_eq!(*f.state(), before);
-        assert!(RigidBodyFilter::new(RigidBodyParams::default(), bad).is_err());
+        assert!(RigidBodyFilter::new(RigidBodyParams::default(), bad, CENTRE).is_err());
     }
 }

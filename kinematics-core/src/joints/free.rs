@@ -128,17 +128,29 @@ impl RigidFilter {
 pub struct DisconnectedFilter {
     params: JointParams,
     state: BodyState,
+    reference: Vector3<f64>,
 }
 
 impl DisconnectedFilter {
-    /// Free motion starting at the identity, at rest within [`JointParams::rate_prior_std`].
+    /// Free motion starting at the identity, at rest within [`JointParams::rate_prior_std`], with
+    /// accelerations about `reference` (the child's centroid).
     #[must_use]
-    pub fn new(params: JointParams) -> Self {
+    pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
         let s = params.rate_prior_std;
+        let reference = if reference.iter().all(|x| x.is_finite()) {
+            reference
+        } else {
+            Vector3::zeros()
+        };
         Self {
             params,
-            state: BodyState::at_rest([s, s]),
+            state: BodyState::at_rest(&reference, [s, s]),
+            reference,
         }
+    }
+
+    fn pivot(&self) -> Vector3<f64> {
+        self.state.pose.transform_point(&self.reference)
     }
 
     /// The free relative pose starts at the reference offset's prior (before any step).
@@ -148,7 +160,12 @@ impl DisconnectedFilter {
 
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
-        let pred = predict_constant_velocity(&self.state, self.params.free_accel_psd, dt_secs);
+        let pred = predict_constant_velocity(
+            &self.state,
+            self.params.free_accel_psd,
+            &self.pivot(),
+            dt_secs,
+        );
         let y = innovation(m, &pred.pose);
         let mut h = SMatrix::<f64, 6, 12>::zeros();
         h.fixed_view_mut::<6, 6>(0, 0)
@@ -167,7 +184,12 @@ impl DisconnectedFilter {
 
     pub(crate) fn predict_motion(&self, dt_secs: f64) -> Result<RelativeMotion, JointError> {
         check_dt(dt_secs)?;
-        let pred = predict_constant_velocity(&self.state, self.params.free_accel_psd, dt_secs);
+        let pred = predict_constant_velocity(
+            &self.state,
+            self.params.free_accel_psd,
+            &self.pivot(),
+            dt_secs,
+        );
         Ok(RelativeMotion {
             pose: pred.pose,
             cov: pred.pose_cov(),

@@ -347,20 +347,7 @@ impl JointParams {
     }
 }
 
-/// A diagonal twist covariance (`angular_var` I, `linear_var` I) about `point`, expressed in the
-/// camera frame: `Ad(T_point) diag Ad(T_point)ᵀ`.
-pub(crate) fn cov_about(point: &Vector3<f64>, angular_var: f64, linear_var: f64) -> Matrix6<f64> {
-    let d = Matrix6::from_diagonal(&nalgebra::Vector6::new(
-        angular_var,
-        angular_var,
-        angular_var,
-        linear_var,
-        linear_var,
-        linear_var,
-    ));
-    let ad = Se3::from_translation(*point).adjoint();
-    ad * d * ad.transpose()
-}
+pub(crate) use crate::rigid_body::twist_cov_about as cov_about;
 
 /// The constant offset of the relative motion learnt while the pair was at rest: what the
 /// one-degree-of-freedom filters start from when motion reveals their axis.
@@ -443,7 +430,7 @@ impl JointPair {
             rigid: RigidFilter::new(params, reference_point),
             prismatic: PrismaticFilter::new(params, reference_point),
             revolute: RevoluteFilter::new(params, reference_point),
-            disconnected: DisconnectedFilter::new(params),
+            disconnected: DisconnectedFilter::new(params, reference_point),
             selection,
             log_evidence: [0.0; 4],
             frames: 0,
