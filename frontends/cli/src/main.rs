@@ -1,6 +1,16 @@
 //! `ipercept`: interactive perception of articulated objects from the command line.
 
+mod demo;
+mod eval;
+mod formats;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
 use clap::{CommandFactory, Parser, Subcommand};
+
+/// Exit code for bad usage or bad input (clap uses the same for usage errors).
+const EXIT_BAD_INPUT: u8 = 2;
 
 /// Interactive perception of articulated objects: rigid bodies, their motion and the joints between them.
 #[derive(Debug, Parser)]
@@ -11,15 +21,98 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Estimate the joint of a simulated two-body scene and compare it with the ground truth.
+    #[command(long_about = DEMO_HELP)]
+    Demo {
+        /// The scene.
+        #[arg(value_enum, default_value_t = demo::Scene::Revolute)]
+        scene: demo::Scene,
+        /// Seed of the scene's geometry and noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Directory for model.json and groundtruth.json (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "out/demo")]
+        out: PathBuf,
+    },
+    /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
+    #[command(long_about = EVAL_HELP)]
+    Eval {
+        /// The estimated model (model.json).
+        #[arg(long, value_name = "FILE")]
+        model: PathBuf,
+        /// The ground truth (groundtruth.json).
+        #[arg(long, value_name = "FILE")]
+        groundtruth: PathBuf,
+    },
+}
 
-fn main() -> anyhow::Result<()> {
-    let cli = Cli::parse();
-    match cli.command {
-        None => {
-            Cli::command().print_help()?;
+const DEMO_HELP: &str = "\
+Estimate the joint of a simulated two-body scene and compare it with the ground truth.
+
+Two rigid bodies of 50 points each (a static \"cabinet\" and a door or drawer in front of it) are
+observed at 30 Hz with 3 mm Gaussian noise for 4 s: 0.5 s at rest, 3 s of motion, 0.5 s at rest.
+revolute: the child turns 60° about a hinge; prismatic: it slides 20 cm; rigid: both bodies move
+together; disconnected: the child moves freely. The rigid-body filters and the joint filters run
+frame by frame, as an online estimator would.
+
+Prints, per body pair, the selected joint type, the type probabilities, the axis, the axis point,
+the joint value with their standard deviations, and the errors against the ground truth. Writes
+OUT/model.json (the estimated model) and OUT/groundtruth.json (the scene's truth) in the formats
+of DESIGN.md; `ipercept eval` scores one against the other.
+
+Frames: everything is in the camera frame at t = 0 (metres, radians). Body frames coincide with the
+camera frame at t = 0, so `cam_from_body` in groundtruth.json is each moving body's displacement
+since t = 0. There are no images: model.json has empty `pixels`, groundtruth.json has no `camera`
+and no rgb/depth/mask paths, and its bodies carry their `centroid` at t = 0.";
+
+const EVAL_HELP: &str = "\
+Score a model.json against a groundtruth.json; prints the metrics as JSON on stdout:
+
+  {\"joints\":[{\"parent\",\"child\",\"true_type\",\"estimated_type\",\"type_correct\",
+    \"axis_error_deg\",\"point_error_m\",\"value_rms\",\"value_frames\"}]}
+
+One entry per ground-truth joint. The model's joint with the same (parent, child), in that order,
+is matched to it; a pair the model does not list counts as estimated \"disconnected\". Metrics that
+do not apply are null.
+
+axis_error_deg: angle between estimated and true axis, sign-agnostic (min(a, 180° - a)), when both
+  joints have an axis.
+point_error_m: for revolute joints, the distance from the estimated axis line to the true axis
+  point closest to the child body's centroid (the `centroid` of the ground-truth body; when the
+  file does not give one, the true axis `point` itself is used).
+value_rms: RMS of the joint-value error (rad or m) over the frames present in both the ground
+  truth and the model's trajectory (matched by timestamp within 1 µs) after convergence, i.e.
+  where the true value has reached 25 % of its largest magnitude; the estimated value's sign
+  follows its axis. Only when the estimated type equals the true type and is revolute or
+  prismatic; value_frames counts the frames used.
+
+Exit code 2 with a one-line cause when a file is missing or not valid.";
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
+        Command::Demo { scene, seed, out } => demo::run(scene, seed, &out),
+        Command::Eval { model, groundtruth } => {
+            let m = formats::read_model(&model)?;
+            let g = formats::read_groundtruth(&groundtruth)?;
+            let metrics = eval::evaluate(&m, &g);
+            println!("{}", serde_json::to_string_pretty(&metrics)?);
             Ok(())
         }
-        Some(command) => match command {},
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => Cli::command().print_help().map_err(anyhow::Error::from),
+        Some(command) => run(command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(EXIT_BAD_INPUT)
+        }
     }
 }

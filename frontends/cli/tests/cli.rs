@@ -1,9 +1,111 @@
-//! The `ipercept` binary answers `--version` and `--help`.
+//! The `ipercept` binary end to end: `--version`/`--help`, `demo` on simulated scenes checked
+//! against the ground truth it writes, `eval` on the demo's output, and the exit code 2 with a
+//! one-line cause on bad usage and bad input.
 
-use std::process::Command;
+// As clippy.toml says, tests may unwrap; `allow-unwrap-in-tests` covers `#[test]` functions only,
+// not the helpers of an integration-test crate.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+/// Largest acceptable axis error of the demo scenes (deg).
+const AXIS_TOL_DEG: f64 = 1.0;
+/// Exit code for bad usage or bad input.
+const EXIT_BAD_INPUT: i32 = 2;
 
 fn ipercept() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ipercept"))
+}
+
+/// A fresh directory for one test (unique per test name and test process).
+fn scratch(test: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ipercept-cli-{test}-{}", std::process::id()));
+    let _ = fs::remove_dir_all(&dir);
+    fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+fn read_json(path: &Path) -> Value {
+    let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn vec3(v: &Value) -> [f64; 3] {
+    let a = v.as_array().expect("a 3-vector");
+    assert_eq!(a.len(), 3, "{v}");
+    [0, 1, 2].map(|i| a[i].as_f64().expect("a number"))
+}
+
+/// Sign-agnostic angle between two axes (deg), computed here independently of the binary.
+fn axis_error_deg(a: [f64; 3], b: [f64; 3]) -> f64 {
+    let dot: f64 = (0..3).map(|i| a[i] * b[i]).sum();
+    let na = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let nb = b.iter().map(|x| x * x).sum::<f64>().sqrt();
+    (dot / (na * nb)).abs().min(1.0).acos().to_degrees()
+}
+
+/// Runs `ipercept demo ARGS --out DIR` and returns `(model, groundtruth)`.
+fn demo(dir: &Path, args: &[&str]) -> (Value, Value) {
+    let out = ipercept()
+        .arg("demo")
+        .args(args)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "demo {args:?}: {}", stderr(&out));
+    (
+        read_json(&dir.join("model.json")),
+        read_json(&dir.join("groundtruth.json")),
+    )
+}
+
+/// Checks the single joint of a demo's model against its ground truth: type and axis.
+fn check_single_joint(model: &Value, gt: &Value, expected: &str) {
+    assert_eq!(model["format"], "ipercept.model/1");
+    assert_eq!(gt["format"], "ipercept.groundtruth/1");
+    let frames = gt["frames"].as_array().unwrap();
+    assert_eq!(model["frames"].as_u64(), Some(frames.len() as u64));
+    let joints = model["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 1, "{joints:?}");
+    let j = &joints[0];
+    assert_eq!(j["type"], expected);
+    assert_eq!(
+        (j["parent"].as_u64(), j["child"].as_u64()),
+        (Some(0), Some(1))
+    );
+    let p = &j["probabilities"];
+    let sum: f64 = ["revolute", "prismatic", "rigid", "disconnected"]
+        .iter()
+        .map(|k| p[*k].as_f64().unwrap())
+        .sum();
+    assert!((sum - 1.0).abs() < 1e-9, "{p}");
+    assert_eq!(j["trajectory"].as_array().unwrap().len(), frames.len());
+    let truth = &gt["joints"][0];
+    assert_eq!(truth["type"], expected);
+    let err = axis_error_deg(vec3(&j["axis"]), vec3(&truth["axis"]));
+    assert!(err < AXIS_TOL_DEG, "axis error {err}°");
+    assert_eq!(j.get("point").is_some(), expected == "revolute", "{j}");
+    let bodies = model["bodies"].as_array().unwrap();
+    assert_eq!(bodies.len(), 2);
+    assert_eq!(bodies[0]["static"], true);
+    assert_eq!(bodies[1]["static"], false);
+    assert_eq!(bodies[1]["features"], 50);
+    assert_eq!(bodies[1]["pixels"], Value::Array(vec![]));
+    // Body 1's pose at the end is a proper row-major rigid transform.
+    let pose = frames.last().unwrap()["cam_from_body"]["1"]
+        .as_array()
+        .unwrap();
+    assert_eq!(pose.len(), 16);
+    assert_eq!(pose[15].as_f64(), Some(1.0));
 }
 
 #[test]
@@ -14,5 +116,148 @@ fn version_and_help() {
     assert!(text.starts_with("ipercept "), "{text}");
     let out = ipercept().arg("--help").output().unwrap();
     assert!(out.status.success());
-    assert!(String::from_utf8(out.stdout).unwrap().contains("Usage"));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("Usage"));
+    assert!(text.contains("demo") && text.contains("eval"), "{text}");
+}
+
+#[test]
+fn demo_defaults_to_revolute_in_out_demo_and_is_accurate() {
+    let dir = scratch("demo-revolute");
+    let out = ipercept().arg("demo").current_dir(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("revolute") && text.contains("axis error"),
+        "{text}"
+    );
+    let out_dir = dir.join("out").join("demo");
+    let model = read_json(&out_dir.join("model.json"));
+    let gt = read_json(&out_dir.join("groundtruth.json"));
+    check_single_joint(&model, &gt, "revolute");
+    // No temporary file is left behind by the atomic write.
+    let names: Vec<_> = fs::read_dir(&out_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn demo_prismatic_is_accurate() {
+    let dir = scratch("demo-prismatic");
+    let (model, gt) = demo(&dir, &["prismatic", "--seed", "1"]);
+    check_single_joint(&model, &gt, "prismatic");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_scores_the_demo_output() {
+    let dir = scratch("eval");
+    demo(&dir, &["revolute", "--seed", "2"]);
+    let out = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(dir.join("model.json"))
+        .arg("--groundtruth")
+        .arg(dir.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let metrics: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let joints = metrics["joints"].as_array().unwrap();
+    assert_eq!(joints.len(), 1);
+    let j = &joints[0];
+    assert_eq!(j["true_type"], "revolute");
+    assert_eq!(j["estimated_type"], "revolute");
+    assert_eq!(j["type_correct"], true);
+    let axis = j["axis_error_deg"].as_f64().unwrap();
+    assert!(axis < AXIS_TOL_DEG, "{j}");
+    assert!(j["point_error_m"].as_f64().unwrap() < 0.01, "{j}");
+    let rms = j["value_rms"].as_f64().unwrap();
+    assert!(rms < 2f64.to_radians(), "{j}");
+    assert!(j["value_frames"].as_u64().unwrap() > 0, "{j}");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_with_a_missing_file_exits_2_and_names_it() {
+    let dir = scratch("eval-missing");
+    let missing = dir.join("no-such-model.json");
+    let gt = dir.join("groundtruth.json");
+    fs::write(&gt, "{}").unwrap();
+    let out = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(&missing)
+        .arg("--groundtruth")
+        .arg(&gt)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    let err = stderr(&out);
+    assert!(err.starts_with("error: "), "{err}");
+    assert!(err.contains(&*missing.to_string_lossy()), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn eval_with_corrupt_json_exits_2() {
+    let dir = scratch("eval-corrupt");
+    let (model, gt) = (dir.join("model.json"), dir.join("groundtruth.json"));
+    fs::write(&model, "{\"format\": \"ipercept.model/1\", \"frames\": ").unwrap();
+    fs::write(&gt, "{}").unwrap();
+    let run = |m: &Path, g: &Path| {
+        ipercept()
+            .arg("eval")
+            .arg("--model")
+            .arg(m)
+            .arg("--groundtruth")
+            .arg(g)
+            .output()
+            .unwrap()
+    };
+    let out = run(&model, &gt);
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    let err = stderr(&out);
+    assert!(
+        err.contains(&*model.to_string_lossy()) && err.contains("JSON"),
+        "{err}"
+    );
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    // Valid JSON of the wrong format is bad input too.
+    fs::write(&model, "{\"format\": \"ipercept.groundtruth/1\"}").unwrap();
+    let out = run(&model, &gt);
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    assert!(stderr(&out).contains("format"), "{}", stderr(&out));
+    let _ = fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn demo_with_an_unknown_scene_exits_2() {
+    let out = ipercept().args(["demo", "trebuchet"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    assert!(stderr(&out).contains("trebuchet"), "{}", stderr(&out));
+}
+
+#[test]
+fn demo_with_an_unwritable_out_exits_2() {
+    let dir = scratch("demo-unwritable");
+    // A regular file where the output directory should be: even root cannot write there.
+    let blocker = dir.join("file");
+    fs::write(&blocker, "").unwrap();
+    let out = ipercept()
+        .arg("demo")
+        .arg("--out")
+        .arg(blocker.join("sub"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
+    let err = stderr(&out);
+    assert!(err.starts_with("error: cannot write "), "{err}");
+    assert!(err.contains("model.json"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+    let _ = fs::remove_dir_all(&dir);
 }
