@@ -63,7 +63,7 @@ fn frame_pose(
         })
         .collect();
     let all = vec![true; features.len()];
-    match fit_pose(start, &features, &all) {
+    match fit_pose(start, &features, &all, false) {
         Some(p) => p,
         None => panic!("the simulated points do not fix a pose"),
     }

@@ -71,9 +71,11 @@ fn scene() -> Scene {
         .collect();
     // About 23 °/s and 6 cm/s: a door or drawer pulled by hand.
     let twist = Twist::new(Vector3::new(0.1, 0.4, 0.05), Vector3::new(0.05, 0.0, -0.03));
+    let centroid = truth.iter().sum::<Vector3<f64>>() / truth.len() as f64;
     let mut filter = match RigidBodyFilter::new(
         RigidBodyParams::default(),
-        BodyState::at_rest(BIRTH_VELOCITY_STD),
+        BodyState::at_rest(&centroid, BIRTH_VELOCITY_STD),
+        centroid,
     ) {
         Ok(f) => f,
         Err(e) => panic!("filter: {e}"),
@@ -133,6 +135,7 @@ fn bench_rigid_body(c: &mut Criterion) {
                 black_box(&s.predicted_pose),
                 black_box(&s.next),
                 black_box(&all),
+                false,
             )
         })
     });
