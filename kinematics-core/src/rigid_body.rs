@@ -31,9 +31,9 @@ use core::fmt;
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
-use crate::ekf::{information_correction, EkfError, PointMeasurement};
+use crate::ekf::{joseph_correction, EkfError};
 use crate::math;
-use crate::se3::{point_left_jacobian, se3_left_jacobian, Se3, Twist};
+use crate::se3::{hat, se3_left_jacobian, Se3, Twist};
 
 /// 12×12 matrix.
 pub type Matrix12 = SMatrix<f64, 12, 12>;
@@ -42,6 +42,8 @@ pub type Vector12 = SMatrix<f64, 12, 1>;
 
 /// χ² quantile with 3 degrees of freedom at 99.9 %: the default feature gate.
 pub const CHI2_3DOF_999: f64 = 16.266;
+/// A running product of determinants is folded into its logarithm once it leaves this range.
+const DET_PRODUCT_RANGE: (f64, f64) = (1e-150, 1e150);
 /// Gauss–Newton iterations for the single-frame pose.
 const FRAME_POSE_ITERATIONS: usize = 3;
 
@@ -116,6 +118,10 @@ pub struct RigidBodyParams {
     pub gate_chi2: f64,
     /// Minimum number of inliers for an update (default 3: three non-collinear points fix a pose).
     pub min_inliers: usize,
+    /// Process models are compared on about this many features spread over the set (default
+    /// 24, i.e. 72 measured coordinates: ample to tell a stopped body from a moving one); 0 uses
+    /// all. The winner is then updated with every feature.
+    pub selection_features: usize,
     /// The body counts as moving, and the sudden-stop model is tried, when its velocity differs
     /// from zero by more than this squared Mahalanobis distance (6 dof; default 16.8, 99 %).
     pub moving_chi2: f64,
@@ -129,6 +135,7 @@ impl Default for RigidBodyParams {
             stop_velocity_std: [0.05, 0.01],
             gate_chi2: CHI2_3DOF_999,
             min_inliers: 3,
+            selection_features: 24,
             moving_chi2: 16.81,
         }
     }
@@ -193,12 +200,10 @@ pub struct FeatureObservation {
 
 impl FeatureObservation {
     fn is_finite(&self) -> bool {
-        self.birth
-            .iter()
-            .chain(self.current.iter())
-            .chain(self.birth_cov.iter())
-            .chain(self.cov.iter())
-            .all(|x| x.is_finite())
+        // NaN and ±∞ survive a sum (∞ − ∞ is NaN), so one check covers all 24 numbers; values
+        // so large that their sum overflows are rejected too, which is what they deserve.
+        let sum = self.birth.sum() + self.current.sum() + self.birth_cov.sum() + self.cov.sum();
+        sum.is_finite()
     }
 }
 
@@ -380,7 +385,9 @@ impl RigidBodyFilter {
     /// to the body that predicts them best).
     #[must_use]
     pub fn mahalanobis_sq(&self, feature: &FeatureObservation) -> Option<f64> {
-        let g = gate_feature(&self.state, feature)?;
+        let s = &self.state;
+        let p = PoseCovBlocks::new(&s.cov);
+        let g = gate_feature(&s.pose, s.pose.rotation.matrix(), &p, feature)?;
         Some(g.d2)
     }
 
@@ -419,81 +426,131 @@ impl RigidBodyFilter {
                 return Err(RigidBodyError::NonFiniteState);
             }
         }
-        let mut best: Option<(ProcessKind, BodyState, f64, usize)> = None;
         let candidates = [
-            (ProcessKind::ConstantVelocity, Some(cv)),
-            (ProcessKind::Stop, stop),
-            (ProcessKind::External, external.copied()),
+            (ProcessKind::ConstantVelocity, Some(&cv)),
+            (ProcessKind::Stop, stop.as_ref()),
+            (ProcessKind::External, external),
         ];
-        for (kind, pred) in candidates {
-            let Some(pred) = pred else { continue };
-            let (score, count) = self.score(&pred, features);
-            if best.is_none_or(|b| score > b.2) {
-                best = Some((kind, pred, score, count));
+        let n_candidates = candidates.iter().filter(|c| c.1.is_some()).count();
+        let mut best: Option<(ProcessKind, &BodyState, f64)> = None;
+        if n_candidates > 1 {
+            // Spread the subsample over the whole feature set.
+            let n = features.len();
+            let k = self.params.selection_features;
+            let stride = if k == 0 || n <= k { 1 } else { n / k };
+            for (kind, pred) in candidates {
+                let Some(pred) = pred else { continue };
+                let (score, _) = self.score(pred, features, stride, None);
+                if best.is_none_or(|b| score > b.2) {
+                    best = Some((kind, pred, score));
+                }
             }
+        } else {
+            best = candidates
+                .into_iter()
+                .find_map(|(kind, pred)| pred.map(|p| (kind, p, 0.0)));
         }
-        let Some((process, pred, score, count)) = best else {
+        let Some((process, pred, _)) = best else {
             return Err(RigidBodyError::NonFiniteState);
         };
-        if count < self.params.min_inliers {
-            return Err(RigidBodyError::TooFewInliers { inliers: count });
-        }
-        for (f, m) in features.iter().zip(inliers.iter_mut()) {
-            *m = gate_feature(&pred, f).is_some_and(|g| g.d2 <= self.params.gate_chi2);
-        }
-        let measurements = features
-            .iter()
-            .zip(inliers.iter())
-            .filter(|(_, &m)| m)
-            .map(|(f, _)| point_measurement(&pred, f));
-        let correction = match information_correction(&pred.cov, measurements) {
-            Ok(c) => c,
-            Err(e) => {
-                inliers.iter_mut().for_each(|m| *m = false);
-                return Err(e.into());
-            }
+        // One pass over the winner: gate, flag and accumulate the inliers' information.
+        let mut acc = PoseInformation::ZERO;
+        let (score, count) = self.score(pred, features, 1, Some((&mut *inliers, &mut acc)));
+        let fail = |inliers: &mut [bool], e: RigidBodyError| {
+            inliers.iter_mut().for_each(|m| *m = false);
+            Err(e)
         };
-        let dx = correction.dx;
+        if count < self.params.min_inliers {
+            return fail(inliers, RigidBodyError::TooFewInliers { inliers: count });
+        }
+        if !acc.info.iter().all(|x| x.is_finite()) {
+            return fail(inliers, RigidBodyError::NonFiniteState);
+        }
+        // All features constrain the pose only, so the stacked 3M-dimensional update equals one
+        // 6-D "pose measurement" with the inliers' information Λ and mean Λ⁻¹b: no 12×12 work
+        // per feature.
+        let Some(update) = pose_information_update(&pred.cov, &acc) else {
+            return fail(
+                inliers,
+                RigidBodyError::Ekf(EkfError::NotPositiveDefinite { dim: 6 }),
+            );
+        };
+        let dx = update.dx;
         let new_state = BodyState {
             pose: Se3::exp(&Twist::from_vector(&dx.fixed_rows::<6>(0).into_owned())) * pred.pose,
             velocity: Twist::from_vector(
                 &(pred.velocity.to_vector() + dx.fixed_rows::<6>(6).into_owned()),
             ),
-            cov: symmetrize(&correction.cov),
+            cov: symmetrize(&update.cov),
         };
         if !new_state.is_finite() {
-            inliers.iter_mut().for_each(|m| *m = false);
-            return Err(RigidBodyError::NonFiniteState);
+            return fail(inliers, RigidBodyError::NonFiniteState);
         }
-        let frame_pose = fit_pose(&pred.pose, features, inliers, false);
+        // The single-frame pose: one Gauss–Newton step from the posterior, which is already within
+        // the noise of the frame's optimum, so the step is exact to second order.
+        let frame_pose = accumulate(&new_state.pose, features, inliers, false).and_then(|a| {
+            let chol = nalgebra::Cholesky::new(symmetrize6(&a.info))?;
+            let delta = chol.solve(&a.b);
+            let cov = chol.inverse();
+            let pose = Se3::exp(&Twist::from_vector(&delta)) * new_state.pose;
+            (pose.is_finite() && cov.iter().all(|x| x.is_finite())).then_some((pose, cov))
+        });
         self.state = new_state;
         Ok(StepReport {
             process,
             inliers: count,
             score,
-            nis: correction.report.nis,
+            nis: update.nis,
             frame_pose,
         })
     }
 
-    /// Robust log-likelihood of all features under a prediction, and the number of inliers.
-    fn score(&self, pred: &BodyState, features: &[FeatureObservation]) -> (f64, usize) {
+    /// Robust log-likelihood of every `stride`-th feature under a prediction and the number of
+    /// inliers among them. With `out` (use `stride = 1`), also writes the inlier flags and
+    /// accumulates the inliers' information (effective covariances, birth noise included) at the
+    /// predicted pose.
+    fn score(
+        &self,
+        pred: &BodyState,
+        features: &[FeatureObservation],
+        stride: usize,
+        mut out: Option<(&mut [bool], &mut PoseInformation)>,
+    ) -> (f64, usize) {
         let mut total = 0.0;
+        // Σ ln det Sᵢ as the logarithm of a running product, folded before it leaves range.
+        let mut det_product = 1.0;
         let mut count = 0;
-        for f in features {
-            match gate_feature(pred, f) {
+        let gate = self.params.gate_chi2;
+        let p = PoseCovBlocks::new(&pred.cov);
+        let rot = *pred.pose.rotation.matrix();
+        for (i, f) in features.iter().enumerate().step_by(stride.max(1)) {
+            let mut inlier = false;
+            match gate_feature(&pred.pose, &rot, &p, f) {
                 Some(g) => {
-                    let d2 = g.d2.min(self.params.gate_chi2);
-                    if g.d2 <= self.params.gate_chi2 {
-                        count += 1;
+                    inlier = g.d2 <= gate;
+                    total += -0.5 * (g.d2.min(gate) + 3.0 * math::LN_2PI);
+                    det_product *= g.det_s;
+                    if !(DET_PRODUCT_RANGE.0..DET_PRODUCT_RANGE.1).contains(&det_product) {
+                        total -= 0.5 * math::ln(det_product);
+                        det_product = 1.0;
                     }
-                    total += -0.5 * (d2 + g.ln_det_s + 3.0 * math::LN_2PI);
+                    if let (true, Some((_, acc))) = (inlier, out.as_mut()) {
+                        match Chol3::new(&symmetrize3(&effective_cov(&rot, f))) {
+                            Some(c) => acc.add(&g.q, &c.inverse(), &g.y),
+                            None => inlier = false,
+                        }
+                    }
                 }
                 // A feature that cannot be evaluated (degenerate covariance) scores like an
                 // outlier with unit covariance; it does not favour any model.
-                None => total += -0.5 * (self.params.gate_chi2 + 3.0 * math::LN_2PI),
+                None => total += -0.5 * (gate + 3.0 * math::LN_2PI),
+            }
+            count += usize::from(inlier);
+            if let Some((mask, _)) = out.as_mut() {
+                mask[i] = inlier;
             }
         }
+        total -= 0.5 * math::ln(det_product);
         (total, count)
     }
 }
@@ -566,45 +623,239 @@ fn check_dt(dt_secs: f64) -> Result<(), RigidBodyError> {
 }
 
 /// Effective covariance of `current − pose·birth`: the current noise plus the rotated birth noise.
-fn effective_cov(pose: &Se3, f: &FeatureObservation) -> Matrix3<f64> {
-    let r = pose.rotation.matrix();
-    f.cov + r * f.birth_cov * r.transpose()
+fn effective_cov(rot: &Matrix3<f64>, f: &FeatureObservation) -> Matrix3<f64> {
+    let b = &f.birth_cov;
+    // An isotropic birth covariance (the common case) is the same in every orientation.
+    let isotropic = b[(0, 1)] == 0.0
+        && b[(0, 2)] == 0.0
+        && b[(1, 2)] == 0.0
+        && b[(1, 0)] == 0.0
+        && b[(2, 0)] == 0.0
+        && b[(2, 1)] == 0.0
+        && b[(0, 0)] == b[(1, 1)]
+        && b[(1, 1)] == b[(2, 2)];
+    if isotropic {
+        f.cov + b
+    } else {
+        f.cov + rot * b * rot.transpose()
+    }
 }
 
-fn point_measurement(pred: &BodyState, f: &FeatureObservation) -> PointMeasurement<12> {
-    let q = pred.pose * f.birth;
-    let mut h = SMatrix::<f64, 3, 12>::zeros();
-    h.fixed_view_mut::<3, 6>(0, 0)
-        .copy_from(&point_left_jacobian(&q));
-    PointMeasurement {
-        innovation: f.current - q,
-        jacobian: h,
-        cov: effective_cov(&pred.pose, f),
+/// `L D Lᵀ` factorisation of a symmetric positive definite 3×3 matrix (unit lower-triangular
+/// `L`, diagonal `D`), unrolled and without square roots: this runs for every feature in every
+/// pass, where nalgebra's generic Cholesky dominated the profile.
+struct Chol3 {
+    /// `l21, l31, l32`.
+    l: [f64; 3],
+    /// `1/d1, 1/d2, 1/d3`.
+    d_inv: [f64; 3],
+    /// `d1 d2 d3 = det M`.
+    det: f64,
+}
+
+impl Chol3 {
+    /// `None` unless `m` (its lower triangle is used) is positive definite and finite.
+    #[inline]
+    fn new(m: &Matrix3<f64>) -> Option<Self> {
+        let d1 = m[(0, 0)];
+        if d1.is_nan() || d1 <= 0.0 {
+            return None;
+        }
+        let i1 = 1.0 / d1;
+        let l21 = m[(1, 0)] * i1;
+        let l31 = m[(2, 0)] * i1;
+        let d2 = m[(1, 1)] - l21 * m[(1, 0)];
+        if d2.is_nan() || d2 <= 0.0 {
+            return None;
+        }
+        let i2 = 1.0 / d2;
+        let l32 = (m[(2, 1)] - l31 * m[(1, 0)]) * i2;
+        let d3 = m[(2, 2)] - l31 * m[(2, 0)] - l32 * l32 * d2;
+        if !(d3 > 0.0 && d3.is_finite()) {
+            return None;
+        }
+        Some(Self {
+            l: [l21, l31, l32],
+            d_inv: [i1, i2, 1.0 / d3],
+            det: d1 * d2 * d3,
+        })
+    }
+
+    /// `L⁻¹ y`.
+    #[inline]
+    fn forward(&self, y: &Vector3<f64>) -> Vector3<f64> {
+        let [l21, l31, l32] = self.l;
+        let z1 = y.x;
+        let z2 = y.y - l21 * z1;
+        let z3 = y.z - l31 * z1 - l32 * z2;
+        Vector3::new(z1, z2, z3)
+    }
+
+    /// `yᵀ M⁻¹ y = Σ zᵢ² / dᵢ` with `z = L⁻¹ y`.
+    #[inline]
+    fn mahalanobis_sq(&self, y: &Vector3<f64>) -> f64 {
+        let z = self.forward(y);
+        z.x * z.x * self.d_inv[0] + z.y * z.y * self.d_inv[1] + z.z * z.z * self.d_inv[2]
+    }
+
+    /// `M⁻¹ = L⁻ᵀ D⁻¹ L⁻¹`.
+    #[inline]
+    fn inverse(&self) -> Matrix3<f64> {
+        let [l21, l31, l32] = self.l;
+        // L⁻¹ is unit lower-triangular with these entries.
+        let i21 = -l21;
+        let i32 = -l32;
+        let i31 = l21 * l32 - l31;
+        let li = Matrix3::new(1.0, 0.0, 0.0, i21, 1.0, 0.0, i31, i32, 1.0);
+        let d = Matrix3::from_diagonal(&Vector3::new(self.d_inv[0], self.d_inv[1], self.d_inv[2]));
+        li.transpose() * d * li
     }
 }
 
 struct Gate {
     d2: f64,
-    ln_det_s: f64,
+    /// `det S` (its logarithm is taken in batches by the caller: `ln` per feature was a third
+    /// of the gating cost).
+    det_s: f64,
+    /// The predicted position `pose · birth`.
+    q: Vector3<f64>,
+    /// The innovation `current − q`.
+    y: Vector3<f64>,
 }
 
-fn gate_feature(state: &BodyState, f: &FeatureObservation) -> Option<Gate> {
+/// The 3×3 blocks of a 6×6 pose covariance, extracted once per pass.
+struct PoseCovBlocks {
+    rr: Matrix3<f64>,
+    rt: Matrix3<f64>,
+    tr: Matrix3<f64>,
+    tt: Matrix3<f64>,
+}
+
+impl PoseCovBlocks {
+    fn new(cov: &Matrix12) -> Self {
+        Self {
+            rr: cov.fixed_view::<3, 3>(0, 0).into_owned(),
+            rt: cov.fixed_view::<3, 3>(0, 3).into_owned(),
+            tr: cov.fixed_view::<3, 3>(3, 0).into_owned(),
+            tt: cov.fixed_view::<3, 3>(3, 3).into_owned(),
+        }
+    }
+}
+
+/// Mahalanobis distance and log-determinant of a feature's innovation under a pose prediction
+/// with pose covariance blocks `p`. With `J = [−q^ I]`, `J P Jᵀ = A q^ + B` where `[A B] = J P`,
+/// computed with 3×3 blocks only.
+fn gate_feature(
+    pose: &Se3,
+    rot: &Matrix3<f64>,
+    p: &PoseCovBlocks,
+    f: &FeatureObservation,
+) -> Option<Gate> {
     if !f.is_finite() {
         return None;
     }
-    let q = state.pose * f.birth;
-    let j = point_left_jacobian(&q);
-    let p = state.cov.fixed_view::<6, 6>(0, 0);
-    let s = j * p * j.transpose() + effective_cov(&state.pose, f);
-    let chol = nalgebra::Cholesky::new(symmetrize3(&s))?;
+    let q = pose.transform_point(&f.birth);
+    let qh = hat(&q);
+    let a = p.tr - qh * p.rr;
+    let b = p.tt - qh * p.rt;
+    let s = a * qh + b + effective_cov(rot, f);
+    let chol = Chol3::new(&symmetrize3(&s))?;
     let y = f.current - q;
-    let d2 = y.dot(&chol.solve(&y));
-    let l = chol.l();
-    let ln_det_s = 2.0 * (math::ln(l[(0, 0)]) + math::ln(l[(1, 1)]) + math::ln(l[(2, 2)]));
-    (d2.is_finite() && ln_det_s.is_finite()).then_some(Gate { d2, ln_det_s })
+    let d2 = chol.mahalanobis_sq(&y);
+    let det_s = chol.det;
+    (d2.is_finite() && det_s.is_finite() && det_s > 0.0).then_some(Gate { d2, det_s, q, y })
 }
 
-/// Gauss–Newton pose `T` minimising `Σ |current − T·birth|²` weighted by each feature's effective
+/// The inliers' information about a left perturbation of `pose`: `Λ = Σ Jᵢᵀ Wᵢ Jᵢ`,
+/// `b = Σ Jᵢᵀ Wᵢ yᵢ` and `Σ yᵢᵀ Wᵢ yᵢ`, with `Wᵢ = Rᵢ⁻¹`.
+struct PoseInformation {
+    info: Matrix6<f64>,
+    b: Vector6<f64>,
+    y_w_y: f64,
+}
+
+impl PoseInformation {
+    const ZERO: Self = Self {
+        info: Matrix6::new(
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            0.0, 0.0,
+        ),
+        b: Vector6::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        y_w_y: 0.0,
+    };
+
+    /// Adds a point now at `q` with weight `w = R⁻¹` and residual `y`; `J = [−q^ I]` and
+    /// `(−q^)ᵀ = q^`, so everything is 3×3 blocks.
+    fn add(&mut self, q: &Vector3<f64>, w: &Matrix3<f64>, y: &Vector3<f64>) {
+        let qh = hat(q);
+        let wqh = w * qh;
+        let wy = w * y;
+        let mut info_rr = self.info.fixed_view_mut::<3, 3>(0, 0);
+        info_rr -= qh * wqh;
+        let mut info_rt = self.info.fixed_view_mut::<3, 3>(0, 3);
+        info_rt += qh * w;
+        let mut info_tr = self.info.fixed_view_mut::<3, 3>(3, 0);
+        info_tr -= wqh;
+        let mut info_tt = self.info.fixed_view_mut::<3, 3>(3, 3);
+        info_tt += w;
+        let br = q.cross(&wy);
+        for k in 0..3 {
+            self.b[k] += br[k];
+            self.b[k + 3] += wy[k];
+        }
+        self.y_w_y += y.dot(&wy);
+    }
+}
+
+fn accumulate(
+    pose: &Se3,
+    features: &[FeatureObservation],
+    inliers: &[bool],
+    include_birth_noise: bool,
+) -> Option<PoseInformation> {
+    let rot = *pose.rotation.matrix();
+    let mut acc = PoseInformation::ZERO;
+    for (f, _) in features.iter().zip(inliers).filter(|(_, &m)| m) {
+        let q = pose.transform_point(&f.birth);
+        let r = if include_birth_noise {
+            effective_cov(&rot, f)
+        } else {
+            f.cov
+        };
+        let w = Chol3::new(&symmetrize3(&r))?.inverse();
+        acc.add(&q, &w, &(f.current - q));
+    }
+    acc.info.iter().all(|x| x.is_finite()).then_some(acc)
+}
+
+struct PoseUpdate {
+    dx: Vector12,
+    cov: Matrix12,
+    nis: f64,
+}
+
+/// The stacked point update as one 6-D measurement of the pose error with covariance `Λ⁻¹` and
+/// mean `δ* = Λ⁻¹ b`, in Joseph form; the stacked NIS follows from Woodbury:
+/// `yᵀS⁻¹y = Σ yᵢᵀWᵢyᵢ − bᵀΛ⁻¹b + δ*ᵀ(P_pp + Λ⁻¹)⁻¹δ*`. `None` when Λ is singular
+/// (collinear or too few points).
+fn pose_information_update(cov: &Matrix12, acc: &PoseInformation) -> Option<PoseUpdate> {
+    let lambda = nalgebra::Cholesky::new(symmetrize6(&acc.info))?;
+    let r = lambda.inverse();
+    let delta = lambda.solve(&acc.b);
+    let mut h = SMatrix::<f64, 6, 12>::zeros();
+    h.fixed_view_mut::<6, 6>(0, 0)
+        .copy_from(&Matrix6::identity());
+    let c = joseph_correction(cov, &delta, &h, &r).ok()?;
+    let nis = (acc.y_w_y - acc.b.dot(&delta) + c.report.nis).max(0.0);
+    Some(PoseUpdate {
+        dx: c.dx,
+        cov: c.cov,
+        nis,
+    })
+}
+
+/// Gauss–Newton pose `T` minimising `Σ |current − T·birth|²` weighted by each feature's
 /// covariance, over the features with `inliers[i]`, started at `start`; with its 6×6 covariance
 /// (left perturbation). `None` when the features do not determine a pose (fewer than three,
 /// collinear, non-finite).
@@ -622,32 +873,16 @@ pub fn fit_pose(
     include_birth_noise: bool,
 ) -> Option<(Se3, Matrix6<f64>)> {
     let mut pose = *start;
-    let mut info = Matrix6::zeros();
     for _ in 0..FRAME_POSE_ITERATIONS {
-        info = Matrix6::zeros();
-        let mut b = Vector6::zeros();
-        for (f, _) in features.iter().zip(inliers).filter(|(_, &m)| m) {
-            let q = pose * f.birth;
-            let j = point_left_jacobian(&q);
-            let r = if include_birth_noise {
-                effective_cov(&pose, f)
-            } else {
-                f.cov
-            };
-            let r_inv = nalgebra::Cholesky::new(r)?.inverse();
-            let jt_rinv = j.transpose() * r_inv;
-            info += jt_rinv * j;
-            b += jt_rinv * (f.current - q);
-        }
-        let chol = nalgebra::Cholesky::new(symmetrize6(&info))?;
-        let delta = chol.solve(&b);
+        let acc = accumulate(&pose, features, inliers, include_birth_noise)?;
+        let delta = nalgebra::Cholesky::new(symmetrize6(&acc.info))?.solve(&acc.b);
         if !delta.iter().all(|x| x.is_finite()) {
             return None;
         }
         pose = Se3::exp(&Twist::from_vector(&delta)) * pose;
     }
-    // Reject poses that the points barely determine (collinear or coincident points).
-    let cov = nalgebra::Cholesky::new(symmetrize6(&info))?.inverse();
+    let acc = accumulate(&pose, features, inliers, include_birth_noise)?;
+    let cov = nalgebra::Cholesky::new(symmetrize6(&acc.info))?.inverse();
     (cov.iter().all(|x| x.is_finite()) && pose.is_finite()).then_some((pose, cov))
 }
 
@@ -781,6 +1016,91 @@ mod tests {
         }
         assert!(stops >= 1);
         assert!(f.state().velocity.to_vector().norm() < 0.2);
+    }
+
+    #[test]
+    fn pose_information_update_equals_the_generic_point_update() {
+        use crate::ekf::{information_correction, PointMeasurement};
+        use crate::se3::point_left_jacobian;
+        let mut rng = Pcg64::seed_from_u64(5);
+        let birth = cloud(&mut rng, 40);
+        let pose = Se3::exp(&Twist::new(
+            Vector3::new(0.05, -0.1, 0.2),
+            Vector3::new(0.01, 0.02, 0.0),
+        ));
+        let mut obs = [FeatureObservation {
+            birth: Vector3::zeros(),
+            birth_cov: Matrix3::zeros(),
+            current: Vector3::zeros(),
+            cov: Matrix3::identity(),
+        }; 40];
+        observe(&mut rng, &pose, &birth[..40], &mut obs);
+        for (k, o) in obs.iter_mut().enumerate() {
+            // Anisotropic, different per feature, with birth noise.
+            let a = Matrix3::new(
+                1.0,
+                0.2,
+                0.0,
+                0.0,
+                1.5 + 0.01 * k as f64,
+                0.1,
+                0.0,
+                0.0,
+                2.0,
+            ) * SIGMA_M;
+            o.cov = a * a.transpose();
+            o.birth_cov = o.cov * 0.5;
+        }
+        let mut cov = Matrix12::identity() * 1e-4;
+        cov[(0, 6)] = 2e-5;
+        cov[(6, 0)] = 2e-5;
+        // Predict slightly off the truth so the update does something.
+        let pred = Se3::exp(&Twist::new(
+            Vector3::new(0.002, 0.0, -0.001),
+            Vector3::new(0.003, -0.002, 0.001),
+        )) * pose;
+        let mask = [true; 40];
+        let acc = accumulate(&pred, &obs, &mask, true).unwrap();
+        let fast = pose_information_update(&cov, &acc).unwrap();
+        let rot = *pred.rotation.matrix();
+        let generic = information_correction(
+            &cov,
+            obs.iter().map(|f| {
+                let q = pred.transform_point(&f.birth);
+                let mut h = SMatrix::<f64, 3, 12>::zeros();
+                h.fixed_view_mut::<3, 6>(0, 0)
+                    .copy_from(&point_left_jacobian(&q));
+                PointMeasurement {
+                    innovation: f.current - q,
+                    jacobian: h,
+                    cov: effective_cov(&rot, f),
+                }
+            }),
+        )
+        .unwrap();
+        assert!((fast.dx - generic.dx).norm() < 1e-9 * (1.0 + generic.dx.norm()));
+        assert!((fast.cov - generic.cov).norm() < 1e-9 * generic.cov.norm());
+        assert!((fast.nis - generic.report.nis).abs() < 1e-6 * (1.0 + generic.report.nis));
+    }
+
+    #[test]
+    fn chol3_matches_nalgebra() {
+        let mut rng = Pcg64::seed_from_u64(9);
+        for _ in 0..200 {
+            let a = Matrix3::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let m = a * a.transpose() + Matrix3::identity() * 1e-3;
+            let y = Vector3::new(rng.random_range(-1.0..1.0), 0.5, -0.2);
+            let c = Chol3::new(&m).unwrap();
+            let inv = m.try_inverse().unwrap();
+            assert!((c.inverse() - inv).norm() < 1e-9 * inv.norm());
+            assert!(
+                (c.mahalanobis_sq(&y) - y.dot(&(inv * y))).abs() < 1e-9 * (1.0 + y.dot(&(inv * y)))
+            );
+            assert!((c.det - m.determinant()).abs() < 1e-9 * m.determinant().abs());
+        }
+        assert!(Chol3::new(&Matrix3::zeros()).is_none());
+        assert!(Chol3::new(&-Matrix3::identity()).is_none());
+        assert!(Chol3::new(&(Matrix3::identity() * f64::NAN)).is_none());
     }
 
     #[test]
