@@ -102,12 +102,10 @@ fn bench_joint_pair(c: &mut Criterion) {
     }
     let next = motions[WARM_UP_FRAMES];
     c.bench_function("joints/pair_step_revolute", |b| {
-        b.iter_batched(
+        // By reference: moving the ~5 kB pair in and out of the timed routine would be measured.
+        b.iter_batched_ref(
             || pair,
-            |mut p| {
-                let probabilities = p.step(black_box(dt), black_box(&next));
-                black_box((probabilities.ok(), p))
-            },
+            |p| black_box(p.step(black_box(dt), black_box(&next)).ok()),
             BatchSize::SmallInput,
         )
     });
@@ -145,12 +143,9 @@ fn bench_multi_body(c: &mut Criterion) {
     let observations = [(PARENT, &parent[..]), (CHILD, &child[..])];
     // The clone allocates; it is made in the untimed setup.
     c.bench_function("multi_body/step_2x50_revolute", |b| {
-        b.iter_batched(
+        b.iter_batched_ref(
             || est.clone(),
-            |mut e| {
-                let result = e.step(black_box(dt), black_box(&observations));
-                black_box((result.ok(), e))
-            },
+            |e| black_box(e.step(black_box(dt), black_box(&observations)).ok()),
             BatchSize::SmallInput,
         )
     });

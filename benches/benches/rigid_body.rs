@@ -114,16 +114,11 @@ fn scene() -> Scene {
 fn bench_rigid_body(c: &mut Criterion) {
     let s = scene();
     c.bench_function("rigid_body/step_50_features", |b| {
-        b.iter_batched(
+        b.iter_batched_ref(
             || (s.filter, [false; FEATURES]),
-            |(mut filter, mut mask)| {
-                let report = filter.step(
-                    black_box(DT_SECS),
-                    None,
-                    black_box(&s.next),
-                    black_box(&mut mask),
-                );
-                black_box((report.ok(), filter))
+            |(filter, mask)| {
+                let report = filter.step(black_box(DT_SECS), None, black_box(&s.next), mask);
+                black_box(report.ok())
             },
             BatchSize::SmallInput,
         )

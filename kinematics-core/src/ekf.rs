@@ -472,8 +472,11 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     let nis = innovation.dot(&s_inv_y).max(0.0);
     let dx = p_ht * s_inv_y;
 
-    let a = SMatrix::<f64, N, N>::identity() - gain * h;
-    let posterior = symmetrize(&(a * cov * a.transpose() + gain * r * gain.transpose()));
+    // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, associated so that no N×N×N product appears:
+    // B = (I − KH) P = P − K (H P), then B (I − KH)ᵀ = B − (B Hᵀ) Kᵀ. O(N²M) instead of O(N³).
+    let b = cov - gain * p_ht.transpose();
+    let posterior =
+        symmetrize(&(b - (b * h.transpose()) * gain.transpose() + gain * r * gain.transpose()));
     let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
 
     ensure_finite(&dx, "state correction")?;

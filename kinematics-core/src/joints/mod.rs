@@ -604,6 +604,24 @@ impl JointPair {
     }
 }
 
+/// `F P Fᵀ` for the transition `q ← q + q̇ dt` (identity elsewhere), in O(N) instead of O(N³):
+/// row `q` gains `dt` times row `q̇`, then column `q` gains `dt` times column `q̇`.
+pub(crate) fn constant_rate_transition<const N: usize>(
+    cov: &nalgebra::SMatrix<f64, N, N>,
+    q: usize,
+    rate: usize,
+    dt: f64,
+) -> nalgebra::SMatrix<f64, N, N> {
+    let mut c = *cov;
+    for j in 0..N {
+        c[(q, j)] += dt * c[(rate, j)];
+    }
+    for i in 0..N {
+        c[(i, q)] += dt * c[(i, rate)];
+    }
+    c
+}
+
 /// The innovation on the group, `log(D_measured · D_predicted⁻¹)`.
 pub(crate) fn innovation(m: &RelativeMotion, predicted: &Se3) -> nalgebra::Vector6<f64> {
     (m.pose * predicted.inverse()).log().to_vector()

@@ -2,6 +2,7 @@
 
 use nalgebra::{Matrix2, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
+use super::constant_rate_transition;
 use super::{
     check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
     JointKind, JointParams, RelativeMotion, RestOffset, OFFSET_PRIOR_FLOOR,
@@ -75,8 +76,6 @@ impl PrismaticFilter {
     }
 
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
-        let mut f = Mn::identity();
-        f[(2, 3)] = dt;
         let mut qn = Mn::zeros();
         let wa = self.params.axis_walk_psd * dt;
         qn[(0, 0)] = wa;
@@ -86,7 +85,7 @@ impl PrismaticFilter {
         qn[(2, 3)] = psd * dt * dt / 2.0;
         qn[(3, 2)] = qn[(2, 3)];
         qn[(3, 3)] = psd * dt;
-        let cov = f * self.cov * f.transpose() + qn;
+        let cov = constant_rate_transition(&self.cov, 2, 3, dt) + qn;
         (
             self.q + self.rate * dt,
             self.rate,
@@ -220,10 +219,19 @@ impl PrismaticFilter {
     }
 }
 
-/// Re-expresses the first two (tangent) coordinates of a covariance in a new tangent basis.
+/// Re-expresses the first two (tangent) coordinates of a covariance in a new tangent basis:
+/// `T P Tᵀ` with `T = diag(carry, I)`, touching only the first two rows and columns.
 pub(crate) fn carry_tangent<const N: usize>(cov: &mut SMatrix<f64, N, N>, carry: &Matrix2<f64>) {
-    let mut t = SMatrix::<f64, N, N>::identity();
-    t.fixed_view_mut::<2, 2>(0, 0).copy_from(carry);
-    let c = t * *cov * t.transpose();
+    for j in 0..N {
+        let (a, b) = (cov[(0, j)], cov[(1, j)]);
+        cov[(0, j)] = carry[(0, 0)] * a + carry[(0, 1)] * b;
+        cov[(1, j)] = carry[(1, 0)] * a + carry[(1, 1)] * b;
+    }
+    for i in 0..N {
+        let (a, b) = (cov[(i, 0)], cov[(i, 1)]);
+        cov[(i, 0)] = carry[(0, 0)] * a + carry[(0, 1)] * b;
+        cov[(i, 1)] = carry[(1, 0)] * a + carry[(1, 1)] * b;
+    }
+    let c = *cov;
     *cov = (c + c.transpose()) * 0.5;
 }

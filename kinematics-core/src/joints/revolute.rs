@@ -3,6 +3,7 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
+use super::constant_rate_transition;
 use super::prismatic::carry_tangent;
 use super::{
     check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
@@ -86,8 +87,6 @@ impl RevoluteFilter {
     }
 
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
-        let mut f = Mn::identity();
-        f[(5, 6)] = dt;
         let mut qn = Mn::zeros();
         let wa = self.params.axis_walk_psd * dt;
         qn[(0, 0)] = wa;
@@ -100,7 +99,7 @@ impl RevoluteFilter {
         qn[(5, 6)] = psd * dt * dt / 2.0;
         qn[(6, 5)] = qn[(5, 6)];
         qn[(6, 6)] = psd * dt;
-        let cov = f * self.cov * f.transpose() + qn;
+        let cov = constant_rate_transition(&self.cov, 5, 6, dt) + qn;
         (
             self.q + self.rate * dt,
             self.rate,
