@@ -310,3 +310,190 @@ impl KinematicModel {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::se3::Twist;
+    use core::f64::consts::PI;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64;
+
+    const DT: f64 = 1.0 / 30.0;
+    const FRAMES: usize = 150;
+    /// Per-frame pose noise: 2 mrad and 0.5 mm about the body's centre.
+    const SIGMA: [f64; 2] = [0.002, 0.0005];
+
+    fn smooth(t: f64, start: f64, len: f64) -> f64 {
+        let u = ((t - start) / len).clamp(0.0, 1.0);
+        u * u * (3.0 - 2.0 * u)
+    }
+
+    fn rotation_about(axis: Vector3<f64>, point: Vector3<f64>, q: f64) -> Se3 {
+        let w = axis * q;
+        Se3::exp(&Twist::new(w, -w.cross(&point)))
+    }
+
+    /// Feeds `poses(t) -> [displacement of body k]` with noise about each body's centre.
+    fn run(centres: &[Vector3<f64>], poses: impl Fn(f64) -> Vec<Se3>) -> KinematicModel {
+        let mut rng = Pcg64::seed_from_u64(17);
+        let n = Normal::new(0.0, 1.0).unwrap();
+        let mut model = KinematicModel::new(JointParams::default(), SelectionParams::default());
+        let covs: Vec<Matrix6<f64>> = centres
+            .iter()
+            .map(|c| {
+                crate::rigid_body::twist_cov_about(c, SIGMA[0] * SIGMA[0], SIGMA[1] * SIGMA[1])
+            })
+            .collect();
+        for (id, (c, cov)) in centres.iter().zip(&covs).enumerate() {
+            let existing: Vec<_> = (0..id)
+                .map(|k| {
+                    (
+                        k,
+                        BodyMeasurement {
+                            pose: Se3::IDENTITY,
+                            cov: covs[k],
+                        },
+                    )
+                })
+                .collect();
+            model.add_body(id, *c, *cov, &existing).unwrap();
+        }
+        for k in 1..FRAMES {
+            let t = k as f64 * DT;
+            let truth = poses(t);
+            let measured: Vec<_> = truth
+                .iter()
+                .zip(centres)
+                .zip(&covs)
+                .enumerate()
+                .map(|(id, ((p, c), cov))| {
+                    // Noise as a rotation about the body's current centre plus a translation.
+                    let w = Vector3::from_fn(|_, _| SIGMA[0] * n.sample(&mut rng));
+                    let v = Vector3::from_fn(|_, _| SIGMA[1] * n.sample(&mut rng));
+                    let centre = p.transform_point(c);
+                    let noise = Se3::exp(&Twist::new(w, v - w.cross(&centre)));
+                    let ad = Se3::from_translation(centre - c).adjoint();
+                    (
+                        id,
+                        BodyMeasurement {
+                            pose: noise * *p,
+                            cov: ad * cov * ad.transpose(),
+                        },
+                    )
+                })
+                .collect();
+            model.update(DT, &measured).unwrap();
+        }
+        model
+    }
+
+    fn kind(model: &KinematicModel, parent: usize, child: usize) -> JointKind {
+        model.pair(parent, child).unwrap().most_likely()
+    }
+
+    #[test]
+    fn serial_chain_of_two_revolute_joints() {
+        let a1 = Vector3::new(0.0, 1.0, 0.0);
+        let p1 = Vector3::new(0.3, 0.0, 1.5);
+        let a2 = Vector3::new(0.0, 0.0, 1.0);
+        let p2 = Vector3::new(0.0, 0.1, 1.4);
+        let centres = [
+            Vector3::new(0.0, 0.0, 1.6),
+            Vector3::new(0.1, 0.0, 1.4),
+            Vector3::new(-0.1, 0.2, 1.4),
+        ];
+        let model = run(&centres, |t| {
+            let q1 = smooth(t, 0.3, 2.0) * PI / 2.0;
+            let q2 = smooth(t, 1.0, 3.0) * 140f64.to_radians();
+            let t1 = rotation_about(a1, p1, q1);
+            // The second joint is carried by the first body: its axis moves with it.
+            let t2 = t1 * rotation_about(a2, p2, q2);
+            alloc::vec![Se3::IDENTITY, t1, t2]
+        });
+        assert_eq!(kind(&model, 0, 1), JointKind::Revolute);
+        assert_eq!(kind(&model, 1, 2), JointKind::Revolute);
+        assert_eq!(kind(&model, 0, 2), JointKind::Disconnected);
+        let e = model.pair(0, 1).unwrap().estimate(JointKind::Revolute);
+        let axis = e.axis.unwrap();
+        assert!(axis.dot(&a1).abs() > 1f64.to_radians().cos(), "axis {axis}");
+        // Body 1 moved since the pair (1, 2) was formed, so its axis is given in body 1's frame
+        // at the reference time: the frame where it was a2 through p2.
+        let e = model.pair(1, 2).unwrap().estimate(JointKind::Revolute);
+        assert!(e.axis.unwrap().dot(&a2).abs() > 2f64.to_radians().cos());
+        let connections: Vec<_> = model.connections().map(|j| (j.parent, j.child)).collect();
+        assert_eq!(connections, [(0, 1), (1, 2)]);
+    }
+
+    #[test]
+    fn branching_door_and_drawer() {
+        let door_axis = Vector3::new(0.0, 1.0, 0.0);
+        let hinge = Vector3::new(-0.3, 0.0, 1.5);
+        let drawer_axis = Vector3::new(0.0, 0.0, -1.0);
+        let centres = [
+            Vector3::new(0.0, 0.0, 1.6),
+            Vector3::new(-0.1, -0.2, 1.45),
+            Vector3::new(0.1, 0.3, 1.45),
+        ];
+        let model = run(&centres, |t| {
+            let door = rotation_about(door_axis, hinge, smooth(t, 0.3, 2.0) * 1.2);
+            let drawer = Se3::from_translation(drawer_axis * smooth(t, 1.5, 2.5) * 0.25);
+            alloc::vec![Se3::IDENTITY, door, drawer]
+        });
+        assert_eq!(kind(&model, 0, 1), JointKind::Revolute);
+        assert_eq!(kind(&model, 0, 2), JointKind::Prismatic);
+        assert_eq!(kind(&model, 1, 2), JointKind::Disconnected);
+        // The kinematic level predicts the door from the static body close to where it is.
+        let predicted = model.predict_child(0, 1, &Se3::IDENTITY, DT).unwrap();
+        let truth = rotation_about(door_axis, hinge, 1.2);
+        let err = (predicted.pose * truth.inverse()).magnitude();
+        assert!(err.0 < 0.02 && err.1 < 0.02, "{err:?}");
+        assert!(
+            model.predict_child(1, 2, &Se3::IDENTITY, DT).is_none(),
+            "disconnected"
+        );
+    }
+
+    #[test]
+    fn duplicate_bodies_and_missing_measurements() {
+        let mut model = KinematicModel::new(JointParams::default(), SelectionParams::default());
+        model
+            .add_body(0, Vector3::zeros(), Matrix6::identity() * 1e-8, &[])
+            .unwrap();
+        assert_eq!(
+            model.add_body(0, Vector3::zeros(), Matrix6::identity(), &[]),
+            Err(ModelError::DuplicateBody { id: 0 })
+        );
+        model
+            .add_body(1, Vector3::zeros(), Matrix6::identity() * 1e-8, &[])
+            .unwrap();
+        // Body 0 has no reference yet: the pair waits for its first measurement.
+        assert_eq!(model.joints().count(), 0);
+        model
+            .update(DT, &[(1, BodyMeasurement::exact(Se3::IDENTITY))])
+            .unwrap();
+        assert_eq!(model.joints().count(), 0);
+        let m = BodyMeasurement {
+            pose: Se3::IDENTITY,
+            cov: Matrix6::identity() * 1e-8,
+        };
+        model.update(DT, &[(0, m), (1, m)]).unwrap();
+        let j: Vec<_> = model.joints().collect();
+        assert_eq!(j.len(), 1);
+        assert_eq!(j[0].frames, 1);
+        // A non-finite measurement fails that pair and leaves it as it was.
+        let mut bad = m;
+        bad.cov[(0, 0)] = f64::NAN;
+        let before = model.pair(0, 1).copied();
+        assert!(matches!(
+            model.update(DT, &[(0, m), (1, bad)]),
+            Err(ModelError::Joint {
+                parent: 0,
+                child: 1,
+                ..
+            })
+        ));
+        assert_eq!(model.pair(0, 1).copied(), before);
+    }
+}

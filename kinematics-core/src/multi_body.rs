@@ -358,3 +358,97 @@ fn restore_order(features: &mut [FeatureObservation], obs: &[FeatureSample]) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::joints::JointKind;
+    use crate::se3::Twist;
+    use alloc::vec;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::{Distribution, Normal};
+    use rand_pcg::Pcg64;
+
+    const DT: f64 = 1.0 / 30.0;
+    const SIGMA_M: f64 = 0.003;
+
+    fn cloud(rng: &mut Pcg64, centre: Vector3<f64>) -> Vec<Vector3<f64>> {
+        (0..40)
+            .map(|_| {
+                centre
+                    + Vector3::new(
+                        rng.random_range(-0.2..0.2),
+                        rng.random_range(-0.2..0.2),
+                        rng.random_range(-0.02..0.02),
+                    )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn missing_features_and_bad_input_are_handled() {
+        let mut rng = Pcg64::seed_from_u64(4);
+        let noise = Normal::new(0.0, SIGMA_M).unwrap();
+        let cov = Matrix3::identity() * SIGMA_M * SIGMA_M;
+        let parent = cloud(&mut rng, Vector3::new(0.0, 0.0, 1.6));
+        let child = cloud(&mut rng, Vector3::new(0.1, 0.0, 1.4));
+        let mut est = MultiBodyEstimator::new(
+            RigidBodyParams::default(),
+            JointParams::default(),
+            SelectionParams::default(),
+        );
+        est.add_body(0, &parent, cov, [0.5, 0.2]).unwrap();
+        est.add_body(1, &child, cov, [0.5, 0.2]).unwrap();
+        assert!(matches!(
+            est.add_body(1, &child, cov, [0.5, 0.2]),
+            Err(MultiBodyError::DuplicateBody { id: 1 })
+        ));
+        let axis = Vector3::new(0.0, 1.0, 0.0);
+        let hinge = Vector3::new(-0.15, 0.0, 1.4);
+        for k in 1..120 {
+            let q = (k as f64 / 100.0).min(1.0);
+            let w = axis * q;
+            let door = Se3::exp(&Twist::new(w, -w.cross(&hinge)));
+            let mut sample = |p: &Vector3<f64>, pose: &Se3| {
+                let n = Vector3::from_fn(|_, _| noise.sample(&mut rng));
+                Some((pose.transform_point(p) + n, cov))
+            };
+            let obs0: Vec<FeatureSample> =
+                parent.iter().map(|p| sample(p, &Se3::IDENTITY)).collect();
+            let mut obs1: Vec<FeatureSample> = child.iter().map(|p| sample(p, &door)).collect();
+            // A third of the child's features are lost in every frame, different ones each time.
+            for (i, o) in obs1.iter_mut().enumerate() {
+                if (i + k) % 3 == 0 {
+                    *o = None;
+                }
+            }
+            est.step(DT, &[(0, &obs0), (1, &obs1)]).unwrap();
+        }
+        let pair = est.model().pair(0, 1).unwrap();
+        assert_eq!(pair.most_likely(), JointKind::Revolute);
+        let e = pair.estimate(JointKind::Revolute);
+        assert!(e.axis.unwrap().dot(&axis).abs() > 1f64.to_radians().cos());
+        // Wrong sizes and unknown bodies are reported; the known body still updates.
+        let short = vec![None; 3];
+        let ok: Vec<FeatureSample> = parent.iter().map(|p| Some((*p, cov))).collect();
+        assert!(matches!(
+            est.step(DT, &[(0, &ok), (1, &short)]),
+            Err(MultiBodyError::FeatureCount {
+                id: 1,
+                expected: 40,
+                got: 3
+            })
+        ));
+        assert!(matches!(
+            est.step(DT, &[(0, &ok), (7, &ok)]),
+            Err(MultiBodyError::UnknownBody { id: 7 })
+        ));
+        // All features of a body lost: its filter reports it, nothing panics.
+        let none = vec![None; 40];
+        assert!(matches!(
+            est.step(DT, &[(0, &ok), (1, &none)]),
+            Err(MultiBodyError::Body { id: 1, .. })
+        ));
+        assert!(est.body_state(1).unwrap().is_finite());
+    }
+}

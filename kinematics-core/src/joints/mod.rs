@@ -626,3 +626,132 @@ pub(crate) fn constant_rate_transition<const N: usize>(
 pub(crate) fn innovation(m: &RelativeMotion, predicted: &Se3) -> nalgebra::Vector6<f64> {
     (m.pose * predicted.inverse()).log().to_vector()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::prismatic::carry_tangent;
+    use super::*;
+    use nalgebra::{Matrix2, SMatrix, Vector2};
+    use proptest::prelude::*;
+
+    fn unit(x: f64, y: f64, z: f64) -> Vector3<f64> {
+        let v = Vector3::new(x, y, z);
+        v / v.norm()
+    }
+
+    fn some_motion() -> RelativeMotion {
+        RelativeMotion {
+            pose: Se3::exp(&crate::se3::Twist::new(
+                Vector3::new(0.0, 0.1, 0.0),
+                Vector3::new(0.01, 0.0, 0.0),
+            )),
+            cov: Matrix6::identity() * 1e-6,
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn tangent_basis_is_orthonormal(x in -1.0..1.0f64, y in -1.0..1.0f64, z in -1.0..1.0f64) {
+            prop_assume!(x * x + y * y + z * z > 1e-6);
+            let o = unit(x, y, z);
+            let [b1, b2] = tangent_basis(&o);
+            for (a, b) in [(b1, b2), (b1, o), (b2, o)] {
+                prop_assert!(a.dot(&b).abs() < 1e-12);
+            }
+            prop_assert!((b1.norm() - 1.0).abs() < 1e-12 && (b2.norm() - 1.0).abs() < 1e-12);
+            // A zero step keeps the axis and carries tangent coordinates by the identity.
+            let (same, carry) = retract_axis(&o, &Vector2::zeros());
+            prop_assert!((same - o).norm() < 1e-12);
+            prop_assert!((carry - Matrix2::identity()).norm() < 1e-12);
+        }
+
+        #[test]
+        fn structured_covariance_updates_equal_the_dense_products(
+            seed in proptest::collection::vec(-1.0..1.0f64, 49),
+            dt in 0.0..0.1f64,
+            angle in -3.0..3.0f64,
+        ) {
+            let a = SMatrix::<f64, 7, 7>::from_iterator(seed);
+            let p = a * a.transpose();
+            let mut f = SMatrix::<f64, 7, 7>::identity();
+            f[(5, 6)] = dt;
+            let dense = f * p * f.transpose();
+            prop_assert!((constant_rate_transition(&p, 5, 6, dt) - dense).norm() < 1e-12 * (1.0 + p.norm()));
+            let (s, c) = angle.sin_cos();
+            let carry = Matrix2::new(c, -s, s, c);
+            let mut t = SMatrix::<f64, 7, 7>::identity();
+            t.fixed_view_mut::<2, 2>(0, 0).copy_from(&carry);
+            let mut carried = p;
+            carry_tangent(&mut carried, &carry);
+            prop_assert!((carried - t * p * t.transpose()).norm() < 1e-12 * (1.0 + p.norm()));
+        }
+    }
+
+    #[test]
+    fn kinds_index_and_name() {
+        for (i, k) in JointKind::ALL.iter().enumerate() {
+            assert_eq!(k.index(), i);
+        }
+        assert_eq!(alloc::format!("{}", JointKind::Revolute), "revolute");
+        assert_eq!(JointKind::Disconnected.name(), "disconnected");
+    }
+
+    #[test]
+    fn probabilities_are_a_distribution_and_errors_change_nothing() {
+        let mut pair = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            Vector3::new(0.0, 0.0, 1.5),
+        )
+        .with_reference_cov(Matrix6::identity() * 1e-8, Matrix6::identity() * 1e-8);
+        let p = pair.probabilities();
+        assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!(
+            p.iter().all(|x| (x - 0.25).abs() < 1e-12),
+            "uniform prior: {p:?}"
+        );
+        for _ in 0..5 {
+            let p = pair.step(1.0 / 30.0, &some_motion()).unwrap();
+            assert!((p.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+            assert!(p.iter().all(|x| (0.0..=1.0).contains(x)));
+        }
+        let before = pair;
+        assert_eq!(
+            pair.step(-1.0, &some_motion()),
+            Err(JointError::InvalidDt { dt_secs: -1.0 })
+        );
+        let mut bad = some_motion();
+        bad.cov[(2, 2)] = f64::INFINITY;
+        assert_eq!(pair.step(0.03, &bad), Err(JointError::NonFiniteMeasurement));
+        let mut singular = some_motion();
+        singular.cov = -Matrix6::identity();
+        assert!(pair.step(0.03, &singular).is_err());
+        assert_eq!(pair, before);
+        assert_eq!(pair.frames(), 5);
+    }
+
+    #[test]
+    fn axis_mahalanobis_is_sign_agnostic() {
+        let o = unit(0.2, 1.0, -0.1);
+        let basis = tangent_basis(&o);
+        let e = JointEstimate {
+            kind: JointKind::Prismatic,
+            axis: Some(o),
+            axis_cov: Some((Matrix2::identity() * 1e-4, basis)),
+            point: None,
+            point_cov: None,
+            value: 0.0,
+            value_std: 0.0,
+            rate: 0.0,
+            initialized: true,
+        };
+        let tilted = unit(0.2 + 0.01, 1.0, -0.1);
+        let d = e.axis_mahalanobis_sq(&tilted).unwrap();
+        assert!((e.axis_mahalanobis_sq(&-tilted).unwrap() - d).abs() < 1e-12);
+        assert!(e.axis_mahalanobis_sq(&o).unwrap() < 1e-20);
+        assert!((e.axis_std_deg().unwrap() - 0.01f64.to_degrees()).abs() < 1e-9);
+        let (az, el) = e.azimuth_elevation().unwrap();
+        let back = Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin());
+        assert!((back - o).norm() < 1e-12);
+    }
+}
