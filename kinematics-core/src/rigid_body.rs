@@ -1084,6 +1084,22 @@ mod tests {
     }
 
     #[test]
+    fn feature_noise_grows_with_depth_squared_and_shrinks_with_quality() {
+        let n = FeatureNoise::default();
+        let s = |z: f64, q: f64| n.covariance(z, q)[(0, 0)].sqrt();
+        assert!(s(2.0, 1.0) > s(1.0, 1.0));
+        let (near, far) = (s(1.0, 1.0) - n.sigma_floor_m, s(3.0, 1.0) - n.sigma_floor_m);
+        assert!((far / near - 9.0).abs() < 1e-9, "depth² law");
+        assert!(
+            (s(1.5, 0.5) - 2.0 * s(1.5, 1.0)).abs() < 1e-12,
+            "1/quality law"
+        );
+        // Bad inputs give a finite, conservative covariance instead of NaN.
+        assert!(s(f64::NAN, f64::NAN).is_finite());
+        assert_eq!(s(1.0, 0.0), s(1.0, n.min_quality));
+    }
+
+    #[test]
     fn chol3_matches_nalgebra() {
         let mut rng = Pcg64::seed_from_u64(9);
         for _ in 0..200 {
