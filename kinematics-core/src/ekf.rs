@@ -497,6 +497,58 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     })
 }
 
+/// [`joseph_correction`] for a measurement of the leading `M` state components,
+/// `H = [I_M 0]`, without multiplying by the selection matrix: `P Hᵀ` and `H P Hᵀ` are blocks of
+/// `P`. Same result, a third less work for the joint and free-motion filters.
+///
+/// # Errors
+/// As [`joseph_correction`]; `M > N` is rejected as [`EkfError::NonFinite`] with
+/// `what = "measurement dimension"`.
+pub fn joseph_correction_leading<const N: usize, const M: usize>(
+    cov: &SMatrix<f64, N, N>,
+    innovation: &SVector<f64, M>,
+    r: &SMatrix<f64, M, M>,
+) -> Result<Correction<N, UpdateReport<M>>, EkfError> {
+    if M > N {
+        return Err(EkfError::NonFinite {
+            what: "measurement dimension",
+        });
+    }
+    ensure_finite(cov, "covariance")?;
+    ensure_finite(innovation, "innovation")?;
+    ensure_finite(r, "measurement noise")?;
+
+    let p_ht: SMatrix<f64, N, M> = cov.fixed_view::<N, M>(0, 0).into_owned();
+    let s = symmetrize(&(cov.fixed_view::<M, M>(0, 0) + r));
+    ensure_finite(&s, "innovation covariance")?;
+    let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
+    let gain: SMatrix<f64, N, M> = chol_s.solve(&p_ht.transpose()).transpose();
+    let s_inv_y = chol_s.solve(innovation);
+    let nis = innovation.dot(&s_inv_y).max(0.0);
+    let dx = p_ht * s_inv_y;
+    // Joseph form as in `joseph_correction`, with B Hᵀ the first M columns of B.
+    let b = cov - gain * p_ht.transpose();
+    let b_ht: SMatrix<f64, N, M> = b.fixed_view::<N, M>(0, 0).into_owned();
+    let posterior = symmetrize(&(b - b_ht * gain.transpose() + gain * r * gain.transpose()));
+    let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
+    ensure_finite(&dx, "state correction")?;
+    ensure_finite(&posterior, "updated covariance")?;
+    if !log_likelihood.is_finite() {
+        return Err(EkfError::NonFinite {
+            what: "log-likelihood",
+        });
+    }
+    Ok(Correction {
+        dx,
+        cov: posterior,
+        report: UpdateReport {
+            innovation: *innovation,
+            nis,
+            log_likelihood,
+        },
+    })
+}
+
 /// Batch update of covariance `cov` with independent 3-D point measurements (each with its own
 /// 3×3 covariance), all linearised at the same estimate, in information form, without building
 /// the stacked `3K × N` system:
@@ -750,6 +802,27 @@ mod tests {
     extern crate std;
 
     use super::*;
+
+    #[test]
+    fn leading_selection_update_equals_the_generic_one() {
+        let mut rng = Pcg64::seed_from_u64(33);
+        for _ in 0..50 {
+            let a = SMatrix::<f64, 12, 12>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let p = a * a.transpose() + SMatrix::<f64, 12, 12>::identity() * 0.1;
+            let b = SMatrix::<f64, 6, 6>::from_fn(|_, _| rng.random_range(-0.3..0.3));
+            let r = b * b.transpose() + SMatrix::<f64, 6, 6>::identity() * 0.01;
+            let y = SVector::<f64, 6>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let mut h = SMatrix::<f64, 6, 12>::zeros();
+            h.fixed_view_mut::<6, 6>(0, 0)
+                .copy_from(&SMatrix::<f64, 6, 6>::identity());
+            let g = joseph_correction(&p, &y, &h, &r).unwrap();
+            let l = joseph_correction_leading(&p, &y, &r).unwrap();
+            assert!((g.dx - l.dx).norm() < 1e-10 * (1.0 + g.dx.norm()));
+            assert!((g.cov - l.cov).norm() < 1e-10 * g.cov.norm());
+            assert!((g.report.nis - l.report.nis).abs() < 1e-9 * (1.0 + g.report.nis));
+            assert!((g.report.log_likelihood - l.report.log_likelihood).abs() < 1e-9);
+        }
+    }
     use nalgebra::{DMatrix, DVector, Matrix1, Matrix1x2, Matrix2, Vector1, Vector2};
     use proptest::prelude::*;
     use rand::{Rng, SeedableRng};

@@ -571,11 +571,23 @@ pub fn predict_constant_velocity(
 ) -> BodyState {
     let step = state.velocity.scaled(dt);
     let delta = Se3::exp(&step);
-    let mut f = Matrix12::identity();
-    f.fixed_view_mut::<6, 6>(0, 0).copy_from(&delta.adjoint());
-    f.fixed_view_mut::<6, 6>(0, 6)
-        .copy_from(&(se3_left_jacobian(&step) * dt));
-    let cov = f * state.cov * f.transpose() + white_accel_noise(accel_psd, pivot, dt);
+    // F = ⎡A B; 0 I⎤ with A = Ad(exp(v dt)), B = J_l(v dt) dt; F P Fᵀ by 6×6 blocks.
+    let a = delta.adjoint();
+    let b = se3_left_jacobian(&step) * dt;
+    let p = &state.cov;
+    let p11 = p.fixed_view::<6, 6>(0, 0);
+    let p12 = p.fixed_view::<6, 6>(0, 6);
+    let p21 = p.fixed_view::<6, 6>(6, 0);
+    let p22 = p.fixed_view::<6, 6>(6, 6).into_owned();
+    let x11 = a * p11 + b * p21;
+    let x12 = a * p12 + b * p22;
+    let mut fpf = Matrix12::zeros();
+    fpf.fixed_view_mut::<6, 6>(0, 0)
+        .copy_from(&(x11 * a.transpose() + x12 * b.transpose()));
+    fpf.fixed_view_mut::<6, 6>(0, 6).copy_from(&x12);
+    fpf.fixed_view_mut::<6, 6>(6, 0).copy_from(&x12.transpose());
+    fpf.fixed_view_mut::<6, 6>(6, 6).copy_from(&p22);
+    let cov = fpf + white_accel_noise(accel_psd, pivot, dt);
     BodyState {
         pose: delta * state.pose,
         velocity: state.velocity,
@@ -1097,6 +1109,31 @@ mod tests {
         // Bad inputs give a finite, conservative covariance instead of NaN.
         assert!(s(f64::NAN, f64::NAN).is_finite());
         assert_eq!(s(1.0, 0.0), s(1.0, n.min_quality));
+    }
+
+    #[test]
+    fn blockwise_prediction_equals_the_dense_one() {
+        let mut rng = Pcg64::seed_from_u64(21);
+        let a = Matrix12::from_fn(|_, _| rng.random_range(-1.0..1.0));
+        let state = BodyState {
+            pose: Se3::exp(&Twist::new(
+                Vector3::new(0.3, -0.1, 0.2),
+                Vector3::new(0.1, 0.0, 1.0),
+            )),
+            velocity: Twist::new(Vector3::new(0.5, 0.2, -0.4), Vector3::new(0.1, -0.3, 0.2)),
+            cov: a * a.transpose(),
+        };
+        let dt = 0.04;
+        let pivot = Vector3::new(0.1, 0.2, 1.3);
+        let fast = predict_constant_velocity(&state, [2.0, 0.3], &pivot, dt);
+        let step = state.velocity.scaled(dt);
+        let mut f = Matrix12::identity();
+        f.fixed_view_mut::<6, 6>(0, 0)
+            .copy_from(&Se3::exp(&step).adjoint());
+        f.fixed_view_mut::<6, 6>(0, 6)
+            .copy_from(&(se3_left_jacobian(&step) * dt));
+        let dense = f * state.cov * f.transpose() + white_accel_noise([2.0, 0.3], &pivot, dt);
+        assert!((fast.cov - dense).norm() < 1e-12 * dense.norm());
     }
 
     #[test]

@@ -1,7 +1,7 @@
 //! The two joint models without an axis: rigid (no relative motion) and disconnected (free
 //! relative motion).
 
-use nalgebra::{Matrix6, SMatrix, Vector3, Vector6};
+use nalgebra::{Matrix6, Vector3, Vector6};
 
 use super::{
     check_dt, cov_about, innovation, JointError, JointEstimate, JointKind, JointParams,
@@ -10,7 +10,7 @@ use super::{
 
 /// χ² quantile with 6 degrees of freedom at 99.9 %.
 const CHI2_6DOF_999: f64 = 22.458;
-use crate::ekf::joseph_correction;
+use crate::ekf::joseph_correction_leading;
 use crate::rigid_body::{predict_constant_velocity, BodyState, Matrix12};
 use crate::se3::{Se3, Twist};
 
@@ -75,7 +75,7 @@ impl RigidFilter {
         check_dt(dt_secs)?;
         let cov = self.predicted_cov(dt_secs);
         let y = innovation(m, &self.offset);
-        let c = joseph_correction(&cov, &y, &Matrix6::identity(), &m.cov)?;
+        let c = joseph_correction_leading(&cov, &y, &m.cov)?;
         self.offset = Se3::exp(&Twist::from_vector(&c.dx)) * self.offset;
         self.cov = c.cov;
         self.last_nis = c.report.nis;
@@ -167,10 +167,8 @@ impl DisconnectedFilter {
             dt_secs,
         );
         let y = innovation(m, &pred.pose);
-        let mut h = SMatrix::<f64, 6, 12>::zeros();
-        h.fixed_view_mut::<6, 6>(0, 0)
-            .copy_from(&Matrix6::identity());
-        let c = joseph_correction(&pred.cov, &y, &h, &m.cov)?;
+        // The pose is measured directly: H = [I 0].
+        let c = joseph_correction_leading(&pred.cov, &y, &m.cov)?;
         let dpose: Vector6<f64> = c.dx.fixed_rows::<6>(0).into_owned();
         let dvel: Vector6<f64> = c.dx.fixed_rows::<6>(6).into_owned();
         let cov: Matrix12 = c.cov;

@@ -480,34 +480,59 @@ impl JointPair {
         if !m.is_finite() {
             return Err(JointError::NonFiniteMeasurement);
         }
-        let mut next = *self;
         let m = &RelativeMotion {
             pose: m.pose,
             cov: m.cov + self.slack,
         };
-        let rigid_ll = next.rigid.step(dt_secs, m)?;
+        // All or nothing: each filter leaves itself unchanged when it fails, so only the filters
+        // already stepped need restoring (cheaper than stepping a copy of the whole pair).
+        let rigid_before = self.rigid;
+        let rigid_ll = self.rigid.step(dt_secs, m)?;
         // Learn the offset while the pair is at rest, and stop for good at the first frame that
         // contradicts rest: afterwards the rigid offset would creep along with slow motion.
-        if !next.rest_frozen {
-            match next.rigid.rest_offset() {
-                Some(rest) => next.rest_offset = Some(rest),
-                None => next.rest_frozen = true,
+        let (mut rest_offset, mut rest_frozen) = (self.rest_offset, self.rest_frozen);
+        if !rest_frozen {
+            match self.rigid.rest_offset() {
+                Some(rest) => rest_offset = Some(rest),
+                None => rest_frozen = true,
             }
         }
-        let rest = next.rest_offset.as_ref();
-        let ll = [
-            rigid_ll,
-            next.prismatic.step(dt_secs, m, rest)?,
-            next.revolute.step(dt_secs, m, rest)?,
-            next.disconnected.step(dt_secs, m)?,
-        ];
+        let rest = rest_offset.as_ref();
+        let prismatic_before = self.prismatic;
+        let prismatic_ll = match self.prismatic.step(dt_secs, m, rest) {
+            Ok(l) => l,
+            Err(e) => {
+                self.rigid = rigid_before;
+                return Err(e);
+            }
+        };
+        let revolute_before = self.revolute;
+        let revolute_ll = match self.revolute.step(dt_secs, m, rest) {
+            Ok(l) => l,
+            Err(e) => {
+                self.rigid = rigid_before;
+                self.prismatic = prismatic_before;
+                return Err(e);
+            }
+        };
+        let disconnected_ll = match self.disconnected.step(dt_secs, m) {
+            Ok(l) => l,
+            Err(e) => {
+                self.rigid = rigid_before;
+                self.prismatic = prismatic_before;
+                self.revolute = revolute_before;
+                return Err(e);
+            }
+        };
+        let ll = [rigid_ll, prismatic_ll, revolute_ll, disconnected_ll];
+        self.rest_offset = rest_offset;
+        self.rest_frozen = rest_frozen;
         let best = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let lambda = self.selection.forgetting.clamp(0.0, 1.0);
-        for (e, l) in next.log_evidence.iter_mut().zip(ll) {
+        for (e, l) in self.log_evidence.iter_mut().zip(ll) {
             *e = lambda * *e + l.max(best - self.selection.outlier_nats);
         }
-        next.frames += 1;
-        *self = next;
+        self.frames += 1;
         Ok(self.probabilities())
     }
 
