@@ -14,7 +14,7 @@
 
 #![no_main]
 
-use ipercept_fuzz::{check_covariance, matrix_bits, Bytes};
+use ipercept_fuzz::{check_covariance_from, matrix_bits, Bytes};
 use kinematics_core::ekf::{EkfError, Gaussian, PointMeasurement};
 use libfuzzer_sys::fuzz_target;
 use nalgebra::{SMatrix, SVector};
@@ -129,12 +129,12 @@ fn state_bits(g: &Gaussian<N>) -> Vec<u64> {
     v
 }
 
-fn check_state(g: &Gaussian<N>, context: &dyn fmt::Display) {
+fn check_state(g: &Gaussian<N>, input_trace: f64, context: &dyn fmt::Display) {
     assert!(
         g.mean.iter().all(|x| x.is_finite()),
         "{context}: mean not finite: {g:?}"
     );
-    if let Err(v) = check_covariance(&g.cov) {
+    if let Err(v) = check_covariance_from(&g.cov, input_trace) {
         panic!("{context}\nresult: covariance violates {v:?}: {g:?}");
     }
 }
@@ -147,8 +147,11 @@ fn run(data: &[u8]) {
     let Ok(mut g) = Gaussian::new(mean, cov) else {
         return;
     };
-    check_state(&g, &format_args!("Gaussian::new({mean:?}, {cov:?})"));
+    check_state(&g, 0.0, &format_args!("Gaussian::new({mean:?}, {cov:?})"));
 
+    // Rounding is relative to the largest covariance the run has seen: noise left by a large
+    // state stays when the state shrinks.
+    let mut max_trace = g.cov.trace();
     for index in 0..MAX_OPS {
         if !b.has_more() {
             break;
@@ -159,7 +162,8 @@ fn run(data: &[u8]) {
         let context = format_args!("op {index}: {op:?}\nstate before: {before:?}");
         match op.apply(&mut g) {
             Ok((nis, log_likelihood)) => {
-                check_state(&g, &context);
+                max_trace = max_trace.max(g.cov.trace()).max(before.cov.trace());
+                check_state(&g, max_trace, &context);
                 assert!(nis.is_finite() && nis >= 0.0, "{context}\nNIS {nis}");
                 assert!(
                     log_likelihood.is_finite(),

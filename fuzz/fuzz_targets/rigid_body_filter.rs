@@ -12,7 +12,8 @@
 #![no_main]
 
 use ipercept_fuzz::{
-    all_finite, check_covariance, matrix_bits, pose_bits, rotation_error, Bytes, Mode, ROTATION_TOL,
+    all_finite, check_covariance, check_covariance_from, matrix_bits, pose_bits, rotation_error,
+    Bytes, Mode, ROTATION_TOL,
 };
 use kinematics_core::rigid_body::{
     BodyState, FeatureNoise, FeatureObservation, RigidBodyError, RigidBodyFilter, RigidBodyParams,
@@ -37,12 +38,14 @@ fn params(b: &mut Bytes<'_>) -> RigidBodyParams {
         stop_velocity_std: [b.tame(0.0, 1.0), b.tame(0.0, 0.5)],
         gate_chi2: b.tame(0.0, 100.0),
         min_inliers: b.below_or_eq(8),
+        selection_features: b.below_or_eq(64),
+        moving_chi2: b.tame(0.0, 50.0),
     }
 }
 
-fn initial_state(b: &mut Bytes<'_>) -> BodyState {
+fn initial_state(b: &mut Bytes<'_>, pivot: &Vector3<f64>) -> BodyState {
     if b.bool() {
-        return BodyState::at_rest([b.f64_in(0.0, 2.0), b.f64_in(0.0, 1.0)]);
+        return BodyState::at_rest(pivot, [b.f64_in(0.0, 2.0), b.f64_in(0.0, 1.0)]);
     }
     let scale = b.tame(0.0, 0.3);
     BodyState {
@@ -87,11 +90,11 @@ impl fmt::Display for Step<'_> {
     }
 }
 
-fn check_state(s: &BodyState, context: &dyn fmt::Display) {
+fn check_state(s: &BodyState, input_trace: f64, context: &dyn fmt::Display) {
     assert!(s.is_finite(), "{context}: non-finite state {s:?}");
     let r = rotation_error(&s.pose);
     assert!(r <= ROTATION_TOL, "{context}: rotation off by {r:e}: {s:?}");
-    if let Err(v) = check_covariance(&s.cov) {
+    if let Err(v) = check_covariance_from(&s.cov, input_trace) {
         panic!("{context}: covariance violates {v:?}: {s:?}");
     }
 }
@@ -107,11 +110,12 @@ fn feature_cov(b: &mut Bytes<'_>, depth_m: f64) -> Matrix3<f64> {
 fn run(data: &[u8]) {
     let mut b = Bytes::new(data);
     let params = params(&mut b);
-    let initial = initial_state(&mut b);
-    let filter = RigidBodyFilter::new(params, initial);
+    let pivot = Vector3::new(b.tame(-1.0, 1.0), b.tame(-1.0, 1.0), b.tame(0.2, 4.0));
+    let initial = initial_state(&mut b, &pivot);
+    let filter = RigidBodyFilter::new(params, initial, pivot);
     assert_eq!(
         filter.is_ok(),
-        initial.is_finite(),
+        initial.is_finite() && pivot.iter().all(|x| x.is_finite()),
         "new() must reject exactly the non-finite states"
     );
     let Ok(mut filter) = filter else { return };
@@ -129,6 +133,7 @@ fn run(data: &[u8]) {
     let mut features = Vec::with_capacity(MAX_FEATURES);
     let mut mask = Vec::with_capacity(MAX_FEATURES + 1);
 
+    let mut max_trace = initial.cov.trace();
     for step in 0..MAX_STEPS {
         if !b.has_more() {
             break;
@@ -178,6 +183,7 @@ fn run(data: &[u8]) {
         mask.resize(features.len() + usize::from(bad_mask), true);
 
         let before = *filter.state();
+        max_trace = max_trace.max(before.cov.trace());
         let before_bits = state_bits(&before);
         let mask_len = mask.len();
         let result = filter.step(dt, external.as_ref(), &features, &mut mask);
@@ -197,7 +203,12 @@ fn run(data: &[u8]) {
                     dt.is_finite() && dt >= 0.0,
                     "{context}: invalid dt accepted"
                 );
-                check_state(filter.state(), &context);
+                // Rounding is relative to the largest covariance the run has seen.
+                max_trace = max_trace
+                    .max(external.as_ref().map_or(0.0, |e| e.cov.trace()))
+                    .max(before.cov.trace())
+                    .max(filter.state().cov.trace());
+                check_state(filter.state(), max_trace, &context);
                 let used = mask.iter().filter(|&&m| m).count();
                 assert_eq!(
                     used, report.inliers,

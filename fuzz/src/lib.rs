@@ -199,6 +199,17 @@ pub enum CovViolation {
 ///
 /// The first violation found.
 pub fn check_covariance<const N: usize>(p: &SMatrix<f64, N, N>) -> Result<(), CovViolation> {
+    check_covariance_from(p, 0.0)
+}
+
+/// [`check_covariance`] for the result of an operation on a covariance whose trace was
+/// `input_trace`: rounding in the operation is relative to the input's size, so negative
+/// eigenvalues down to `−PSD_REL_TOL · max(trace, input_trace)` are rounding, not a violation
+/// (a singular prior collapsed to ~1e-10 by an update keeps ~1e-16 of the prior's noise).
+pub fn check_covariance_from<const N: usize>(
+    p: &SMatrix<f64, N, N>,
+    input_trace: f64,
+) -> Result<(), CovViolation> {
     if !all_finite(p) {
         return Err(CovViolation::NonFinite);
     }
@@ -211,25 +222,35 @@ pub fn check_covariance<const N: usize>(p: &SMatrix<f64, N, N>) -> Result<(), Co
         }
     }
     let trace = p.trace();
-    // Scale to unit size first so that the eigen-solver never over- or underflows.
+    if trace < 0.0 {
+        return Err(CovViolation::Indefinite {
+            min_eigenvalue: f64::NAN,
+            trace,
+        });
+    }
+    // Scale to unit size first so that nothing over- or underflows.
     let norm = p.amax();
     if norm == 0.0 {
         return Ok(());
     }
-    // Dynamic size: the fixed-size eigen-solver needs dimension bounds a const generic lacks.
-    let sym = DMatrix::from_fn(N, N, |i, j| 0.5 * (p[(i, j)] + p[(j, i)]) / norm);
-    let Some(eig) = SymmetricEigen::try_new(sym, f64::EPSILON, EIGEN_MAX_ITER) else {
-        // Not converging on a finite symmetric matrix would be a nalgebra bug, not ours; accept.
+    // λ_min ≥ −tol  ⟺  P + tol·I is positive semi-definite: test that with a Cholesky
+    // factorisation (a positive margin keeps it strictly definite), which unlike an iterative
+    // eigen-solver cannot fail to converge on subnormal or wildly scaled entries.
+    // Divide before multiplying: with subnormal entries the product would underflow to zero.
+    let tol = PSD_REL_TOL * (trace.abs().max(input_trace.abs()) / norm);
+    let shifted = DMatrix::from_fn(N, N, |i, j| {
+        0.5 * (p[(i, j)] + p[(j, i)]) / norm + if i == j { tol } else { 0.0 }
+    });
+    if shifted.clone().cholesky().is_some() {
         return Ok(());
-    };
-    let min_eigenvalue = eig.eigenvalues.min() * norm;
-    if min_eigenvalue < -PSD_REL_TOL * trace.abs() || trace < 0.0 {
-        return Err(CovViolation::Indefinite {
-            min_eigenvalue,
-            trace,
-        });
     }
-    Ok(())
+    // Report the smallest eigenvalue when it can be computed.
+    let min_eigenvalue = SymmetricEigen::try_new(shifted, f64::EPSILON, EIGEN_MAX_ITER)
+        .map_or(f64::NAN, |e| (e.eigenvalues.min() - tol) * norm);
+    Err(CovViolation::Indefinite {
+        min_eigenvalue,
+        trace,
+    })
 }
 
 /// Bit patterns of a sequence of floats, for "unchanged" checks that also see NaN and `-0.0`.

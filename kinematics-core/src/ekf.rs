@@ -249,7 +249,7 @@ impl<const N: usize> Gaussian<N> {
         q: &SMatrix<f64, N, N>,
     ) -> Result<(), EkfError> {
         ensure_finite(&predicted_mean, "predicted mean")?;
-        let cov = propagate_covariance(&self.cov, f, q)?;
+        let cov = guard_definite(propagate_covariance(&self.cov, f, q)?)?;
         self.mean = predicted_mean;
         self.cov = cov;
         Ok(())
@@ -330,6 +330,11 @@ impl<const N: usize> Gaussian<N> {
     ) -> Result<BatchReport, EkfError> {
         ensure_finite(&self.mean, "mean")?;
         let c = information_correction(&self.cov, measurements)?;
+        if c.report.count == 0 {
+            // Nothing to fold in: leave the state bit for bit as it was (even `-0.0 + 0.0`
+            // would change a sign).
+            return Ok(c.report);
+        }
         self.apply(c.dx, c.cov)?;
         Ok(c.report)
     }
@@ -359,10 +364,25 @@ impl<const N: usize> Gaussian<N> {
     fn apply(&mut self, dx: SVector<f64, N>, cov: SMatrix<f64, N, N>) -> Result<(), EkfError> {
         let mean = self.mean + dx;
         ensure_finite(&mean, "updated mean")?;
+        let cov = guard_definite(cov)?;
         self.mean = mean;
         self.cov = cov;
         Ok(())
     }
+}
+
+/// The invariant of a [`Gaussian`]: its covariance is symmetric positive semi-definite. Checked
+/// in full after every predict and update (O(N³), small next to the update itself); rounding in
+/// an ill-conditioned step is repaired by [`project_psd`], anything beyond repair (eigenvalues
+/// spread past what `f64` resolves) is [`EkfError::NotPositiveDefinite`] and the state stays.
+fn guard_definite<const N: usize>(cov: SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, EkfError> {
+    if validate_covariance(&cov).is_ok() {
+        return Ok(cov);
+    }
+    let repaired = project_psd(cov)?;
+    validate_covariance(&repaired)
+        .map(|()| repaired)
+        .map_err(|_| EkfError::NotPositiveDefinite { dim: N })
 }
 
 /// `(m + mᵀ) / 2`: the symmetric part, bit-exact symmetric.
@@ -414,7 +434,7 @@ pub fn propagate_covariance<const N: usize>(
     ensure_finite(q, "process noise")?;
     let predicted = symmetrize(&(f * cov * f.transpose() + q));
     ensure_finite(&predicted, "predicted covariance")?;
-    Ok(predicted)
+    nearest_psd(predicted)
 }
 
 /// `ln N(x; 0, cov) = −½ (xᵀ cov⁻¹ x + ln det cov + M ln 2π)`, via Cholesky. `None` if `cov` is
@@ -428,7 +448,7 @@ pub fn log_gaussian_density<const M: usize>(
         return None;
     }
     let chol = Cholesky::new(symmetrize(cov))?;
-    let m = x.dot(&chol.solve(x)).max(0.0);
+    let m = finite_nis(x.dot(&chol.solve(x))).ok()?;
     let l = log_likelihood(m, chol.ln_determinant(), M);
     l.is_finite().then_some(l)
 }
@@ -460,6 +480,12 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     ensure_finite(innovation, "innovation")?;
     ensure_finite(h, "measurement Jacobian")?;
     ensure_finite(r, "measurement noise")?;
+    // Noise-free or negative measurement noise is a broken model, not an update to attempt.
+    // (The diagonal is the cheap test on this hot path; an indefinite R with a positive
+    // diagonal still has to pass the checks on S and on the posterior.)
+    if (0..M).any(|i| r[(i, i)].is_nan() || r[(i, i)] <= 0.0) {
+        return Err(EkfError::NotPositiveDefinite { dim: M });
+    }
 
     let p_ht = cov * h.transpose();
     let s = symmetrize(&(h * p_ht + r));
@@ -467,16 +493,20 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
 
     // S Kᵀ = H P (P symmetric), so Kᵀ is one Cholesky solve.
-    let gain: SMatrix<f64, N, M> = chol_s.solve(&p_ht.transpose()).transpose();
-    let s_inv_y = chol_s.solve(innovation);
-    let nis = innovation.dot(&s_inv_y).max(0.0);
+    // K = P Hᵀ S⁻¹ through the Cholesky inverse of the small S (two triangular solves against I):
+    // cheaper than solving against the N columns of (P Hᵀ)ᵀ.
+    let s_inv = chol_s.inverse();
+    let gain: SMatrix<f64, N, M> = p_ht * s_inv;
+    let s_inv_y = s_inv * innovation;
+    let nis = finite_nis(innovation.dot(&s_inv_y))?;
     let dx = p_ht * s_inv_y;
 
     // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, associated so that no N×N×N product appears:
     // B = (I − KH) P = P − K (H P), then B (I − KH)ᵀ = B − (B Hᵀ) Kᵀ. O(N²M) instead of O(N³).
     let b = cov - gain * p_ht.transpose();
-    let posterior =
-        symmetrize(&(b - (b * h.transpose()) * gain.transpose() + gain * r * gain.transpose()));
+    let posterior = nearest_psd(symmetrize(
+        &(b - (b * h.transpose()) * gain.transpose() + gain * r * gain.transpose()),
+    ))?;
     let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
 
     ensure_finite(&dx, "state correction")?;
@@ -517,19 +547,30 @@ pub fn joseph_correction_leading<const N: usize, const M: usize>(
     ensure_finite(cov, "covariance")?;
     ensure_finite(innovation, "innovation")?;
     ensure_finite(r, "measurement noise")?;
+    // Noise-free or negative measurement noise is a broken model, not an update to attempt.
+    // (The diagonal is the cheap test on this hot path; an indefinite R with a positive
+    // diagonal still has to pass the checks on S and on the posterior.)
+    if (0..M).any(|i| r[(i, i)].is_nan() || r[(i, i)] <= 0.0) {
+        return Err(EkfError::NotPositiveDefinite { dim: M });
+    }
 
     let p_ht: SMatrix<f64, N, M> = cov.fixed_view::<N, M>(0, 0).into_owned();
     let s = symmetrize(&(cov.fixed_view::<M, M>(0, 0) + r));
     ensure_finite(&s, "innovation covariance")?;
     let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
-    let gain: SMatrix<f64, N, M> = chol_s.solve(&p_ht.transpose()).transpose();
-    let s_inv_y = chol_s.solve(innovation);
-    let nis = innovation.dot(&s_inv_y).max(0.0);
+    // K = P Hᵀ S⁻¹ through the Cholesky inverse of the small S (two triangular solves against I):
+    // cheaper than solving against the N columns of (P Hᵀ)ᵀ.
+    let s_inv = chol_s.inverse();
+    let gain: SMatrix<f64, N, M> = p_ht * s_inv;
+    let s_inv_y = s_inv * innovation;
+    let nis = finite_nis(innovation.dot(&s_inv_y))?;
     let dx = p_ht * s_inv_y;
     // Joseph form as in `joseph_correction`, with B Hᵀ the first M columns of B.
     let b = cov - gain * p_ht.transpose();
     let b_ht: SMatrix<f64, N, M> = b.fixed_view::<N, M>(0, 0).into_owned();
-    let posterior = symmetrize(&(b - b_ht * gain.transpose() + gain * r * gain.transpose()));
+    let posterior = nearest_psd(symmetrize(
+        &(b - b_ht * gain.transpose() + gain * r * gain.transpose()),
+    ))?;
     let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
     ensure_finite(&dx, "state correction")?;
     ensure_finite(&posterior, "updated covariance")?;
@@ -646,7 +687,7 @@ fn information_form<const N: usize>(
     let chol_l = Cholesky::new(lambda).ok_or(EkfError::NotPositiveDefinite { dim: N })?;
     let dx = chol_l.solve(&b);
     let posterior = symmetrize(&chol_l.inverse());
-    let nis = (y_rinv_y - b.dot(&dx)).max(0.0);
+    let nis = finite_nis(y_rinv_y - b.dot(&dx))?;
     let ln_det_s = ln_det_r + ln_det_prior + chol_l.ln_determinant();
     let log_likelihood = log_likelihood(nis, ln_det_s, 3 * count);
 
@@ -776,6 +817,97 @@ fn correlation_condition<const N: usize>(
 }
 
 #[inline]
+/// A NIS that is not finite (overflow, NaN) is an error, not a zero; rounding below zero is.
+fn finite_nis(nis: f64) -> Result<f64, EkfError> {
+    if nis.is_finite() {
+        Ok(nis.max(0.0))
+    } else {
+        Err(EkfError::NonFinite { what: "NIS" })
+    }
+}
+
+/// Guards a freshly computed covariance: the posterior of a near-singular update can come out
+/// of rounding with slightly negative variances. A negative diagonal (cheap to see) triggers the
+/// projection onto the positive semi-definite cone: eigenvalues below zero are set to zero (the
+/// nearest PSD matrix in the Frobenius norm). Filters with their own update algebra call it too.
+///
+/// # Errors
+/// [`EkfError::NonFinite`] when `p` or the repair is not finite.
+pub fn nearest_psd<const N: usize>(p: SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, EkfError> {
+    if (0..N).all(|i| p[(i, i)] >= 0.0) {
+        return Ok(p);
+    }
+    project_psd(p)
+}
+
+/// The nearest positive semi-definite matrix to symmetric `p` in the Frobenius norm: its
+/// eigen-decomposition with negative eigenvalues set to zero. For callers that check definiteness
+/// fully (e.g. with [`validate_covariance`]) and need the repair whatever the diagonal says.
+///
+/// # Errors
+/// [`EkfError::NonFinite`] when `p` or the repair is not finite.
+pub fn project_psd<const N: usize>(p: SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, EkfError> {
+    ensure_finite(&p, "updated covariance")?;
+    let (values, vectors) = jacobi_eigen(symmetrize(&p));
+    let clipped = values.map(|l| l.max(0.0));
+    let repaired = symmetrize(
+        &(vectors * SMatrix::<f64, N, N>::from_diagonal(&clipped) * vectors.transpose()),
+    );
+    ensure_finite(&repaired, "updated covariance")?;
+    Ok(repaired)
+}
+
+/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations, `A = V diag(λ) Vᵀ`.
+/// Any `N` without the type-level bounds nalgebra's solver needs; only used on the rare repair
+/// path, so simplicity beats speed.
+fn jacobi_eigen<const N: usize>(
+    mut a: SMatrix<f64, N, N>,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    const SWEEPS: usize = 64;
+    let mut v = SMatrix::<f64, N, N>::identity();
+    for _ in 0..SWEEPS {
+        let mut off = 0.0;
+        for p in 0..N {
+            for q in p + 1..N {
+                off += a[(p, q)] * a[(p, q)];
+            }
+        }
+        if off <= f64::EPSILON * f64::EPSILON * a.norm_squared() {
+            break;
+        }
+        for p in 0..N {
+            for q in p + 1..N {
+                let apq = a[(p, q)];
+                if apq == 0.0 {
+                    continue;
+                }
+                let theta = (a[(q, q)] - a[(p, p)]) / (2.0 * apq);
+                let t = theta.signum()
+                    / (crate::math::abs(theta) + crate::math::sqrt(theta * theta + 1.0));
+                let t = if theta == 0.0 { 1.0 } else { t };
+                let c = 1.0 / crate::math::sqrt(t * t + 1.0);
+                let s = t * c;
+                for k in 0..N {
+                    let (akp, akq) = (a[(k, p)], a[(k, q)]);
+                    a[(k, p)] = c * akp - s * akq;
+                    a[(k, q)] = s * akp + c * akq;
+                }
+                for k in 0..N {
+                    let (apk, aqk) = (a[(p, k)], a[(q, k)]);
+                    a[(p, k)] = c * apk - s * aqk;
+                    a[(q, k)] = s * apk + c * aqk;
+                }
+                for k in 0..N {
+                    let (vkp, vkq) = (v[(k, p)], v[(k, q)]);
+                    v[(k, p)] = c * vkp - s * vkq;
+                    v[(k, q)] = s * vkp + c * vkq;
+                }
+            }
+        }
+    }
+    (SVector::from_fn(|i, _| a[(i, i)]), v)
+}
+
 fn log_likelihood(nis: f64, ln_det: f64, dim: usize) -> f64 {
     -0.5 * (nis + ln_det + dim as f64 * math::LN_2PI)
 }
@@ -802,6 +934,63 @@ mod tests {
     extern crate std;
 
     use super::*;
+
+    #[test]
+    fn jacobi_eigen_reconstructs() {
+        let mut rng = Pcg64::seed_from_u64(8);
+        for _ in 0..20 {
+            let a = SMatrix::<f64, 7, 7>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let m = symmetrize(&(a + a.transpose()));
+            let (l, v) = jacobi_eigen(m);
+            let back = v * SMatrix::<f64, 7, 7>::from_diagonal(&l) * v.transpose();
+            assert!((back - m).norm() < 1e-10 * (1.0 + m.norm()));
+            assert!((v.transpose() * v - SMatrix::<f64, 7, 7>::identity()).norm() < 1e-10);
+        }
+    }
+
+    /// Fuzz finding: an overflowing innovation made a NaN NIS that was clamped to 0.
+    #[test]
+    fn overflowing_innovation_is_an_error() {
+        let mut g = Gaussian::new(Vector2::zeros(), Matrix2::identity() * 1e-3).unwrap();
+        let before = g;
+        let r = Matrix2::new(1.0, 0.99, 0.99, 1.0);
+        let y = Vector2::new(1e200, 5e199);
+        assert!(g.update_joseph(&y, &Matrix2::identity(), &r).is_err());
+        assert_eq!(g, before);
+    }
+
+    /// Fuzz finding: zero or negative measurement noise, and near-singular priors.
+    #[test]
+    fn degenerate_noise_is_rejected_and_singular_priors_stay_psd() {
+        let c = SVector::<f64, 6>::new(1.0, 2.0, 3.0, 4.0, 5.0, 6.0);
+        let p = c * c.transpose();
+        let h = SMatrix::<f64, 1, 6>::from_element(1.0);
+        let y = SVector::<f64, 1>::new(0.5);
+        assert_eq!(
+            joseph_correction(&p, &y, &h, &SMatrix::<f64, 1, 1>::zeros()).map(|_| ()),
+            Err(EkfError::NotPositiveDefinite { dim: 1 })
+        );
+        // Nearly noise-free: the Gaussian either stays a valid Gaussian or refuses the update.
+        let mut g = Gaussian::new(SVector::<f64, 6>::zeros(), p).unwrap();
+        let before = g;
+        match g.update_joseph(&y, &h, &SMatrix::<f64, 1, 1>::new(1e-20)) {
+            Ok(_) => assert!(validate_covariance(&g.cov).is_ok(), "{}", g.cov),
+            Err(_) => assert_eq!(g, before),
+        }
+        // A negative point covariance in the sequential fallback (singular prior).
+        let prior = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::new(
+            1.0, 1.0, 1.0, 1.0, 1.0, 0.0,
+        ));
+        let mut jac = SMatrix::<f64, 3, 6>::zeros();
+        jac.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&nalgebra::Matrix3::identity());
+        let point = PointMeasurement {
+            innovation: Vector3::new(0.1, 0.0, 0.0),
+            jacobian: jac,
+            cov: -nalgebra::Matrix3::identity() * 0.5,
+        };
+        assert!(information_correction(&prior, [point]).is_err());
+    }
 
     #[test]
     fn leading_selection_update_equals_the_generic_one() {

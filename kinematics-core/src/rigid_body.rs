@@ -31,7 +31,7 @@ use core::fmt;
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector3, Vector6};
 
-use crate::ekf::{joseph_correction, EkfError};
+use crate::ekf::EkfError;
 use crate::math;
 use crate::se3::{hat, se3_left_jacobian, Se3, Twist};
 
@@ -42,6 +42,10 @@ pub type Vector12 = SMatrix<f64, 12, 1>;
 
 /// χ² quantile with 3 degrees of freedom at 99.9 %: the default feature gate.
 pub const CHI2_3DOF_999: f64 = 16.266;
+/// Largest variance (m², rad², or per second squared) a tracked body may have: beyond a
+/// kilometre or a thousand radians of standard deviation it is lost, and floating point can no
+/// longer keep such a covariance positive definite next to millimetre-level entries.
+pub const MAX_VARIANCE: f64 = 1e6;
 /// A running product of determinants is folded into its logarithm once it leaves this range.
 const DET_PRODUCT_RANGE: (f64, f64) = (1e-150, 1e150);
 /// Gauss–Newton iterations for the single-frame pose.
@@ -63,13 +67,17 @@ pub enum RigidBodyError {
         /// Length of the mask.
         mask: usize,
     },
-    /// A supplied prediction or initial state is not finite.
+    /// A supplied prediction or initial state is not finite, or its covariance is not symmetric
+    /// positive semi-definite.
     NonFiniteState,
     /// Fewer gated inliers than [`RigidBodyParams::min_inliers`] under every process model.
     TooFewInliers {
         /// Inliers of the best process model.
         inliers: usize,
     },
+    /// The state's uncertainty exceeded [`MAX_VARIANCE`]: the body is lost and should be
+    /// re-detected rather than tracked on.
+    Diverged,
     /// The numerical update failed.
     Ekf(EkfError),
 }
@@ -88,6 +96,7 @@ impl fmt::Display for RigidBodyError {
             Self::TooFewInliers { inliers } => {
                 write!(f, "only {inliers} features agree with the body's motion")
             }
+            Self::Diverged => write!(f, "rigid-body filter diverged: the body is lost"),
             Self::Ekf(e) => write!(f, "rigid-body update failed: {e}"),
         }
     }
@@ -422,7 +431,8 @@ impl RigidBodyFilter {
             None
         };
         if let Some(e) = external {
-            if !e.is_finite() {
+            // A prediction from elsewhere must be a valid state before it can win.
+            if !e.is_finite() || crate::ekf::validate_covariance(&e.cov).is_err() {
                 return Err(RigidBodyError::NonFiniteState);
             }
         }
@@ -485,6 +495,23 @@ impl RigidBodyFilter {
         };
         if !new_state.is_finite() {
             return fail(inliers, RigidBodyError::NonFiniteState);
+        }
+        let mut new_state = new_state;
+        if (0..12).any(|i| new_state.cov[(i, i)] > MAX_VARIANCE) {
+            return fail(inliers, RigidBodyError::Diverged);
+        }
+        // A full definiteness check is cheap next to the feature passes; rounding in an
+        // ill-conditioned update is repaired by projection, anything worse is an error.
+        if crate::ekf::validate_covariance(&new_state.cov).is_err() {
+            match crate::ekf::project_psd(new_state.cov) {
+                Ok(c) if crate::ekf::validate_covariance(&c).is_ok() => new_state.cov = c,
+                _ => {
+                    return fail(
+                        inliers,
+                        RigidBodyError::Ekf(EkfError::NotPositiveDefinite { dim: 12 }),
+                    )
+                }
+            }
         }
         // The single-frame pose: one Gauss–Newton step from the posterior, which is already within
         // the noise of the frame's optimum, so the step is exact to second order.
@@ -599,16 +626,18 @@ pub fn predict_constant_velocity(
 /// camera frame: `Ad(T_pivot) diag Ad(T_pivot)ᵀ`.
 #[must_use]
 pub fn twist_cov_about(pivot: &Vector3<f64>, angular_var: f64, linear_var: f64) -> Matrix6<f64> {
-    let d = Matrix6::from_diagonal(&Vector6::new(
-        angular_var,
-        angular_var,
-        angular_var,
-        linear_var,
-        linear_var,
-        linear_var,
-    ));
-    let ad = Se3::from_translation(*pivot).adjoint();
-    ad * d * ad.transpose()
+    // Ad(T_c) = ⎡I 0; c^ I⎤, so Ad D Adᵀ = ⎡aI  a c^ᵀ; a c^  a c^ c^ᵀ + lI⎤ in closed form.
+    let c = hat(pivot);
+    let a = angular_var;
+    let mut m = Matrix6::zeros();
+    m.fixed_view_mut::<3, 3>(0, 0)
+        .copy_from(&(Matrix3::identity() * a));
+    m.fixed_view_mut::<3, 3>(3, 0).copy_from(&(c * a));
+    m.fixed_view_mut::<3, 3>(0, 3)
+        .copy_from(&(c.transpose() * a));
+    m.fixed_view_mut::<3, 3>(3, 3)
+        .copy_from(&(c * c.transpose() * a + Matrix3::identity() * linear_var));
+    m
 }
 
 /// Discretised white-acceleration noise over `dt` for a `[pose; velocity]` error state, with the
@@ -847,24 +876,41 @@ struct PoseUpdate {
     nis: f64,
 }
 
-/// The stacked point update as one 6-D measurement of the pose error with covariance `Λ⁻¹` and
-/// mean `δ* = Λ⁻¹ b`, in Joseph form; the stacked NIS follows from Woodbury:
-/// `yᵀS⁻¹y = Σ yᵢᵀWᵢyᵢ − bᵀΛ⁻¹b + δ*ᵀ(P_pp + Λ⁻¹)⁻¹δ*`. `None` when Λ is singular
-/// (collinear or too few points).
+/// The stacked point update: all points constrain only the pose block, through their summed
+/// information `Λ = Σ JᵢᵀWᵢJᵢ` and `b = Σ JᵢᵀWᵢyᵢ`. With `Z = I + Λ P_pp` (6×6, never
+/// inverting `Λ`, which may be singular for collinear points, nor `P`):
+///
+/// ```text
+/// dx = P Hᵀ Z⁻¹ b,   G = P Hᵀ Z⁻¹,   P⁺ = (I − G Λ H) P (I − G Λ H)ᵀ + G Λ Gᵀ   (Joseph)
+/// NIS = Σ yᵢᵀWᵢyᵢ − bᵀ P_pp Z⁻¹ b
+/// ```
+///
+/// which equals the stacked 3M-dimensional Kalman update (`H = [I 0]` selects the pose).
+/// `None` when `Z` is singular or the result is not finite.
 fn pose_information_update(cov: &Matrix12, acc: &PoseInformation) -> Option<PoseUpdate> {
-    let lambda = nalgebra::Cholesky::new(symmetrize6(&acc.info))?;
-    let r = lambda.inverse();
-    let delta = lambda.solve(&acc.b);
-    let mut h = SMatrix::<f64, 6, 12>::zeros();
-    h.fixed_view_mut::<6, 6>(0, 0)
-        .copy_from(&Matrix6::identity());
-    let c = joseph_correction(cov, &delta, &h, &r).ok()?;
-    let nis = (acc.y_w_y - acc.b.dot(&delta) + c.report.nis).max(0.0);
-    Some(PoseUpdate {
-        dx: c.dx,
-        cov: c.cov,
-        nis,
-    })
+    let lambda = symmetrize6(&acc.info);
+    let p_pp = cov.fixed_view::<6, 6>(0, 0).into_owned();
+    let p_h: SMatrix<f64, 12, 6> = cov.fixed_view::<12, 6>(0, 0).into_owned();
+    let z = Matrix6::identity() + lambda * p_pp;
+    let lu = z.lu();
+    let w = lu.solve(&acc.b)?;
+    let dx = p_h * w;
+    // Gᵀ = Z⁻ᵀ (P Hᵀ)ᵀ: one solve with Zᵀ.
+    let g_t: SMatrix<f64, 6, 12> = z.transpose().lu().solve(&p_h.transpose())?;
+    let g = g_t.transpose();
+    let g_lambda = g * lambda;
+    let mut a = Matrix12::identity();
+    let mut a_block = a.fixed_view_mut::<12, 6>(0, 0);
+    a_block -= g_lambda;
+    let posterior =
+        crate::ekf::nearest_psd(symmetrize(&(a * cov * a.transpose() + g_lambda * g_t))).ok()?;
+    let nis = (acc.y_w_y - acc.b.dot(&(p_pp * w))).max(0.0);
+    (dx.iter().all(|x| x.is_finite()) && posterior.iter().all(|x| x.is_finite()) && nis.is_finite())
+        .then_some(PoseUpdate {
+            dx,
+            cov: posterior,
+            nis,
+        })
 }
 
 /// Gauss–Newton pose `T` minimising `Σ |current − T·birth|²` weighted by each feature's
@@ -1134,6 +1180,14 @@ mod tests {
             .copy_from(&(se3_left_jacobian(&step) * dt));
         let dense = f * state.cov * f.transpose() + white_accel_noise([2.0, 0.3], &pivot, dt);
         assert!((fast.cov - dense).norm() < 1e-12 * dense.norm());
+    }
+
+    #[test]
+    fn twist_cov_about_is_the_adjoint_transform() {
+        let c = Vector3::new(0.3, -0.2, 1.4);
+        let d = Matrix6::from_diagonal(&Vector6::new(2.0, 2.0, 2.0, 0.5, 0.5, 0.5));
+        let ad = Se3::from_translation(c).adjoint();
+        assert!((twist_cov_about(&c, 2.0, 0.5) - ad * d * ad.transpose()).norm() < 1e-12);
     }
 
     #[test]

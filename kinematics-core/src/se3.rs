@@ -18,7 +18,7 @@
 //!   Ad(R, t) = ⎡ R    0 ⎤     so that  T exp(ξ) T⁻¹ = exp(Ad(T) ξ)
 //!              ⎣ t^R  R ⎦
 //!   ```
-//!   (kornia and Barfoot order the other way; [`tests`] pins this order.)
+//!   (kornia and Barfoot order the other way; the `tests` module pins this order.)
 //! * Perturbations: *left* means `exp(δ) · T`, *right* means `T · exp(δ)`. The left Jacobian
 //!   satisfies `exp(ξ + δ) ≈ exp(J_l(ξ) δ) · exp(ξ)` and the right one
 //!   `exp(ξ + δ) ≈ exp(ξ) · exp(J_r(ξ) δ)`, with `J_r(ξ) = J_l(−ξ)`.

@@ -337,6 +337,20 @@ impl Default for JointParams {
 }
 
 impl JointParams {
+    /// The joint rate a filter starts from when motion reveals its axis: the mean rate since the
+    /// reference, `q / elapsed`, kept within three prior standard deviations (a tiny or zero
+    /// elapsed time, e.g. repeated timestamps, would otherwise make it arbitrarily large).
+    #[must_use]
+    pub fn initial_rate(&self, q: f64, elapsed_secs: f64) -> f64 {
+        let limit = 3.0 * self.rate_prior_std;
+        let rate = q / elapsed_secs;
+        if elapsed_secs > 0.0 && rate.is_finite() {
+            rate.clamp(-limit, limit)
+        } else {
+            0.0
+        }
+    }
+
     /// The slack covariance [`JointParams::slack_std`] about `reference` (camera frame): angular
     /// slack is a rotation about the reference point, not about the camera origin, where it would
     /// move the object by the angle times its distance.
@@ -753,6 +767,54 @@ mod tests {
         assert!(pair.step(0.03, &singular).is_err());
         assert_eq!(pair, before);
         assert_eq!(pair.frames(), 5);
+    }
+
+    /// Fuzz finding: a first motion after a vanishing time step gave an infinite rate.
+    #[test]
+    fn tiny_time_steps_give_a_bounded_rate() {
+        let mut pair = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            Vector3::zeros(),
+        );
+        let m = RelativeMotion {
+            pose: Se3::from_translation(Vector3::new(0.1, 0.0, 0.0)),
+            cov: Matrix6::identity() * 1e-8,
+        };
+        pair.step(1e-320, &m).unwrap();
+        for kind in JointKind::ALL {
+            let e = pair.estimate(kind);
+            assert!(
+                e.rate.is_finite() && e.rate.abs() <= 3.0,
+                "{kind}: {}",
+                e.rate
+            );
+        }
+        assert!(pair.step(1.0 / 30.0, &m).is_ok());
+    }
+
+    /// Fuzz finding: an absurd but finite motion left NaN in the pair.
+    #[test]
+    fn absurd_motion_is_rejected_without_damage() {
+        let mut pair = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            Vector3::zeros(),
+        );
+        let before = pair;
+        let m = RelativeMotion {
+            pose: Se3::from_translation(Vector3::new(1.87e185, 2.26e169, 7.5e168)),
+            cov: Matrix6::identity() * 1e-6,
+        };
+        let _ = pair.step(0.0, &m);
+        for kind in JointKind::ALL {
+            let e = pair.estimate(kind);
+            assert!(e.value.is_finite() && e.rate.is_finite());
+            assert!(e.axis.is_none_or(|a| (a.norm() - 1.0).abs() < 1e-9));
+        }
+        if pair != before {
+            assert!(pair.step(1.0 / 30.0, &some_motion()).is_ok());
+        }
     }
 
     #[test]

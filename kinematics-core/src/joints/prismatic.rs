@@ -142,11 +142,7 @@ impl PrismaticFilter {
         self.axis = t / norm;
         self.q = norm;
         // The mean rate since the reference is the best guess of the current rate.
-        self.rate = if self.elapsed_secs > 0.0 {
-            norm / self.elapsed_secs
-        } else {
-            0.0
-        };
+        self.rate = self.params.initial_rate(norm, self.elapsed_secs);
         // Before initialisation the model was mis-specified and its offset may have absorbed
         // motion: take the offset the frames at rest support (the rigid model's), or the prior.
         let (offset, offset_cov) =

@@ -192,11 +192,7 @@ impl RevoluteFilter {
         self.axis = o;
         self.point = point;
         self.q = angle;
-        self.rate = if self.elapsed_secs > 0.0 {
-            angle / self.elapsed_secs
-        } else {
-            0.0
-        };
+        self.rate = self.params.initial_rate(angle, self.elapsed_secs);
         // Before initialisation the model was mis-specified and its offset may have absorbed
         // motion: take the offset the frames at rest support (the rigid model's), or the prior.
         let (offset, offset_cov) =
