@@ -1190,6 +1190,29 @@ mod tests {
         assert!((twist_cov_about(&c, 2.0, 0.5) - ad * d * ad.transpose()).norm() < 1e-12);
     }
 
+    /// Fuzz finding: an indefinite external prediction could win and become the state.
+    #[test]
+    fn invalid_external_prediction_is_rejected() {
+        let mut f = RigidBodyFilter::new(
+            RigidBodyParams {
+                min_inliers: 0,
+                ..RigidBodyParams::default()
+            },
+            BodyState::at_rest(&CENTRE, [1.0, 0.3]),
+            CENTRE,
+        )
+        .unwrap();
+        let before = *f.state();
+        let mut external = before;
+        external.cov = -Matrix12::identity() * 1e-3;
+        let mut mask = [false; 0];
+        assert!(matches!(
+            f.step(100.0, Some(&external), &[], &mut mask),
+            Err(RigidBodyError::NonFiniteState)
+        ));
+        assert_eq!(*f.state(), before);
+    }
+
     #[test]
     fn chol3_matches_nalgebra() {
         let mut rng = Pcg64::seed_from_u64(9);
