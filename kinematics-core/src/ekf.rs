@@ -476,9 +476,21 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     h: &SMatrix<f64, M, N>,
     r: &SMatrix<f64, M, M>,
 ) -> Result<Correction<N, UpdateReport<M>>, EkfError> {
+    ensure_finite(h, "measurement Jacobian")?;
+    check_update_inputs(cov, innovation, r)?;
+    let p_ht = cov * h.transpose();
+    let s = h * p_ht + r;
+    joseph_finish(cov, innovation, r, &p_ht, &s, |b| b * h.transpose())
+}
+
+/// Checks shared by the Joseph updates.
+fn check_update_inputs<const N: usize, const M: usize>(
+    cov: &SMatrix<f64, N, N>,
+    innovation: &SVector<f64, M>,
+    r: &SMatrix<f64, M, M>,
+) -> Result<(), EkfError> {
     ensure_finite(cov, "covariance")?;
     ensure_finite(innovation, "innovation")?;
-    ensure_finite(h, "measurement Jacobian")?;
     ensure_finite(r, "measurement noise")?;
     // Noise-free or negative measurement noise is a broken model, not an update to attempt.
     // (The diagonal is the cheap test on this hot path; an indefinite R with a positive
@@ -486,13 +498,22 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     if (0..M).any(|i| r[(i, i)].is_nan() || r[(i, i)] <= 0.0) {
         return Err(EkfError::NotPositiveDefinite { dim: M });
     }
+    Ok(())
+}
 
-    let p_ht = cov * h.transpose();
-    let s = symmetrize(&(h * p_ht + r));
+/// The Joseph update from `P Hᵀ` and `S = H P Hᵀ + R`; `b_ht` computes `B Hᵀ` for an `N×N`
+/// matrix `B` (a product in general, a column block for a selection matrix).
+fn joseph_finish<const N: usize, const M: usize>(
+    cov: &SMatrix<f64, N, N>,
+    innovation: &SVector<f64, M>,
+    r: &SMatrix<f64, M, M>,
+    p_ht: &SMatrix<f64, N, M>,
+    s: &SMatrix<f64, M, M>,
+    b_ht: impl Fn(&SMatrix<f64, N, N>) -> SMatrix<f64, N, M>,
+) -> Result<Correction<N, UpdateReport<M>>, EkfError> {
+    let s = symmetrize(s);
     ensure_finite(&s, "innovation covariance")?;
     let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
-
-    // S Kᵀ = H P (P symmetric), so Kᵀ is one Cholesky solve.
     // K = P Hᵀ S⁻¹ through the Cholesky inverse of the small S (two triangular solves against I):
     // cheaper than solving against the N columns of (P Hᵀ)ᵀ.
     let s_inv = chol_s.inverse();
@@ -500,15 +521,13 @@ pub fn joseph_correction<const N: usize, const M: usize>(
     let s_inv_y = s_inv * innovation;
     let nis = finite_nis(innovation.dot(&s_inv_y))?;
     let dx = p_ht * s_inv_y;
-
     // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, associated so that no N×N×N product appears:
     // B = (I − KH) P = P − K (H P), then B (I − KH)ᵀ = B − (B Hᵀ) Kᵀ. O(N²M) instead of O(N³).
     let b = cov - gain * p_ht.transpose();
     let posterior = nearest_psd(symmetrize(
-        &(b - (b * h.transpose()) * gain.transpose() + gain * r * gain.transpose()),
+        &(b - b_ht(&b) * gain.transpose() + gain * r * gain.transpose()),
     ))?;
     let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
-
     ensure_finite(&dx, "state correction")?;
     ensure_finite(&posterior, "updated covariance")?;
     if !log_likelihood.is_finite() {
@@ -544,49 +563,11 @@ pub fn joseph_correction_leading<const N: usize, const M: usize>(
             what: "measurement dimension",
         });
     }
-    ensure_finite(cov, "covariance")?;
-    ensure_finite(innovation, "innovation")?;
-    ensure_finite(r, "measurement noise")?;
-    // Noise-free or negative measurement noise is a broken model, not an update to attempt.
-    // (The diagonal is the cheap test on this hot path; an indefinite R with a positive
-    // diagonal still has to pass the checks on S and on the posterior.)
-    if (0..M).any(|i| r[(i, i)].is_nan() || r[(i, i)] <= 0.0) {
-        return Err(EkfError::NotPositiveDefinite { dim: M });
-    }
-
+    check_update_inputs(cov, innovation, r)?;
     let p_ht: SMatrix<f64, N, M> = cov.fixed_view::<N, M>(0, 0).into_owned();
-    let s = symmetrize(&(cov.fixed_view::<M, M>(0, 0) + r));
-    ensure_finite(&s, "innovation covariance")?;
-    let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
-    // K = P Hᵀ S⁻¹ through the Cholesky inverse of the small S (two triangular solves against I):
-    // cheaper than solving against the N columns of (P Hᵀ)ᵀ.
-    let s_inv = chol_s.inverse();
-    let gain: SMatrix<f64, N, M> = p_ht * s_inv;
-    let s_inv_y = s_inv * innovation;
-    let nis = finite_nis(innovation.dot(&s_inv_y))?;
-    let dx = p_ht * s_inv_y;
-    // Joseph form as in `joseph_correction`, with B Hᵀ the first M columns of B.
-    let b = cov - gain * p_ht.transpose();
-    let b_ht: SMatrix<f64, N, M> = b.fixed_view::<N, M>(0, 0).into_owned();
-    let posterior = nearest_psd(symmetrize(
-        &(b - b_ht * gain.transpose() + gain * r * gain.transpose()),
-    ))?;
-    let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
-    ensure_finite(&dx, "state correction")?;
-    ensure_finite(&posterior, "updated covariance")?;
-    if !log_likelihood.is_finite() {
-        return Err(EkfError::NonFinite {
-            what: "log-likelihood",
-        });
-    }
-    Ok(Correction {
-        dx,
-        cov: posterior,
-        report: UpdateReport {
-            innovation: *innovation,
-            nis,
-            log_likelihood,
-        },
+    let s = cov.fixed_view::<M, M>(0, 0) + r;
+    joseph_finish(cov, innovation, r, &p_ht, &s, |b| {
+        b.fixed_view::<N, M>(0, 0).into_owned()
     })
 }
 

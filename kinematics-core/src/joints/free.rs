@@ -4,8 +4,8 @@
 use nalgebra::{Matrix6, Vector3, Vector6};
 
 use super::{
-    check_dt, cov_about, innovation, JointError, JointEstimate, JointKind, JointParams,
-    RelativeMotion, RestOffset,
+    check_dt, cov_about, finite_or_origin, innovation, JointError, JointEstimate, JointKind,
+    JointParams, RelativeMotion, RestOffset,
 };
 
 /// χ² quantile with 6 degrees of freedom at 99.9 %.
@@ -39,11 +39,7 @@ impl RigidFilter {
             sl * sl,
         ));
         let [wa, wl] = params.rigid_walk_psd;
-        let reference = if reference.iter().all(|x| x.is_finite()) {
-            reference
-        } else {
-            Vector3::zeros()
-        };
+        let reference = finite_or_origin(reference);
         Self {
             params,
             offset: Se3::IDENTITY,
@@ -137,11 +133,7 @@ impl DisconnectedFilter {
     #[must_use]
     pub fn new(params: JointParams, reference: Vector3<f64>) -> Self {
         let s = params.rate_prior_std;
-        let reference = if reference.iter().all(|x| x.is_finite()) {
-            reference
-        } else {
-            Vector3::zeros()
-        };
+        let reference = finite_or_origin(reference);
         Self {
             params,
             state: BodyState::at_rest(&reference, [s, s]),

@@ -382,6 +382,16 @@ pub(crate) fn offset_jacobian(joint_pose: &Se3, offset: &nalgebra::Vector6<f64>)
     joint_pose.adjoint() * crate::se3::se3_left_jacobian(&crate::se3::Twist::from_vector(offset))
 }
 
+/// `p` when finite, else the origin: a reference point only chooses what is reported and where
+/// noise is modelled, so a bad one must not poison a filter.
+pub(crate) fn finite_or_origin(p: Vector3<f64>) -> Vector3<f64> {
+    if p.iter().all(|x| x.is_finite()) {
+        p
+    } else {
+        Vector3::zeros()
+    }
+}
+
 pub(crate) fn check_dt(dt_secs: f64) -> Result<(), JointError> {
     if dt_secs.is_finite() && dt_secs >= 0.0 {
         Ok(())
@@ -451,11 +461,7 @@ impl JointPair {
             parent_reference_cov: Matrix6::zeros(),
             rest_offset: None,
             rest_frozen: false,
-            slack: params.slack_cov(&if reference_point.iter().all(|x| x.is_finite()) {
-                reference_point
-            } else {
-                Vector3::zeros()
-            }),
+            slack: params.slack_cov(&finite_or_origin(reference_point)),
         }
     }
 
@@ -641,6 +647,30 @@ impl JointPair {
             JointKind::Disconnected => self.disconnected.predict_motion(dt_secs),
         }
     }
+}
+
+/// Predicted covariance of a one-degree-of-freedom joint state `[δa (2), …, q, q̇, …]` with the
+/// joint value at index `q` and its rate at `q + 1`: constant rate, white joint acceleration of
+/// density `accel_psd`, a random walk of the axis, and whatever else `extra` adds to the noise.
+pub(crate) fn predict_one_dof<const N: usize>(
+    cov: &nalgebra::SMatrix<f64, N, N>,
+    params: &JointParams,
+    accel_psd: f64,
+    q: usize,
+    dt: f64,
+    extra: impl Fn(&mut nalgebra::SMatrix<f64, N, N>, f64),
+) -> nalgebra::SMatrix<f64, N, N> {
+    let mut qn = nalgebra::SMatrix::<f64, N, N>::zeros();
+    let wa = params.axis_walk_psd * dt;
+    qn[(0, 0)] = wa;
+    qn[(1, 1)] = wa;
+    qn[(q, q)] = accel_psd * dt * dt * dt / 3.0;
+    qn[(q, q + 1)] = accel_psd * dt * dt / 2.0;
+    qn[(q + 1, q)] = qn[(q, q + 1)];
+    qn[(q + 1, q + 1)] = accel_psd * dt;
+    extra(&mut qn, dt);
+    let c = constant_rate_transition(cov, q, q + 1, dt) + qn;
+    (c + c.transpose()) * 0.5
 }
 
 /// `F P Fᵀ` for the transition `q ← q + q̇ dt` (identity elsewhere), in O(N) instead of O(N³):

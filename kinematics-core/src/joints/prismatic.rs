@@ -2,10 +2,11 @@
 
 use nalgebra::{Matrix2, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
-use super::constant_rate_transition;
+use super::predict_one_dof;
 use super::{
-    check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
-    JointKind, JointParams, RelativeMotion, RestOffset, OFFSET_PRIOR_FLOOR,
+    check_dt, finite_or_origin, innovation, offset_jacobian, retract_axis, tangent_basis,
+    JointError, JointEstimate, JointKind, JointParams, RelativeMotion, RestOffset,
+    OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
@@ -45,11 +46,7 @@ impl PrismaticFilter {
         }
         Self {
             params,
-            reference: if reference.iter().all(|x| x.is_finite()) {
-                reference
-            } else {
-                Vector3::zeros()
-            },
+            reference: finite_or_origin(reference),
             axis: Vector3::z(),
             q: 0.0,
             rate: 0.0,
@@ -76,21 +73,15 @@ impl PrismaticFilter {
     }
 
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
-        let mut qn = Mn::zeros();
-        let wa = self.params.axis_walk_psd * dt;
-        qn[(0, 0)] = wa;
-        qn[(1, 1)] = wa;
-        let psd = self.params.prismatic_accel_psd;
-        qn[(2, 2)] = psd * dt * dt * dt / 3.0;
-        qn[(2, 3)] = psd * dt * dt / 2.0;
-        qn[(3, 2)] = qn[(2, 3)];
-        qn[(3, 3)] = psd * dt;
-        let cov = constant_rate_transition(&self.cov, 2, 3, dt) + qn;
-        (
-            self.q + self.rate * dt,
-            self.rate,
-            (cov + cov.transpose()) * 0.5,
-        )
+        let cov = predict_one_dof(
+            &self.cov,
+            &self.params,
+            self.params.prismatic_accel_psd,
+            2,
+            dt,
+            |_, _| {},
+        );
+        (self.q + self.rate * dt, self.rate, cov)
     }
 
     /// Predict `dt_secs`, score `m` by its predictive log density, update (or initialise the axis

@@ -3,11 +3,12 @@
 
 use nalgebra::{Matrix3, Matrix6, SMatrix, Vector2, Vector3, Vector6};
 
-use super::constant_rate_transition;
+use super::predict_one_dof;
 use super::prismatic::carry_tangent;
 use super::{
-    check_dt, innovation, offset_jacobian, retract_axis, tangent_basis, JointError, JointEstimate,
-    JointKind, JointParams, RelativeMotion, RestOffset, OFFSET_PRIOR_FLOOR,
+    check_dt, finite_or_origin, innovation, offset_jacobian, retract_axis, tangent_basis,
+    JointError, JointEstimate, JointKind, JointParams, RelativeMotion, RestOffset,
+    OFFSET_PRIOR_FLOOR,
 };
 use crate::ekf::joseph_correction;
 use crate::math;
@@ -47,11 +48,7 @@ impl RevoluteFilter {
         for i in 7..N {
             cov[(i, i)] = OFFSET_PRIOR_FLOOR;
         }
-        let reference = if reference.iter().all(|x| x.is_finite()) {
-            reference
-        } else {
-            Vector3::zeros()
-        };
+        let reference = finite_or_origin(reference);
         Self {
             params,
             reference,
@@ -87,24 +84,20 @@ impl RevoluteFilter {
     }
 
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
-        let mut qn = Mn::zeros();
-        let wa = self.params.axis_walk_psd * dt;
-        qn[(0, 0)] = wa;
-        qn[(1, 1)] = wa;
-        for i in 2..5 {
-            qn[(i, i)] = self.params.point_walk_psd * dt;
-        }
-        let psd = self.params.revolute_accel_psd;
-        qn[(5, 5)] = psd * dt * dt * dt / 3.0;
-        qn[(5, 6)] = psd * dt * dt / 2.0;
-        qn[(6, 5)] = qn[(5, 6)];
-        qn[(6, 6)] = psd * dt;
-        let cov = constant_rate_transition(&self.cov, 5, 6, dt) + qn;
-        (
-            self.q + self.rate * dt,
-            self.rate,
-            (cov + cov.transpose()) * 0.5,
-        )
+        let walk = self.params.point_walk_psd * dt;
+        let cov = predict_one_dof(
+            &self.cov,
+            &self.params,
+            self.params.revolute_accel_psd,
+            5,
+            dt,
+            |qn, _| {
+                for i in 2..5 {
+                    qn[(i, i)] = walk;
+                }
+            },
+        );
+        (self.q + self.rate * dt, self.rate, cov)
     }
 
     /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx = J_l(η) ∂η/∂x with η = [q o; q p × o].
