@@ -9,3 +9,5 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+pub mod image;
+pub mod source;
