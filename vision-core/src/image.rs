@@ -497,6 +497,33 @@ pub fn depth_m_from_tum_u16(
     map_pixels(src, dst, depth_m_from_tum_pixel)
 }
 
+/// TUM 16-bit depth value of a depth in metres: `depth_m * 5000` rounded half up; `NaN`, `<= 0` and
+/// depths beyond `65535 / 5000` m (about 13.1 m) become `0` = no depth.
+#[inline]
+#[must_use]
+pub fn tum_from_depth_m_pixel(depth_m: f32) -> u16 {
+    // f64 keeps the product exact enough that every u16 value survives a round trip through f32.
+    let scaled = f64::from(depth_m) * f64::from(TUM_DEPTH_PER_M) + 0.5;
+    if scaled >= 1.0 && scaled < f64::from(u16::MAX) + 1.0 {
+        // In range and positive, so the truncating cast is a floor, i.e. rounding half up.
+        scaled as u16
+    } else {
+        0
+    }
+}
+
+/// Converts depth in metres to TUM 16-bit depth ([`tum_from_depth_m_pixel`] per pixel), the inverse
+/// of [`depth_m_from_tum_u16`] up to the 1/5000 m quantum.
+///
+/// # Errors
+/// [`ImageError::SizeMismatch`] when `src` and `dst` differ in size.
+pub fn tum_u16_from_depth_m(
+    src: ImageView<'_, f32>,
+    dst: ImageViewMut<'_, u16>,
+) -> Result<(), ImageError> {
+    map_pixels(src, dst, tum_from_depth_m_pixel)
+}
+
 #[cfg(test)]
 mod tests {
     extern crate std;
@@ -609,6 +636,33 @@ mod tests {
         assert_eq!(m[1], 1.0);
         assert_eq!(m[2], 1.0 / 5000.0);
         assert_eq!(m[3], 65535.0 / 5000.0);
+    }
+
+    #[test]
+    fn tum_depth_encoding_round_trips_and_rejects() {
+        for v in [1u16, 2, 4999, 5000, 12345, 65534, 65535] {
+            assert_eq!(tum_from_depth_m_pixel(depth_m_from_tum_pixel(v)), v);
+        }
+        for bad in [
+            f32::NAN,
+            0.0,
+            -1.0,
+            13.2,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            0.00009,
+        ] {
+            assert_eq!(tum_from_depth_m_pixel(bad), 0, "{bad}");
+        }
+        assert_eq!(tum_from_depth_m_pixel(1.00011), 5001);
+        let src = [1.0f32, f32::NAN];
+        let mut dst = [7u16; 2];
+        tum_u16_from_depth_m(
+            ImageView::new(2, 1, 2, &src).unwrap(),
+            ImageViewMut::new(2, 1, 2, &mut dst).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(dst, [5000, 0]);
     }
 
     #[test]
