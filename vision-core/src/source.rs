@@ -24,6 +24,10 @@ pub struct RgbdFrame {
 /// `next_frame` returns `None` when the source is exhausted, `Some(Err(_))` for a frame that could not
 /// be produced; a caller may stop there or call again, and each implementation documents whether
 /// it can go on after an error.
+///
+/// Frames are owned images, so `next_frame` exists only with the `alloc` feature; without it the
+/// trait still describes the camera. (A variant that fills caller-owned views, for boards without a
+/// heap, can be added next to it when a driver needs it.)
 pub trait FrameSource {
     /// Why a frame could not be produced.
     type Error: core::fmt::Debug + core::fmt::Display;

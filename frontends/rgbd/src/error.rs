@@ -79,6 +79,14 @@ pub enum TumError {
         /// Its `(width, height)`.
         depth_size: (usize, usize),
     },
+    /// Reader settings that cannot be used.
+    #[error("{}: invalid reader settings: {reason}", path.display())]
+    InvalidParams {
+        /// The folder being opened.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
     /// The writer was given a frame it cannot store.
     #[error("{}: cannot write frame at t = {t_secs} s: {reason}", path.display())]
     InvalidFrame {

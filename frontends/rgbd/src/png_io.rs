@@ -119,8 +119,8 @@ pub fn read_depth_png(path: &Path) -> Result<Image<u16>, TumError> {
 /// Reads an 8-bit gray PNG (a body-id mask).
 ///
 /// # Errors
-/// [`TumError::Io`], [`TumError::CorruptPng`], [`TumError::UnsupportedDepthFormat`] is never
-/// returned; a mask that is not 8-bit gray is [`TumError::UnsupportedRgbFormat`].
+/// [`TumError::Io`], [`TumError::CorruptPng`]; a mask that is not 8-bit gray is
+/// [`TumError::UnsupportedRgbFormat`].
 pub fn read_mask_png(path: &Path) -> Result<Image<u8>, TumError> {
     let d = decode(path)?;
     if d.color != png::ColorType::Grayscale || d.bit_depth != png::BitDepth::Eight {
@@ -145,8 +145,9 @@ fn image_from_vec<T: Copy>(
     })
 }
 
-/// Writes `samples` (packed rows) as a PNG at `path`, through a temporary file renamed into place,
-/// so a crash never leaves a half-written PNG under the final name.
+/// Writes `samples` (packed rows) as a PNG at `path`, through a temporary file (`.<name>.tmp`)
+/// renamed into place, so a crash of the program never leaves a half-written PNG under the final
+/// name.
 pub(crate) fn write_png_atomic(
     path: &Path,
     width: usize,
@@ -176,10 +177,11 @@ pub(crate) fn write_png_atomic(
         let mut writer = encoder.write_header().map_err(encode_err)?;
         writer.write_image_data(samples).map_err(encode_err)?;
         writer.finish().map_err(encode_err)?;
-        let file = out
-            .into_inner()
+        // No fsync: the rename protects against the program crashing mid-write, which is the
+        // failure that matters for recordings; syncing every PNG would slow `sim render` by
+        // milliseconds a file on disks, for protection against power loss only.
+        out.into_inner()
             .map_err(|e| TumError::io(&tmp, e.into_error()))?;
-        file.sync_all().map_err(|e| TumError::io(&tmp, e))?;
         fs::rename(&tmp, path).map_err(|e| TumError::io(path, e))
     })();
     if result.is_err() {

@@ -223,6 +223,7 @@ impl TumReader {
     /// reported in [`TumReader::warnings`], as are RGB frames left without depth.
     ///
     /// # Errors
+    /// [`TumError::InvalidParams`] for a NaN or negative gap,
     /// [`TumError::MissingFolder`], [`TumError::MissingList`] (`rgb.txt` or `depth.txt`),
     /// [`TumError::MalformedLine`], [`TumError::MissingFrameFile`], [`TumError::Io`].
     pub fn open_with(
@@ -231,6 +232,15 @@ impl TumReader {
         params: TumReaderParams,
     ) -> Result<Self, TumError> {
         let dir = dir.as_ref().to_path_buf();
+        if params.max_gap_secs.is_nan() || params.max_gap_secs < 0.0 {
+            return Err(TumError::InvalidParams {
+                path: dir,
+                reason: format!(
+                    "max_gap_secs = {} must be a non-negative number",
+                    params.max_gap_secs
+                ),
+            });
+        }
         if !dir.is_dir() {
             return Err(TumError::MissingFolder { path: dir });
         }
@@ -404,8 +414,9 @@ impl FrameSource for TumReader {
 /// NaN, ≤ 0 or beyond 65535 / 5000 m written as 0 = no depth) and optionally
 /// `mask/<frame index, 6 digits>.png` (8-bit body ids), with `<t>` the timestamp with 6 decimals;
 /// then one line is appended to each of `rgb.txt`, `depth.txt` and `associations.txt`. PNGs are
-/// written under a temporary name and renamed, and list lines are flushed after each frame, so a
-/// crash leaves every earlier frame readable.
+/// written under a temporary name and renamed, and list lines are handed to the operating system
+/// after each frame (unbuffered writes, then flush), so a crash of the program leaves every earlier
+/// frame readable. There is no fsync: a power loss may still lose recent frames.
 ///
 /// # Example
 /// ```

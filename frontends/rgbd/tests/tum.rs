@@ -220,6 +220,28 @@ fn missing_rgb_txt() {
 }
 
 #[test]
+fn missing_depth_txt() {
+    let tmp = TempDir::new("nodepthtxt");
+    write_folder(tmp.path(), 2, 0.0);
+    fs::remove_file(tmp.path().join("depth.txt")).unwrap();
+    let e = open(tmp.path()).unwrap_err();
+    assert!(matches!(e, TumError::MissingList { .. }), "{e}");
+    assert!(e.to_string().contains("depth.txt"), "{e}");
+}
+
+#[test]
+fn invalid_gap_is_an_error() {
+    let tmp = TempDir::new("badgap");
+    write_folder(tmp.path(), 1, 0.0);
+    for gap in [f64::NAN, -0.01] {
+        let params = TumReaderParams { max_gap_secs: gap };
+        let e = TumReader::open_with(tmp.path(), camera(), params).unwrap_err();
+        assert!(matches!(e, TumError::InvalidParams { .. }), "{e}");
+        assert!(e.to_string().contains("max_gap_secs"), "{e}");
+    }
+}
+
+#[test]
 fn malformed_lines() {
     let tmp = TempDir::new("malformed");
     let dir = tmp.path();
