@@ -473,3 +473,25 @@ fn unsorted_and_duplicate_timestamps_are_skipped_with_warnings() {
     assert!(reader.warnings()[2].contains("depth.txt"));
     assert_eq!(reader.len(), 4);
 }
+
+#[test]
+fn a_crash_mid_frame_leaves_earlier_frames_readable() {
+    let tmp = TempDir::new("crash");
+    let dir = tmp.path();
+    let mut w = TumWriter::create(dir).unwrap();
+    let frames: Vec<_> = (0..2).map(|i| frame(i, f64::from(i as u8))).collect();
+    for f in &frames {
+        w.write_frame(f, None).unwrap();
+    }
+    // A crash: the writer is never dropped, and a PNG of the next frame was half written under
+    // its temporary name.
+    std::mem::forget(w);
+    fs::write(dir.join("rgb/.2.000000.png.tmp"), b"\x89PNG\r\n\x1a\n half").unwrap();
+    let mut reader = open(dir).unwrap();
+    assert!(reader.warnings().is_empty());
+    let back = read_all(&mut reader);
+    assert_eq!(back.len(), 2);
+    for (b, f) in back.iter().zip(&frames) {
+        assert_eq!(b.rgb, f.rgb);
+    }
+}
