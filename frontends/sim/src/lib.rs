@@ -4,3 +4,6 @@
 
 pub mod harness;
 pub mod points;
+pub mod render;
+pub mod scene;
+pub mod texture;

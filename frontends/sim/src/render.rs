@@ -1,0 +1,919 @@
+//! CPU ray-casting renderer: RGB8, depth (m) and a body-id mask, with optional sensor noise.
+//!
+//! Per frame, every primitive gets its `shape_from_cam` transform and the rectangle of pixels its
+//! projected bounding box covers. A visibility pass casts, for each primitive, the rays of the
+//! pixels in its rectangle and keeps the nearest hit per pixel (a z-buffer on exact ray hits, so
+//! occlusion is exact); a shading pass then evaluates texture and light once per visible pixel.
+//! Rays go through pixel centres at integer coordinates (`u = fx x/z + cx`), and the ray
+//! parameter is the depth `z` itself because ray directions have unit z.
+//!
+//! Everything is deterministic: the same scene, seed and time give the same bytes.
+
+use nalgebra::Vector3;
+use rand::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64;
+
+use kinematics_core::se3::Se3;
+
+use crate::scene::{NoiseLevel, Primitive, Scene, SceneError};
+use crate::texture::{hash3, TextureSampler};
+
+/// Mask value of pixels with no geometry.
+pub const NO_BODY: u8 = 255;
+/// Nearest depth a hit counts at (m): closer geometry is clipped.
+pub const NEAR_CLIP_M: f32 = 1e-3;
+/// Depth quantisation step of TUM RGB-D 16-bit depth PNGs (m): value / 5000.
+pub const TUM_DEPTH_STEP_M: f32 = 1.0 / 5000.0;
+const NO_PRIM: u16 = u16::MAX;
+
+/// One rendered frame; reuse it across [`Renderer::render_into`] calls.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RenderedFrame {
+    /// Width (px).
+    pub width: u32,
+    /// Height (px).
+    pub height: u32,
+    /// Row-major interleaved RGB, `3 · width · height` bytes.
+    pub rgb: Vec<u8>,
+    /// Depth along the optical axis (camera z, m), NaN where there is no (valid) depth.
+    pub depth_m: Vec<f32>,
+    /// Body id per pixel ([`NO_BODY`] where there is no geometry). Never noisy.
+    pub mask: Vec<u8>,
+}
+
+impl RenderedFrame {
+    /// A frame of the given size, black with no depth.
+    #[must_use]
+    pub fn new(width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        Self {
+            width,
+            height,
+            rgb: vec![0; 3 * n],
+            depth_m: vec![f32::NAN; n],
+            mask: vec![NO_BODY; n],
+        }
+    }
+
+    fn ensure_size(&mut self, width: u32, height: u32) {
+        let n = width as usize * height as usize;
+        self.width = width;
+        self.height = height;
+        self.rgb.resize(3 * n, 0);
+        self.depth_m.resize(n, f32::NAN);
+        self.mask.resize(n, NO_BODY);
+    }
+}
+
+/// Sensor noise parameters. [`SensorNoise::from_level`] gives the presets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensorNoise {
+    /// Standard deviation of additive Gaussian noise on each RGB channel (0..255 units).
+    pub rgb_std: f32,
+    /// Multiplier of the Kinect axial depth noise σ(z) = 0.0012 + 0.0019 (z − 0.4)² m
+    /// (Nguyen, Izadi, Lovell 2012); 0 disables it.
+    pub depth_std_scale: f32,
+    /// Round depth to [`TUM_DEPTH_STEP_M`].
+    pub quantise_depth: bool,
+    /// Depth is missing where |cos| of the angle between surface normal and ray is below this.
+    pub grazing_cos: f32,
+    /// Depth is missing next to a depth jump larger than this (m); infinity disables it.
+    pub edge_jump_m: f32,
+}
+
+/// Kinect axial depth noise σ(z) in metres (Nguyen et al. 2012).
+#[inline]
+#[must_use]
+pub fn kinect_depth_std_m(z_m: f32) -> f32 {
+    0.0012 + 0.0019 * (z_m - 0.4) * (z_m - 0.4)
+}
+
+impl SensorNoise {
+    /// No noise at all: exact images.
+    pub const NONE: Self = Self {
+        rgb_std: 0.0,
+        depth_std_scale: 0.0,
+        quantise_depth: false,
+        grazing_cos: 0.0,
+        edge_jump_m: f32::INFINITY,
+    };
+
+    /// The preset of a level: `low` is half of `default`, `high` twice (RGB σ 3, Kinect depth
+    /// noise, TUM quantisation, no depth beyond ≈ 84° incidence or next to jumps over 5 cm).
+    #[must_use]
+    pub fn from_level(level: NoiseLevel) -> Self {
+        let k = match level {
+            NoiseLevel::None => return Self::NONE,
+            NoiseLevel::Low => 0.5,
+            NoiseLevel::Default => 1.0,
+            NoiseLevel::High => 2.0,
+        };
+        Self {
+            rgb_std: 3.0 * k,
+            depth_std_scale: k,
+            quantise_depth: true,
+            grazing_cos: 0.1 * k,
+            edge_jump_m: 0.05 / k,
+        }
+    }
+
+    fn is_none(&self) -> bool {
+        self.rgb_std <= 0.0
+            && self.depth_std_scale <= 0.0
+            && !self.quantise_depth
+            && self.grazing_cos <= 0.0
+            && self.edge_jump_m.is_infinite()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Geom {
+    Box([f32; 3]),
+    Rect([f32; 2]),
+    Cylinder { r: f32, hh: f32 },
+}
+
+impl Geom {
+    fn half_extents(&self) -> [f32; 3] {
+        match *self {
+            Geom::Box(h) => h,
+            Geom::Rect([x, y]) => [x, y, 0.0],
+            Geom::Cylinder { r, hh } => [r, r, hh],
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Prim {
+    body: u8,
+    body_from_shape: Se3,
+    geom: Geom,
+    tex: TextureSampler,
+}
+
+/// Per-frame data of one primitive.
+#[derive(Debug, Clone, Copy, Default)]
+struct PrimFrame {
+    /// Columns of `shape_from_cam`'s rotation: a ray `(x, y, 1)` maps to `x c0 + y c1 + c2`.
+    c0: [f32; 3],
+    c1: [f32; 3],
+    c2: [f32; 3],
+    /// Camera centre in the shape frame.
+    o: [f32; 3],
+    /// Unit direction towards the light, shape frame.
+    to_light: [f32; 3],
+    /// Pixel rectangle `[x0, y0, x1, y1)`; empty when off screen.
+    rect: [usize; 4],
+}
+
+/// Renders one scene; owns its per-frame scratch so steady-state rendering does not allocate.
+#[derive(Debug, Clone)]
+pub struct Renderer {
+    scene: Scene,
+    noise: SensorNoise,
+    prims: Vec<Prim>,
+    frames: Vec<PrimFrame>,
+    world_from_body: Vec<Se3>,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    prim_buf: Vec<u16>,
+    cos_buf: Vec<f32>,
+    depth_scratch: Vec<f32>,
+    cam_from_world: Se3,
+    to_light_world: Vector3<f64>,
+    prepared_t: Option<f64>,
+}
+
+/// The nearest surface along one ray ([`Renderer::cast_ray`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Depth along the optical axis (m).
+    pub depth_m: f32,
+    /// Body id.
+    pub body: u8,
+}
+
+#[inline]
+fn add3(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+    [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+}
+#[inline]
+fn scale3(a: [f32; 3], s: f32) -> [f32; 3] {
+    [a[0] * s, a[1] * s, a[2] * s]
+}
+#[inline]
+fn dot3(a: [f32; 3], b: [f32; 3]) -> f32 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+fn f32v(v: &Vector3<f64>) -> [f32; 3] {
+    [v.x as f32, v.y as f32, v.z as f32]
+}
+
+/// Ray `o + t d` against the box `|p_k| ≤ h_k`: the entry depth.
+#[inline]
+fn hit_box(o: [f32; 3], d: [f32; 3], h: [f32; 3]) -> Option<f32> {
+    let mut t0 = NEAR_CLIP_M;
+    let mut t1 = f32::INFINITY;
+    for k in 0..3 {
+        if d[k] == 0.0 {
+            if o[k].abs() > h[k] {
+                return None;
+            }
+            continue;
+        }
+        let inv = 1.0 / d[k];
+        let a = (-h[k] - o[k]) * inv;
+        let b = (h[k] - o[k]) * inv;
+        let (a, b) = if a < b { (a, b) } else { (b, a) };
+        t0 = t0.max(a);
+        t1 = t1.min(b);
+        if t0 > t1 {
+            return None;
+        }
+    }
+    // A camera inside the box sees nothing of it (t0 stays at the clip plane): treat as a miss.
+    (t0 > NEAR_CLIP_M).then_some(t0)
+}
+
+#[inline]
+fn hit_rect(o: [f32; 3], d: [f32; 3], h: [f32; 2]) -> Option<f32> {
+    if d[2] == 0.0 {
+        return None;
+    }
+    let t = -o[2] / d[2];
+    if t <= NEAR_CLIP_M {
+        return None;
+    }
+    let x = o[0] + t * d[0];
+    let y = o[1] + t * d[1];
+    (x.abs() <= h[0] && y.abs() <= h[1]).then_some(t)
+}
+
+#[inline]
+fn hit_cylinder(o: [f32; 3], d: [f32; 3], r: f32, hh: f32) -> Option<f32> {
+    let mut best = f32::INFINITY;
+    // Side: |(o + t d)_xy|² = r².
+    let a = d[0] * d[0] + d[1] * d[1];
+    if a > 0.0 {
+        let b = o[0] * d[0] + o[1] * d[1];
+        let c = o[0] * o[0] + o[1] * o[1] - r * r;
+        let disc = b * b - a * c;
+        if disc >= 0.0 {
+            let t = (-b - disc.sqrt()) / a;
+            if t > NEAR_CLIP_M && (o[2] + t * d[2]).abs() <= hh {
+                best = t;
+            }
+        }
+    }
+    // Caps.
+    if d[2] != 0.0 {
+        for z in [-hh, hh] {
+            let t = (z - o[2]) / d[2];
+            if t > NEAR_CLIP_M && t < best {
+                let x = o[0] + t * d[0];
+                let y = o[1] + t * d[1];
+                if x * x + y * y <= r * r {
+                    best = t;
+                }
+            }
+        }
+    }
+    best.is_finite().then_some(best)
+}
+
+#[inline]
+fn hit(geom: &Geom, o: [f32; 3], d: [f32; 3]) -> Option<f32> {
+    match *geom {
+        Geom::Box(h) => hit_box(o, d, h),
+        Geom::Rect(h) => hit_rect(o, d, h),
+        Geom::Cylinder { r, hh } => hit_cylinder(o, d, r, hh),
+    }
+}
+
+/// Outward normal and texture coordinates (m) of a surface point `p` of `geom`.
+#[inline]
+fn surface(geom: &Geom, p: [f32; 3]) -> ([f32; 3], f32, f32) {
+    // Faces get distinct texture offsets so a box does not repeat one pattern on every side.
+    const FACE_OFFSET_M: f32 = 7.31;
+    match *geom {
+        Geom::Box(h) => {
+            let rx = p[0].abs() / h[0];
+            let ry = p[1].abs() / h[1];
+            let rz = p[2].abs() / h[2];
+            let (k, u, v) = if rx >= ry && rx >= rz {
+                (0, p[1], p[2])
+            } else if ry >= rz {
+                (1, p[0], p[2])
+            } else {
+                (2, p[0], p[1])
+            };
+            let s = if p[k] >= 0.0 { 1.0 } else { -1.0 };
+            let mut n = [0.0; 3];
+            n[k] = s;
+            let face = (2 * k) as f32 + if s > 0.0 { 1.0 } else { 0.0 };
+            (n, u + face * FACE_OFFSET_M, v)
+        }
+        Geom::Rect(_) => ([0.0, 0.0, 1.0], p[0], p[1]),
+        Geom::Cylinder { r, hh } => {
+            let rho = (p[0] * p[0] + p[1] * p[1]).sqrt();
+            if (rho - r).abs() < (p[2].abs() - hh).abs() {
+                let n = if rho > 0.0 {
+                    [p[0] / rho, p[1] / rho, 0.0]
+                } else {
+                    [1.0, 0.0, 0.0]
+                };
+                (n, p[1].atan2(p[0]) * r, p[2])
+            } else {
+                let s = if p[2] >= 0.0 { 1.0 } else { -1.0 };
+                ([0.0, 0.0, s], p[0] + (3.0 + s) * FACE_OFFSET_M, p[1])
+            }
+        }
+    }
+}
+
+impl Renderer {
+    /// Prepares `scene` for rendering with the noise preset of `scene.noise`.
+    ///
+    /// # Errors
+    /// [`SceneError::Invalid`] if the scene does not validate or has more than 65 534 primitives.
+    pub fn new(scene: Scene) -> Result<Self, SceneError> {
+        scene.validate()?;
+        if scene.primitive_count() >= usize::from(NO_PRIM) {
+            return Err(SceneError::Invalid {
+                key: "bodies".into(),
+                reason: "too many primitives".into(),
+            });
+        }
+        let mut prims = Vec::with_capacity(scene.primitive_count());
+        for (bi, b) in scene.bodies.iter().enumerate() {
+            for (si, s) in b.shapes.iter().enumerate() {
+                let geom = match s.primitive {
+                    Primitive::Box { size } => Geom::Box([
+                        (size[0] * 0.5) as f32,
+                        (size[1] * 0.5) as f32,
+                        (size[2] * 0.5) as f32,
+                    ]),
+                    Primitive::Rect { size } => {
+                        Geom::Rect([(size[0] * 0.5) as f32, (size[1] * 0.5) as f32])
+                    }
+                    Primitive::Cylinder { radius, height } => Geom::Cylinder {
+                        r: radius as f32,
+                        hh: (height * 0.5) as f32,
+                    },
+                };
+                let seed = hash3(
+                    bi as i32,
+                    si as i32,
+                    (scene.seed ^ (scene.seed >> 32)) as u32,
+                );
+                prims.push(Prim {
+                    body: bi as u8,
+                    body_from_shape: s.pose.to_se3(),
+                    geom,
+                    tex: TextureSampler::new(&s.texture, seed),
+                });
+            }
+        }
+        let c = scene.camera;
+        let xs = (0..c.width)
+            .map(|i| ((f64::from(i) - c.cx) / c.fx) as f32)
+            .collect();
+        let ys = (0..c.height)
+            .map(|j| ((f64::from(j) - c.cy) / c.fy) as f32)
+            .collect();
+        let n = c.width as usize * c.height as usize;
+        let to_light_world = -Vector3::from(scene.light.direction)
+            .try_normalize(1e-12)
+            .unwrap_or_else(|| -Vector3::z());
+        Ok(Self {
+            noise: SensorNoise::from_level(scene.noise),
+            cam_from_world: scene.world_from_cam().inverse(),
+            frames: vec![PrimFrame::default(); prims.len()],
+            prims,
+            world_from_body: Vec::with_capacity(scene.bodies.len()),
+            xs,
+            ys,
+            prim_buf: vec![NO_PRIM; n],
+            cos_buf: vec![0.0; n],
+            depth_scratch: vec![0.0; n],
+            to_light_world,
+            prepared_t: None,
+            scene,
+        })
+    }
+
+    /// The scene.
+    #[must_use]
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The sensor noise in use.
+    #[must_use]
+    pub fn noise(&self) -> SensorNoise {
+        self.noise
+    }
+
+    /// Replaces the sensor noise.
+    pub fn set_noise(&mut self, noise: SensorNoise) {
+        self.noise = noise;
+    }
+
+    /// A frame buffer of the camera's size.
+    #[must_use]
+    pub fn new_frame(&self) -> RenderedFrame {
+        RenderedFrame::new(self.scene.camera.width, self.scene.camera.height)
+    }
+
+    /// Renders time `t` into a new frame.
+    #[must_use]
+    pub fn render(&mut self, t: f64) -> RenderedFrame {
+        let mut f = self.new_frame();
+        self.render_into(&mut f, t);
+        f
+    }
+
+    /// Renders time `t` into `frame` (resized if needed; no allocation when it already fits).
+    pub fn render_into(&mut self, frame: &mut RenderedFrame, t: f64) {
+        let (w, h) = (self.scene.camera.width, self.scene.camera.height);
+        frame.ensure_size(w, h);
+        self.prepare(t);
+        self.visibility(frame);
+        self.shade(frame);
+        if !self.noise.is_none() {
+            self.apply_noise(frame, t);
+        }
+    }
+
+    /// The nearest surface through sub-pixel position `(u, v)` at time `t`, without noise; at
+    /// integer `(u, v)` it equals the noise-free rendered pixel bit for bit. For ground-truth
+    /// queries between pixel centres.
+    pub fn cast_ray(&mut self, t: f64, u: f64, v: f64) -> Option<RayHit> {
+        self.prepare(t);
+        let c = self.scene.camera;
+        let (x, y) = (((u - c.cx) / c.fx) as f32, ((v - c.cy) / c.fy) as f32);
+        let mut best: Option<RayHit> = None;
+        for (p, f) in self.prims.iter().zip(&self.frames) {
+            let d = add3(scale3(f.c0, x), add3(scale3(f.c1, y), f.c2));
+            if let Some(z) = hit(&p.geom, f.o, d) {
+                if best.is_none_or(|b| z < b.depth_m) {
+                    best = Some(RayHit {
+                        depth_m: z,
+                        body: p.body,
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    fn prepare(&mut self, t: f64) {
+        if self.prepared_t.is_some_and(|p| p.to_bits() == t.to_bits()) {
+            return;
+        }
+        self.prepared_t = Some(t);
+        self.scene
+            .world_from_bodies_into(t, &mut self.world_from_body);
+        let c = self.scene.camera;
+        let (w, h) = (c.width as usize, c.height as usize);
+        for (p, f) in self.prims.iter().zip(self.frames.iter_mut()) {
+            let cam_from_shape =
+                self.cam_from_world * self.world_from_body[usize::from(p.body)] * p.body_from_shape;
+            let shape_from_cam = cam_from_shape.inverse();
+            let r = shape_from_cam.rotation.matrix();
+            f.c0 = f32v(&r.column(0).into_owned());
+            f.c1 = f32v(&r.column(1).into_owned());
+            f.c2 = f32v(&r.column(2).into_owned());
+            f.o = f32v(&shape_from_cam.translation);
+            let world_from_shape = self.world_from_body[usize::from(p.body)] * p.body_from_shape;
+            f.to_light = f32v(
+                &world_from_shape
+                    .inverse()
+                    .transform_vector(&self.to_light_world),
+            );
+            // Screen rectangle of the projected bounding box, one pixel of margin for rounding.
+            let e = p.geom.half_extents();
+            let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+            let mut behind = false;
+            for k in 0..8 {
+                let corner = Vector3::new(
+                    if k & 1 == 0 { -e[0] } else { e[0] },
+                    if k & 2 == 0 { -e[1] } else { e[1] },
+                    if k & 4 == 0 { -e[2] } else { e[2] },
+                );
+                let pc = cam_from_shape * corner.cast::<f64>();
+                match c.project(&pc) {
+                    Some([u, v]) if pc.z > f64::from(NEAR_CLIP_M) => {
+                        u0 = u0.min(u);
+                        v0 = v0.min(v);
+                        u1 = u1.max(u);
+                        v1 = v1.max(v);
+                    }
+                    _ => behind = true,
+                }
+            }
+            f.rect = if behind {
+                [0, 0, w, h]
+            } else {
+                let lo = |x: f64, n: usize| (x.floor() - 1.0).clamp(0.0, n as f64) as usize;
+                let hi = |x: f64, n: usize| (x.ceil() + 2.0).clamp(0.0, n as f64) as usize;
+                [lo(u0, w), lo(v0, h), hi(u1, w), hi(v1, h)]
+            };
+        }
+    }
+
+    fn visibility(&mut self, frame: &mut RenderedFrame) {
+        let w = frame.width as usize;
+        frame.depth_m.fill(f32::INFINITY);
+        self.prim_buf.fill(NO_PRIM);
+        for (pi, (p, f)) in self.prims.iter().zip(self.frames.iter()).enumerate() {
+            let [x0, y0, x1, y1] = f.rect;
+            if x0 >= x1 || y0 >= y1 {
+                continue;
+            }
+            for y in y0..y1 {
+                let ys = self.ys[y];
+                let depth_row = &mut frame.depth_m[y * w + x0..y * w + x1];
+                let prim_row = &mut self.prim_buf[y * w + x0..y * w + x1];
+                for ((x, z), id) in (x0..x1).zip(depth_row).zip(prim_row) {
+                    let d = add3(scale3(f.c0, self.xs[x]), add3(scale3(f.c1, ys), f.c2));
+                    if let Some(t) = hit(&p.geom, f.o, d) {
+                        if t < *z {
+                            *z = t;
+                            *id = pi as u16;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    fn shade(&mut self, frame: &mut RenderedFrame) {
+        let w = frame.width as usize;
+        let bg = self.scene.background;
+        let ambient = self.scene.light.ambient as f32;
+        let diffuse = self.scene.light.diffuse as f32;
+        for (i, &id) in self.prim_buf.iter().enumerate() {
+            let px = &mut frame.rgb[3 * i..3 * i + 3];
+            if id == NO_PRIM {
+                px.copy_from_slice(&bg);
+                frame.depth_m[i] = f32::NAN;
+                frame.mask[i] = NO_BODY;
+                self.cos_buf[i] = 0.0;
+                continue;
+            }
+            let p = &self.prims[usize::from(id)];
+            let f = &self.frames[usize::from(id)];
+            let (x, y) = (i % w, i / w);
+            let d = add3(
+                scale3(f.c0, self.xs[x]),
+                add3(scale3(f.c1, self.ys[y]), f.c2),
+            );
+            let t = frame.depth_m[i];
+            let hit_p = add3(f.o, scale3(d, t));
+            let (mut n, u, v) = surface(&p.geom, hit_p);
+            let nd = dot3(n, d);
+            if nd > 0.0 {
+                // Seen from behind (only possible for rectangles): light the visible side.
+                n = scale3(n, -1.0);
+            }
+            self.cos_buf[i] = nd.abs() / dot3(d, d).sqrt();
+            let albedo = p.tex.sample(u, v);
+            let light = ambient + diffuse * dot3(n, f.to_light).max(0.0);
+            for (c, a) in px.iter_mut().zip(albedo) {
+                *c = (a * light * 255.0 + 0.5).clamp(0.0, 255.0) as u8;
+            }
+            frame.mask[i] = p.body;
+        }
+    }
+
+    fn apply_noise(&mut self, frame: &mut RenderedFrame, t: f64) {
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let nz = self.noise;
+        let seed = self.scene.seed ^ t.to_bits().rotate_left(17) ^ 0x243f_6a88_85a3_08d3;
+        let mut rng = Pcg64::seed_from_u64(seed);
+        self.depth_scratch.copy_from_slice(&frame.depth_m);
+        let clean = &self.depth_scratch;
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let z = clean[i];
+                if z.is_nan() {
+                    continue;
+                }
+                let jump = |j: usize| {
+                    let zj = clean[j];
+                    zj.is_nan() || (zj - z).abs() > nz.edge_jump_m
+                };
+                let edge = nz.edge_jump_m.is_finite()
+                    && ((x > 0 && jump(i - 1))
+                        || (x + 1 < w && jump(i + 1))
+                        || (y > 0 && jump(i - w))
+                        || (y + 1 < h && jump(i + w)));
+                if edge || self.cos_buf[i] < nz.grazing_cos {
+                    frame.depth_m[i] = f32::NAN;
+                    continue;
+                }
+                let mut zn = z;
+                if nz.depth_std_scale > 0.0 {
+                    let g: f32 = StandardNormal.sample(&mut rng);
+                    zn += g * nz.depth_std_scale * kinect_depth_std_m(z);
+                }
+                if nz.quantise_depth {
+                    zn = (zn / TUM_DEPTH_STEP_M).round() * TUM_DEPTH_STEP_M;
+                }
+                frame.depth_m[i] = if zn > 0.0 { zn } else { f32::NAN };
+            }
+        }
+        if nz.rgb_std > 0.0 {
+            for c in &mut frame.rgb {
+                let g: f32 = StandardNormal.sample(&mut rng);
+                *c = (f32::from(*c) + g * nz.rgb_std).round().clamp(0.0, 255.0) as u8;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::{Body, Camera, CameraPose, Joint, Light, LookAt, Pose, Shape, Texture};
+    use rand::Rng;
+
+    /// Geometric ground truth: reprojection error bound (px) and depth agreement (m).
+    const REPROJ_TOL_PX: f64 = 1.0;
+    const DEPTH_TOL_M: f64 = 1e-3;
+
+    fn write_ppm_if_asked(name: &str, f: &RenderedFrame) {
+        if let Some(dir) = std::env::var_os("IPERCEPT_DUMP_DIR") {
+            let mut out = format!("P6\n{} {}\n255\n", f.width, f.height).into_bytes();
+            out.extend_from_slice(&f.rgb);
+            std::fs::write(std::path::Path::new(&dir).join(format!("{name}.ppm")), out).unwrap();
+        }
+    }
+
+    fn boxes_scene() -> Scene {
+        let body = |name: &str, z: f64, size: f64, color| Body {
+            name: name.into(),
+            parent: if name == "static" { None } else { Some(0) },
+            joint: Joint::Fixed,
+            pose: Pose::default(),
+            keyframes: vec![],
+            free_keyframes: vec![],
+            shapes: vec![Shape {
+                primitive: Primitive::Box {
+                    size: [size, size, size],
+                },
+                pose: Pose::from_translation([0.0, 0.0, z]),
+                texture: Texture::Flat { color },
+            }],
+        };
+        Scene {
+            name: "boxes".into(),
+            seed: 3,
+            duration_secs: 1.0,
+            noise: NoiseLevel::None,
+            background: [0, 0, 0],
+            // Camera at the origin looking along world +z with image y along world +y.
+            camera: Camera::vga(CameraPose::LookAt(LookAt {
+                eye: [0.0, 0.0, 0.0],
+                target: [0.0, 0.0, 1.0],
+                up: [0.0, -1.0, 0.0],
+            })),
+            light: Light::default(),
+            // The big far box is listed first so the test cannot pass by drawing order alone.
+            bodies: vec![
+                body("static", 3.0, 1.0, [200, 0, 0]),
+                body("front", 1.5, 0.2, [0, 200, 0]),
+            ],
+        }
+    }
+
+    #[test]
+    fn a_box_in_front_hides_the_one_behind() {
+        let mut r = Renderer::new(boxes_scene()).unwrap();
+        let f = r.render(0.0);
+        write_ppm_if_asked("boxes", &f);
+        let at = |u: usize, v: usize| v * 640 + u;
+        // Centre: the front box, its face at z = 1.5 − 0.1.
+        let c = at(320, 240);
+        assert_eq!(f.mask[c], 1);
+        assert!((f.depth_m[c] - 1.4).abs() < 1e-5, "{}", f.depth_m[c]);
+        assert_eq!(f.rgb[3 * c], 0);
+        // Beside the front box (0.1 m at 1.4 m ≈ 37 px) but inside the back one (0.5 m at 2.5 m).
+        let s = at(320 + 60, 240);
+        assert_eq!(f.mask[s], 0);
+        assert!((f.depth_m[s] - 2.5).abs() < 1e-5);
+        // Outside both.
+        let o = at(5, 5);
+        assert_eq!(f.mask[o], NO_BODY);
+        assert!(f.depth_m[o].is_nan());
+        // The front box listed first: same result.
+        let mut sc = boxes_scene();
+        sc.bodies.swap(0, 1);
+        sc.bodies[0].parent = None;
+        sc.bodies[1].parent = Some(0);
+        let f2 = Renderer::new(sc).unwrap().render(0.0);
+        assert!((f2.depth_m[c] - 1.4).abs() < 1e-5);
+        assert!((f2.depth_m[s] - 2.5).abs() < 1e-5);
+        assert_eq!((f2.mask[c], f2.mask[s]), (0, 1));
+    }
+
+    #[test]
+    fn same_seed_same_bytes_other_seed_other_bytes() {
+        let mut a = Renderer::new(Scene::cabinet()).unwrap();
+        let mut b = Renderer::new(Scene::cabinet()).unwrap();
+        let fa = a.render(2.5);
+        let fb = b.render(2.5);
+        assert_eq!(fa.rgb, fb.rgb);
+        assert_eq!(fa.mask, fb.mask);
+        assert_eq!(
+            fa.depth_m.iter().map(|z| z.to_bits()).collect::<Vec<_>>(),
+            fb.depth_m.iter().map(|z| z.to_bits()).collect::<Vec<_>>()
+        );
+        let mut other = Scene::cabinet();
+        other.seed = 8;
+        let fc = Renderer::new(other).unwrap().render(2.5);
+        assert_ne!(fa.rgb, fc.rgb);
+        assert_eq!(fa.mask, fc.mask);
+    }
+
+    #[test]
+    fn render_into_reuses_the_buffers() {
+        let mut r = Renderer::new(Scene::cabinet()).unwrap();
+        let mut f = r.new_frame();
+        let ptrs = (f.rgb.as_ptr(), f.depth_m.as_ptr(), f.mask.as_ptr());
+        r.render_into(&mut f, 0.0);
+        r.render_into(&mut f, 3.0);
+        assert_eq!(ptrs, (f.rgb.as_ptr(), f.depth_m.as_ptr(), f.mask.as_ptr()));
+        write_ppm_if_asked("cabinet_3s", &f);
+    }
+
+    #[test]
+    fn every_body_is_visible_in_the_builtin_scenes() {
+        for name in crate::scene::BUILTIN_NAMES {
+            let scene = Scene::builtin(name).unwrap();
+            let n = scene.bodies.len();
+            let t = scene.duration_secs * 0.5;
+            let mut r = Renderer::new(scene).unwrap();
+            let f = r.render(t);
+            write_ppm_if_asked(name, &f);
+            for body in 0..n {
+                let px = f.mask.iter().filter(|&&m| usize::from(m) == body).count();
+                assert!(px > 2000, "{name}: body {body} covers {px} px");
+            }
+            assert!(
+                f.mask.iter().all(|&m| m != NO_BODY),
+                "{name}: a hole in the room"
+            );
+        }
+    }
+
+    #[test]
+    fn noise_is_seeded_quantised_and_drops_grazing_and_edge_depth() {
+        let mut clean_scene = Scene::cabinet();
+        clean_scene.noise = NoiseLevel::None;
+        let clean = Renderer::new(clean_scene).unwrap().render(3.0);
+        let mut r = Renderer::new(Scene::cabinet()).unwrap();
+        assert_eq!(r.noise(), SensorNoise::from_level(NoiseLevel::Default));
+        let noisy = r.render(3.0);
+        let again = r.render(3.0);
+        assert!(
+            noisy.rgb == again.rgb
+                && noisy
+                    .depth_m
+                    .iter()
+                    .zip(&again.depth_m)
+                    .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+        assert_eq!(noisy.mask, clean.mask);
+        let mut valid = 0usize;
+        let mut dropped = 0usize;
+        let mut sq = 0.0f64;
+        for (zn, zc) in noisy.depth_m.iter().zip(&clean.depth_m) {
+            if zn.is_nan() {
+                dropped += usize::from(!zc.is_nan());
+                continue;
+            }
+            valid += 1;
+            let steps = zn / TUM_DEPTH_STEP_M;
+            assert!(
+                (steps - steps.round()).abs() < 1e-2,
+                "{zn} not on the TUM grid"
+            );
+            let e = f64::from(zn - zc) / f64::from(kinect_depth_std_m(*zc));
+            sq += e * e;
+        }
+        assert!(dropped > 500 && dropped < valid / 5, "{dropped} of {valid}");
+        // The normalised error has unit variance (plus a little from quantisation).
+        let var = sq / valid as f64;
+        assert!((0.8..1.3).contains(&var), "{var}");
+        let diff = noisy
+            .rgb
+            .iter()
+            .zip(&clean.rgb)
+            .filter(|(a, b)| a != b)
+            .count();
+        assert!(diff > noisy.rgb.len() / 2);
+    }
+
+    /// The geometric ground-truth check: back-project a pixel with its depth, move the
+    /// point with its body's true poses to another time, re-project; where visible it lands within
+    /// 1 px on the same body with depth within 1 mm.
+    #[test]
+    fn reprojection_through_true_poses_lands_on_the_same_body() {
+        for name in crate::scene::BUILTIN_NAMES {
+            let mut scene = Scene::builtin(name).unwrap();
+            scene.noise = NoiseLevel::None;
+            let cam = scene.camera;
+            let dur = scene.duration_secs;
+            let mut r = Renderer::new(scene.clone()).unwrap();
+            let mut rng = Pcg64::seed_from_u64(11);
+            let (w, h) = (cam.width as usize, cam.height as usize);
+            let mut checked = 0;
+            let mut moved = 0;
+            let mut occluded = 0;
+            for pair in 0..8 {
+                let t0 = dur * f64::from(pair / 2) / 4.0;
+                let (ta, tb) = if pair % 2 == 0 {
+                    (t0, t0 + dur * 0.3)
+                } else {
+                    (t0 + dur * 0.3, t0)
+                };
+                let fa = r.render(ta);
+                let fb = r.render(tb);
+                let ca = scene.cam_from_bodies(ta);
+                let cb = scene.cam_from_bodies(tb);
+                for _ in 0..2000 {
+                    let (u, v) = (rng.random_range(0..w), rng.random_range(0..h));
+                    let i = v * w + u;
+                    let (z, id) = (fa.depth_m[i], usize::from(fa.mask[i]));
+                    if z.is_nan() {
+                        continue;
+                    }
+                    let p = cam.back_project(u as f64, v as f64, f64::from(z));
+                    let q = cb[id] * (ca[id].inverse() * p);
+                    let Some([ub, vb]) = cam.project(&q) else {
+                        continue;
+                    };
+                    let (iu, iv) = (ub.round(), vb.round());
+                    if iu < 2.0 || iv < 1.0 || iu >= (w - 2) as f64 || iv >= (h - 2) as f64 {
+                        continue;
+                    }
+                    // The surface at the exact landing position, from the same ray caster that
+                    // renders (pinned to the rendered pixels below).
+                    let Some(hb) = r.cast_ray(tb, ub, vb) else {
+                        continue;
+                    };
+                    // A surface nearer than the point (beyond the tolerance) hides it. Pairs run in
+                    // both directions, so a pose error that puts points behind surfaces one way puts
+                    // them in front the other way and fails there.
+                    if f64::from(hb.depth_m) < q.z - DEPTH_TOL_M {
+                        occluded += 1;
+                        continue;
+                    }
+                    checked += 1;
+                    moved += usize::from((ub - u as f64).hypot(vb - v as f64) > 2.0);
+                    assert_eq!(
+                        usize::from(hb.body),
+                        id,
+                        "{name} t {ta}->{tb}: ({u},{v}) at ({ub:.2},{vb:.2})"
+                    );
+                    assert!(
+                        (f64::from(hb.depth_m) - q.z).abs() <= DEPTH_TOL_M,
+                        "{name} t {ta}->{tb}: ({u},{v}) body {id} depth {} vs {} at ({ub:.2},{vb:.2})",
+                        q.z, hb.depth_m
+                    );
+                    // In the rendered image: a pixel of the same body within 1 px.
+                    let near = (-1i64..=1).any(|dy| {
+                        (-1i64..=1).any(|dx| {
+                            let x = ub.round() as i64 + dx;
+                            let y = vb.round() as i64 + dy;
+                            (x as f64 - ub).abs() <= REPROJ_TOL_PX
+                                && (y as f64 - vb).abs() <= REPROJ_TOL_PX
+                                && usize::from(fb.mask[y as usize * w + x as usize]) == id
+                        })
+                    });
+                    assert!(
+                        near,
+                        "{name} t {ta}->{tb}: ({u},{v}) body {id} at ({ub:.2},{vb:.2})"
+                    );
+                    // The ray caster is the renderer: identical at the nearest pixel centre.
+                    let (iu, iv) = (ub.round(), vb.round());
+                    let j = iv as usize * w + iu as usize;
+                    let c = r.cast_ray(tb, iu, iv).unwrap();
+                    assert_eq!(
+                        (c.body, c.depth_m.to_bits()),
+                        (fb.mask[j], fb.depth_m[j].to_bits())
+                    );
+                }
+            }
+            assert!(
+                checked > 6000 && occluded < checked / 5,
+                "{name}: {checked}, {occluded} hidden"
+            );
+            assert!(moved > 100, "{name}: only {moved} points moved");
+        }
+    }
+}

@@ -1,0 +1,1319 @@
+//! Articulated scenes: bodies of textured primitives in a kinematic tree, keyframed joint
+//! trajectories, a static pinhole camera, simple lighting and a seed.
+//!
+//! # Frames
+//!
+//! * The world frame is free to choose; the built-in scenes use z up with the table at z = 0.
+//! * The camera frame is the OpenCV one: x right, y down, z forward (the optical axis), metres.
+//!   A world point projects to `u = fx x/z + cx`, `v = fy y/z + cy`, pixel centres at integers.
+//! * Body `i` has a frame; `pose` is `parent_from_body` at joint value q = 0 (for the root body,
+//!   `world_from_body`). The joint axis and point are in the *parent* frame at q = 0 and move
+//!   with the parent. A revolute joint rotates the body by q (rad, right hand about `axis`) about
+//!   the line through `point`; a prismatic joint translates it by q (m) along `axis`; a free joint
+//!   applies `exp(ξ)` (ξ = `[ω; v]`, in the parent frame, left of the q = 0 pose); a fixed joint
+//!   does nothing. So `parent_from_body(q) = motion(q) · pose`.
+//! * Joint values follow keyframes `(t, q)`: constant before the first and after the last, and
+//!   between two keyframes a cubic Hermite segment with zero end tangents (smoothstep), so the
+//!   joint starts and stops smoothly at every keyframe.
+//!
+//! # TOML schema
+//!
+//! Every built-in scene also exists as a file in `frontends/sim/scenes/`; load one with
+//! [`Scene::from_toml_str`]. Unknown keys are errors. Keys (defaults in brackets):
+//!
+//! ```toml
+//! name = "cabinet"            # string
+//! seed = 7                    # u64, seeds the textures and the sensor noise [0]
+//! duration_secs = 9.0         # length of the recording (s)
+//! noise = "default"           # "none" | "low" | "default" | "high" ["none"]
+//! background = [0, 0, 0]      # RGB where no geometry is hit [black]
+//!
+//! [camera]                    # pinhole, static
+//! width = 640                 # [640]
+//! height = 480                # [480]
+//! fx = 525.0                  # focal lengths and principal point (px) [525, 525, 319.5, 239.5]
+//! fy = 525.0
+//! cx = 319.5
+//! cy = 239.5
+//! # world_from_cam, either looking at a target (camera y points along -up) ...
+//! pose = { look_at = { eye = [0.3, -1.4, 0.9], target = [0.0, 0.1, 0.4], up = [0.0, 0.0, 1.0] } }
+//! # ... or as a transform: pose = { transform = { translation = [..], rotvec_deg = [..] } }
+//!
+//! [light]                     # Lambert: albedo · (ambient + diffuse · max(0, n·l))
+//! ambient = 0.35              # [0.35]
+//! diffuse = 0.65              # [0.65]
+//! direction = [0.3, 0.5, -1.0]  # direction the light travels, world frame [0.3, 0.5, -1]
+//!
+//! [[bodies]]                  # body 0 is the static scenery (mask id 0); ids are the indices
+//! name = "static"
+//! # parent = 0                # index of an earlier body; omitted only for body 0
+//! # pose = { translation = [x, y, z], rotvec_deg = [rx, ry, rz] }  # parent_from_body at q = 0
+//! # joint = { type = "fixed" }                                      # [fixed]
+//! # joint = { type = "revolute", axis = [0, 0, -1], point = [x, y, z] }   # parent frame
+//! # joint = { type = "prismatic", axis = [0, -1, 0] }
+//! # joint = { type = "free" }
+//! # keyframes = [[t, q], ...]                   # revolute (rad) and prismatic (m)
+//! # free_keyframes = [[t, wx, wy, wz, vx, vy, vz], ...]   # free joints: ξ per keyframe
+//!
+//! [[bodies.shapes]]           # primitives of the last body, in its frame
+//! primitive = { type = "box", size = [0.6, 0.4, 0.02] }   # axis-aligned, centred at the origin
+//! # primitive = { type = "rect", size = [2.0, 1.5] }      # in the xy plane, normal +z, two-sided
+//! # primitive = { type = "cylinder", radius = 0.05, height = 0.2 }  # axis z, centred, capped
+//! pose = { translation = [0.0, 0.2, 0.01] }               # body_from_shape [identity]
+//! texture = { type = "noise", a = [90, 60, 40], b = [200, 160, 110], cell_m = 0.01, octaves = 3 }
+//! # texture = { type = "flat", color = [r, g, b] }                     # textureless
+//! # texture = { type = "checker", a = [..], b = [..], cell_m = 0.03 }
+//! # texture = { type = "blobs", a = [..], b = [..], cell_m = 0.04 }    # one disc per cell
+//! # texture = { type = "stripes", colors = [[..], [..], ...], width_m = 0.02 }  # along x
+//! ```
+//!
+//! Texture coordinates are the primitive's own surface coordinates in metres (box and rect: the
+//! two in-face coordinates; cylinder: arc length and height), so texture scale is physical.
+
+use core::f64::consts::PI;
+
+use nalgebra::{Rotation3, Unit, Vector3};
+use serde::{Deserialize, Serialize};
+
+use kinematics_core::se3::{so3_exp, Se3, Twist};
+
+/// Errors of scene loading and validation; each names the offending key.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum SceneError {
+    /// The TOML text does not parse or does not match the schema (the message names the key).
+    #[error("scene TOML: {0}")]
+    Toml(String),
+    /// A value is out of range or inconsistent.
+    #[error("scene key `{key}`: {reason}")]
+    Invalid {
+        /// Path of the key, e.g. `bodies[2].parent`.
+        key: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+fn invalid(key: impl Into<String>, reason: impl Into<String>) -> SceneError {
+    SceneError::Invalid {
+        key: key.into(),
+        reason: reason.into(),
+    }
+}
+
+/// A rigid transform in scene files: a translation (m) and a rotation vector (degrees: axis ×
+/// angle), `p ↦ exp(rotvec) p + translation`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pose {
+    /// Translation (m).
+    #[serde(default)]
+    pub translation: [f64; 3],
+    /// Rotation vector (degrees).
+    #[serde(default)]
+    pub rotvec_deg: [f64; 3],
+}
+
+impl Pose {
+    /// A pure translation.
+    #[must_use]
+    pub const fn from_translation(translation: [f64; 3]) -> Self {
+        Self {
+            translation,
+            rotvec_deg: [0.0; 3],
+        }
+    }
+
+    /// The transform.
+    #[must_use]
+    pub fn to_se3(&self) -> Se3 {
+        let w = Vector3::from(self.rotvec_deg) * (PI / 180.0);
+        Se3::new(so3_exp(&w), Vector3::from(self.translation))
+    }
+}
+
+/// A camera placed to look from `eye` at `target`, its image y axis along `-up`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LookAt {
+    /// Optical centre (world, m).
+    pub eye: [f64; 3],
+    /// A point on the optical axis (world, m).
+    pub target: [f64; 3],
+    /// World up direction.
+    pub up: [f64; 3],
+}
+
+/// How the camera pose is given.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPose {
+    /// Look at a target.
+    LookAt(LookAt),
+    /// `world_from_cam` directly.
+    Transform(Pose),
+}
+
+/// A static pinhole camera.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Image width (px).
+    #[serde(default = "default_width")]
+    pub width: u32,
+    /// Image height (px).
+    #[serde(default = "default_height")]
+    pub height: u32,
+    /// Focal length along x (px).
+    #[serde(default = "default_f")]
+    pub fx: f64,
+    /// Focal length along y (px).
+    #[serde(default = "default_f")]
+    pub fy: f64,
+    /// Principal point x (px).
+    #[serde(default = "default_cx")]
+    pub cx: f64,
+    /// Principal point y (px).
+    #[serde(default = "default_cy")]
+    pub cy: f64,
+    /// `world_from_cam`.
+    pub pose: CameraPose,
+}
+
+fn default_width() -> u32 {
+    640
+}
+fn default_height() -> u32 {
+    480
+}
+fn default_f() -> f64 {
+    525.0
+}
+fn default_cx() -> f64 {
+    319.5
+}
+fn default_cy() -> f64 {
+    239.5
+}
+
+impl Camera {
+    /// A 640×480 camera with the Kinect-like default intrinsics (fx = fy = 525, centre
+    /// (319.5, 239.5)) at `pose`.
+    #[must_use]
+    pub fn vga(pose: CameraPose) -> Self {
+        Self {
+            width: default_width(),
+            height: default_height(),
+            fx: default_f(),
+            fy: default_f(),
+            cx: default_cx(),
+            cy: default_cy(),
+            pose,
+        }
+    }
+
+    /// `world_from_cam`; `None` if a look-at pose is degenerate (eye = target, or up along the
+    /// view direction).
+    #[must_use]
+    pub fn try_world_from_cam(&self) -> Option<Se3> {
+        match self.pose {
+            CameraPose::Transform(p) => Some(p.to_se3()),
+            CameraPose::LookAt(l) => {
+                let eye = Vector3::from(l.eye);
+                let z = (Vector3::from(l.target) - eye).try_normalize(1e-12)?;
+                let up = Vector3::from(l.up);
+                let x = z.cross(&up).try_normalize(1e-9)?;
+                let y = z.cross(&x);
+                let r = nalgebra::Matrix3::from_columns(&[x, y, z]);
+                Some(Se3::new(Rotation3::from_matrix_unchecked(r), eye))
+            }
+        }
+    }
+
+    /// Projects a camera-frame point to pixel coordinates; `None` behind the camera.
+    #[must_use]
+    pub fn project(&self, p_cam: &Vector3<f64>) -> Option<[f64; 2]> {
+        (p_cam.z > 0.0).then(|| {
+            [
+                self.fx * p_cam.x / p_cam.z + self.cx,
+                self.fy * p_cam.y / p_cam.z + self.cy,
+            ]
+        })
+    }
+
+    /// The camera-frame point at pixel `(u, v)` with depth `z` (along the optical axis).
+    #[must_use]
+    pub fn back_project(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {
+        Vector3::new((u - self.cx) / self.fx * z, (v - self.cy) / self.fy * z, z)
+    }
+}
+
+/// Ambient plus one directional Lambert light.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Light {
+    /// Ambient term.
+    #[serde(default = "default_ambient")]
+    pub ambient: f64,
+    /// Directional term.
+    #[serde(default = "default_diffuse")]
+    pub diffuse: f64,
+    /// Direction the light travels (world frame; need not be unit).
+    #[serde(default = "default_light_dir")]
+    pub direction: [f64; 3],
+}
+
+fn default_ambient() -> f64 {
+    0.35
+}
+fn default_diffuse() -> f64 {
+    0.65
+}
+fn default_light_dir() -> [f64; 3] {
+    [0.3, 0.5, -1.0]
+}
+
+impl Default for Light {
+    fn default() -> Self {
+        Self {
+            ambient: default_ambient(),
+            diffuse: default_diffuse(),
+            direction: default_light_dir(),
+        }
+    }
+}
+
+/// Sensor noise level (see [`crate::render::SensorNoise`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseLevel {
+    /// Exact images.
+    #[default]
+    None,
+    /// Half the default noise.
+    Low,
+    /// Kinect-like noise.
+    Default,
+    /// Twice the default noise.
+    High,
+}
+
+impl NoiseLevel {
+    /// Parses `none|low|default|high`.
+    #[must_use]
+    pub fn from_name(s: &str) -> Option<Self> {
+        match s {
+            "none" => Some(Self::None),
+            "low" => Some(Self::Low),
+            "default" => Some(Self::Default),
+            "high" => Some(Self::High),
+            _ => None,
+        }
+    }
+}
+
+/// A joint to the parent body.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Joint {
+    /// Rigidly attached.
+    #[default]
+    Fixed,
+    /// Rotation by q (rad) about `axis` through `point` (parent frame).
+    Revolute {
+        /// Axis direction (normalised on use).
+        axis: [f64; 3],
+        /// A point on the axis (m).
+        point: [f64; 3],
+    },
+    /// Translation by q (m) along `axis` (parent frame).
+    Prismatic {
+        /// Axis direction (normalised on use).
+        axis: [f64; 3],
+    },
+    /// Any motion `exp(ξ)` in the parent frame, from `free_keyframes`.
+    Free,
+}
+
+/// A geometric primitive in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Primitive {
+    /// Axis-aligned box centred at the origin, full side lengths (m).
+    Box {
+        /// Side lengths along x, y, z (m).
+        size: [f64; 3],
+    },
+    /// Rectangle in the xy plane centred at the origin, normal +z, visible from both sides.
+    Rect {
+        /// Side lengths along x, y (m).
+        size: [f64; 2],
+    },
+    /// Capped cylinder about the z axis, centred at the origin.
+    Cylinder {
+        /// Radius (m).
+        radius: f64,
+        /// Length along z (m).
+        height: f64,
+    },
+}
+
+/// An 8-bit sRGB colour.
+pub type Rgb8 = [u8; 3];
+
+/// A procedural surface texture; coordinates in metres.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase", deny_unknown_fields)]
+pub enum Texture {
+    /// One colour: a textureless surface.
+    Flat {
+        /// The colour.
+        color: Rgb8,
+    },
+    /// Checkerboard of square cells.
+    Checker {
+        /// First colour.
+        a: Rgb8,
+        /// Second colour.
+        b: Rgb8,
+        /// Cell side (m).
+        cell_m: f64,
+    },
+    /// Value noise (fractal sum of `octaves` octaves) blending `a` into `b`.
+    Noise {
+        /// Colour at noise 0.
+        a: Rgb8,
+        /// Colour at noise 1.
+        b: Rgb8,
+        /// Lattice spacing of the coarsest octave (m).
+        cell_m: f64,
+        /// Octaves (1..=4).
+        octaves: u8,
+    },
+    /// Discs of colour `b` with random centre and radius, one per cell, on `a`.
+    Blobs {
+        /// Background colour.
+        a: Rgb8,
+        /// Disc colour.
+        b: Rgb8,
+        /// Cell side (m).
+        cell_m: f64,
+    },
+    /// Stripes across x, cycling through `colors`.
+    Stripes {
+        /// Stripe colours (at least one).
+        colors: Vec<Rgb8>,
+        /// Stripe width (m).
+        width_m: f64,
+    },
+}
+
+/// A textured primitive placed in its body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Shape {
+    /// The geometry.
+    pub primitive: Primitive,
+    /// `body_from_shape`.
+    #[serde(default)]
+    pub pose: Pose,
+    /// The surface.
+    pub texture: Texture,
+}
+
+/// A rigid body: shapes, its joint to the parent and the joint's trajectory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Body {
+    /// Name (ground truth).
+    pub name: String,
+    /// Index of the parent body, smaller than this body's index; `None` for body 0 only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub parent: Option<usize>,
+    /// The joint to the parent (to the world for body 0).
+    #[serde(default)]
+    pub joint: Joint,
+    /// `parent_from_body` at q = 0.
+    #[serde(default)]
+    pub pose: Pose,
+    /// Keyframes `[t, q]` (s; rad or m) of a revolute or prismatic joint, increasing in t.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub keyframes: Vec<[f64; 2]>,
+    /// Keyframes `[t, ωx, ωy, ωz, vx, vy, vz]` of a free joint, increasing in t.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub free_keyframes: Vec<[f64; 7]>,
+    /// The primitives.
+    #[serde(default)]
+    pub shapes: Vec<Shape>,
+}
+
+/// A whole scene. See the module docs for frames and the TOML schema.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Name.
+    pub name: String,
+    /// Seed of textures and sensor noise.
+    #[serde(default)]
+    pub seed: u64,
+    /// Length of the recording (s).
+    pub duration_secs: f64,
+    /// Sensor noise level.
+    #[serde(default)]
+    pub noise: NoiseLevel,
+    /// Colour where no geometry is hit.
+    #[serde(default)]
+    pub background: Rgb8,
+    /// The camera.
+    pub camera: Camera,
+    /// The light.
+    #[serde(default)]
+    pub light: Light,
+    /// The bodies; body 0 is the static scenery.
+    pub bodies: Vec<Body>,
+}
+
+/// Most bodies a scene may have: mask ids are `u8` and 255 means "no geometry".
+pub const MAX_BODIES: usize = 255;
+
+/// Value of a joint at time `t` from keyframes `(t_k, q_k)`: smoothstep between keyframes.
+#[must_use]
+pub fn interpolate_keyframes<const N: usize>(keys: &[[f64; N]], t: f64) -> [f64; N] {
+    let mut out = [0.0; N];
+    let (Some(first), Some(last)) = (keys.first(), keys.last()) else {
+        return out;
+    };
+    let (a, b, s) = if t <= first[0] {
+        (first, first, 0.0)
+    } else if t >= last[0] {
+        (last, last, 0.0)
+    } else {
+        let k = keys.partition_point(|key| key[0] <= t).max(1);
+        let (a, b) = (&keys[k - 1], &keys[k]);
+        let dt = b[0] - a[0];
+        let u = if dt > 0.0 { (t - a[0]) / dt } else { 1.0 };
+        (a, b, u * u * (3.0 - 2.0 * u))
+    };
+    out[0] = t;
+    for i in 1..N {
+        out[i] = a[i] + (b[i] - a[i]) * s;
+    }
+    out
+}
+
+impl Body {
+    /// Joint value at `t` (rad or m; 0 for fixed and free joints).
+    #[must_use]
+    pub fn joint_value(&self, t: f64) -> f64 {
+        match self.joint {
+            Joint::Revolute { .. } | Joint::Prismatic { .. } => {
+                interpolate_keyframes(&self.keyframes, t)[1]
+            }
+            Joint::Fixed | Joint::Free => 0.0,
+        }
+    }
+
+    /// The free joint's twist ξ at `t` (zero for other joints).
+    #[must_use]
+    pub fn free_twist(&self, t: f64) -> Twist {
+        if !matches!(self.joint, Joint::Free) {
+            return Twist::ZERO;
+        }
+        let k = interpolate_keyframes(&self.free_keyframes, t);
+        Twist::new(
+            Vector3::new(k[1], k[2], k[3]),
+            Vector3::new(k[4], k[5], k[6]),
+        )
+    }
+
+    /// `parent_from_body` at `t`.
+    #[must_use]
+    pub fn parent_from_body(&self, t: f64) -> Se3 {
+        let rest = self.pose.to_se3();
+        let motion = match self.joint {
+            Joint::Fixed => return rest,
+            Joint::Revolute { axis, point } => {
+                let q = self.joint_value(t);
+                let Some(axis) = Unit::try_new(Vector3::from(axis), 1e-12) else {
+                    return rest;
+                };
+                let r = Rotation3::from_axis_angle(&axis, q);
+                let p = Vector3::from(point);
+                Se3::new(r, p - r * p)
+            }
+            Joint::Prismatic { axis } => {
+                let q = self.joint_value(t);
+                let Some(axis) = Unit::try_new(Vector3::from(axis), 1e-12) else {
+                    return rest;
+                };
+                Se3::from_translation(axis.into_inner() * q)
+            }
+            Joint::Free => Se3::exp(&self.free_twist(t)),
+        };
+        motion * rest
+    }
+}
+
+impl Scene {
+    /// Parses and validates a scene file.
+    ///
+    /// # Errors
+    /// [`SceneError::Toml`] when the text is not valid TOML for the schema (the message names the
+    /// key and line), [`SceneError::Invalid`] when a value is out of range.
+    pub fn from_toml_str(text: &str) -> Result<Self, SceneError> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SceneError::Toml(e.to_string()))?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// The scene as TOML text that [`Scene::from_toml_str`] reads back to an equal scene.
+    ///
+    /// # Errors
+    /// [`SceneError::Toml`] if serialisation fails (it does not for validated scenes).
+    pub fn to_toml_string(&self) -> Result<String, SceneError> {
+        toml::to_string(self).map_err(|e| SceneError::Toml(e.to_string()))
+    }
+
+    /// Checks ranges and the tree structure.
+    ///
+    /// # Errors
+    /// [`SceneError::Invalid`] naming the first offending key.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        let finite = |key: &str, x: f64| {
+            if x.is_finite() {
+                Ok(())
+            } else {
+                Err(invalid(key, "not finite"))
+            }
+        };
+        let positive = |key: &str, x: f64| {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err(invalid(key, "must be positive"))
+            }
+        };
+        finite("duration_secs", self.duration_secs)?;
+        let c = &self.camera;
+        if c.width == 0 || c.height == 0 || c.width > 8192 || c.height > 8192 {
+            return Err(invalid("camera.width", "image size must be 1..=8192"));
+        }
+        positive("camera.fx", c.fx)?;
+        positive("camera.fy", c.fy)?;
+        finite("camera.cx", c.cx)?;
+        finite("camera.cy", c.cy)?;
+        if c.try_world_from_cam().is_none_or(|p| !p.is_finite()) {
+            return Err(invalid("camera.pose", "degenerate camera pose"));
+        }
+        finite("light.ambient", self.light.ambient)?;
+        finite("light.diffuse", self.light.diffuse)?;
+        if self.bodies.is_empty() {
+            return Err(invalid("bodies", "at least one body (the static scenery)"));
+        }
+        if self.bodies.len() > MAX_BODIES {
+            return Err(invalid("bodies", format!("at most {MAX_BODIES} bodies")));
+        }
+        for (i, b) in self.bodies.iter().enumerate() {
+            let key = |k: &str| format!("bodies[{i}].{k}");
+            match (i, b.parent) {
+                (0, None) => {}
+                (0, Some(_)) => return Err(invalid(key("parent"), "body 0 has no parent")),
+                (_, None) => return Err(invalid(key("parent"), "missing")),
+                (_, Some(p)) if p >= i => {
+                    return Err(invalid(key("parent"), "must name an earlier body"))
+                }
+                _ => {}
+            }
+            if !b.pose.to_se3().is_finite() {
+                return Err(invalid(key("pose"), "not finite"));
+            }
+            match b.joint {
+                Joint::Revolute { axis, .. } | Joint::Prismatic { axis } => {
+                    let n = Vector3::from(axis).norm();
+                    if !n.is_finite() || n <= 1e-9 {
+                        return Err(invalid(key("joint.axis"), "zero or not finite"));
+                    }
+                }
+                Joint::Fixed | Joint::Free => {}
+            }
+            if b.keyframes.iter().flatten().any(|x| !x.is_finite())
+                || b.keyframes.windows(2).any(|w| w[1][0] < w[0][0])
+            {
+                return Err(invalid(key("keyframes"), "not finite or not sorted by t"));
+            }
+            if b.free_keyframes.iter().flatten().any(|x| !x.is_finite())
+                || b.free_keyframes.windows(2).any(|w| w[1][0] < w[0][0])
+            {
+                return Err(invalid(
+                    key("free_keyframes"),
+                    "not finite or not sorted by t",
+                ));
+            }
+            for (j, s) in b.shapes.iter().enumerate() {
+                let key = |k: &str| format!("bodies[{i}].shapes[{j}].{k}");
+                match s.primitive {
+                    Primitive::Box { size } => {
+                        for x in size {
+                            positive(&key("primitive.size"), x)?;
+                        }
+                    }
+                    Primitive::Rect { size } => {
+                        for x in size {
+                            positive(&key("primitive.size"), x)?;
+                        }
+                    }
+                    Primitive::Cylinder { radius, height } => {
+                        positive(&key("primitive.radius"), radius)?;
+                        positive(&key("primitive.height"), height)?;
+                    }
+                }
+                if !s.pose.to_se3().is_finite() {
+                    return Err(invalid(key("pose"), "not finite"));
+                }
+                match &s.texture {
+                    Texture::Flat { .. } => {}
+                    Texture::Checker { cell_m, .. } | Texture::Blobs { cell_m, .. } => {
+                        positive(&key("texture.cell_m"), *cell_m)?;
+                    }
+                    Texture::Noise {
+                        cell_m, octaves, ..
+                    } => {
+                        positive(&key("texture.cell_m"), *cell_m)?;
+                        if !(1..=4).contains(octaves) {
+                            return Err(invalid(key("texture.octaves"), "must be 1..=4"));
+                        }
+                    }
+                    Texture::Stripes { colors, width_m } => {
+                        positive(&key("texture.width_m"), *width_m)?;
+                        if colors.is_empty() {
+                            return Err(invalid(key("texture.colors"), "at least one colour"));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// `world_from_cam` (identity if the pose is degenerate; [`Scene::validate`] rejects that).
+    #[must_use]
+    pub fn world_from_cam(&self) -> Se3 {
+        self.camera.try_world_from_cam().unwrap_or_default()
+    }
+
+    /// Forward kinematics: `world_from_body` of every body at `t`, written into `out`.
+    pub fn world_from_bodies_into(&self, t: f64, out: &mut Vec<Se3>) {
+        out.clear();
+        for b in &self.bodies {
+            let local = b.parent_from_body(t);
+            let parent = b
+                .parent
+                .and_then(|p| out.get(p).copied())
+                .unwrap_or_default();
+            out.push(parent * local);
+        }
+    }
+
+    /// `cam_from_body` of every body at `t`.
+    #[must_use]
+    pub fn cam_from_bodies(&self, t: f64) -> Vec<Se3> {
+        let mut out = Vec::with_capacity(self.bodies.len());
+        self.world_from_bodies_into(t, &mut out);
+        let cam_from_world = self.world_from_cam().inverse();
+        for p in &mut out {
+            *p = cam_from_world * *p;
+        }
+        out
+    }
+
+    /// Joint values of every body at `t` (index = body index; body 0 has none and gets 0).
+    #[must_use]
+    pub fn joint_values(&self, t: f64) -> Vec<f64> {
+        self.bodies.iter().map(|b| b.joint_value(t)).collect()
+    }
+
+    /// Number of primitives.
+    #[must_use]
+    pub fn primitive_count(&self) -> usize {
+        self.bodies.iter().map(|b| b.shapes.len()).sum()
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Built-in scenes. Each also exists as `frontends/sim/scenes/<name>.toml`; a test keeps them equal.
+
+/// Names of the built-in scenes; the first is the default of `ipercept demo`.
+pub const BUILTIN_NAMES: [&str; 4] = ["cabinet", "drawer", "door", "book"];
+
+const BUILTIN_TOML: [(&str, &str); 4] = [
+    ("cabinet", include_str!("../scenes/cabinet.toml")),
+    ("drawer", include_str!("../scenes/drawer.toml")),
+    ("door", include_str!("../scenes/door.toml")),
+    ("book", include_str!("../scenes/book.toml")),
+];
+
+fn deg(x: f64) -> f64 {
+    x * PI / 180.0
+}
+
+fn shape(primitive: Primitive, translation: [f64; 3], texture: &Texture) -> Shape {
+    Shape {
+        primitive,
+        pose: Pose::from_translation(translation),
+        texture: texture.clone(),
+    }
+}
+
+fn cuboid(size: [f64; 3], translation: [f64; 3], texture: &Texture) -> Shape {
+    shape(Primitive::Box { size }, translation, texture)
+}
+
+fn moving(
+    name: &str,
+    joint: Joint,
+    pose: Pose,
+    keyframes: Vec<[f64; 2]>,
+    shapes: Vec<Shape>,
+) -> Body {
+    Body {
+        name: name.into(),
+        parent: Some(0),
+        joint,
+        pose,
+        keyframes,
+        free_keyframes: vec![],
+        shapes,
+    }
+}
+
+fn room(table_texture: Texture) -> Vec<Shape> {
+    let wall = Texture::Blobs {
+        a: [196, 200, 205],
+        b: [90, 110, 150],
+        cell_m: 0.12,
+    };
+    vec![
+        shape(
+            Primitive::Rect { size: [6.0, 3.0] },
+            [0.0, -0.5, 0.0],
+            &table_texture,
+        ),
+        Shape {
+            primitive: Primitive::Rect { size: [6.0, 2.5] },
+            // Stand the rectangle up: its normal points at the camera (−y).
+            pose: Pose {
+                translation: [0.0, 1.0, 1.25],
+                rotvec_deg: [90.0, 0.0, 0.0],
+            },
+            texture: wall,
+        },
+    ]
+}
+
+fn table_wood() -> Texture {
+    Texture::Noise {
+        a: [120, 90, 60],
+        b: [215, 185, 140],
+        cell_m: 0.05,
+        octaves: 3,
+    }
+}
+
+fn scene(
+    name: &str,
+    duration_secs: f64,
+    eye: [f64; 3],
+    target: [f64; 3],
+    bodies: Vec<Body>,
+) -> Scene {
+    Scene {
+        name: name.into(),
+        seed: 7,
+        duration_secs,
+        noise: NoiseLevel::Default,
+        background: [0, 0, 0],
+        camera: Camera::vga(CameraPose::LookAt(LookAt {
+            eye,
+            target,
+            up: [0.0, 0.0, 1.0],
+        })),
+        light: Light::default(),
+        bodies,
+    }
+}
+
+/// A cabinet 0.6 m wide, 0.4 m deep, 0.8 m high on a table in front of a wall: an upper
+/// compartment behind a door hinged on the left front edge (revolute about −z, opening towards
+/// the camera) and a drawer below (prismatic along −y). `None` keeps a part closed and static.
+fn cabinet_scene(
+    name: &str,
+    duration_secs: f64,
+    door: Option<Vec<[f64; 2]>>,
+    drawer: Option<Vec<[f64; 2]>>,
+) -> Scene {
+    let (w, d, h, b) = (0.6, 0.4, 0.8, 0.02);
+    let carcass = Texture::Noise {
+        a: [70, 45, 30],
+        b: [165, 115, 70],
+        cell_m: 0.02,
+        octaves: 3,
+    };
+    let door_tex = Texture::Noise {
+        a: [40, 70, 40],
+        b: [170, 210, 150],
+        cell_m: 0.015,
+        octaves: 2,
+    };
+    let drawer_tex = Texture::Checker {
+        a: [200, 60, 40],
+        b: [240, 220, 200],
+        cell_m: 0.03,
+    };
+    let inside = Texture::Noise {
+        a: [120, 100, 80],
+        b: [190, 170, 150],
+        cell_m: 0.03,
+        octaves: 2,
+    };
+    let metal = Texture::Flat {
+        color: [180, 180, 190],
+    };
+
+    let mut scenery = room(table_wood());
+    scenery.extend([
+        cuboid([b, d, h], [-w / 2.0 + b / 2.0, d / 2.0, h / 2.0], &carcass),
+        cuboid([b, d, h], [w / 2.0 - b / 2.0, d / 2.0, h / 2.0], &carcass),
+        cuboid([w, d, b], [0.0, d / 2.0, h - b / 2.0], &carcass),
+        cuboid([w - 2.0 * b, d, b], [0.0, d / 2.0, b / 2.0], &carcass),
+        cuboid([w - 2.0 * b, d, b], [0.0, d / 2.0, 0.34], &carcass),
+        cuboid(
+            [w - 2.0 * b, b, h - 2.0 * b],
+            [0.0, d - b / 2.0, h / 2.0],
+            &inside,
+        ),
+        // Things on the table.
+        shape(
+            Primitive::Cylinder {
+                radius: 0.04,
+                height: 0.1,
+            },
+            [0.5, 0.05, 0.05],
+            &Texture::Blobs {
+                a: [230, 230, 220],
+                b: [30, 60, 160],
+                cell_m: 0.025,
+            },
+        ),
+        cuboid(
+            [0.12, 0.08, 0.06],
+            [-0.55, 0.0, 0.03],
+            &Texture::Stripes {
+                colors: vec![[220, 40, 40], [240, 200, 40], [40, 120, 200]],
+                width_m: 0.015,
+            },
+        ),
+    ]);
+
+    // Door frame: on the hinge line at the left front edge, bottom of the door compartment.
+    let hinge = [-w / 2.0, -b / 2.0, 0.0];
+    let door_shapes = vec![
+        cuboid([w, b, 0.45], [w / 2.0, 0.0, 0.575], &door_tex),
+        cuboid([0.02, 0.03, 0.12], [w - 0.06, -0.025, 0.575], &metal),
+    ];
+    let drawer_shapes = vec![
+        cuboid([w, b, 0.31], [0.0, -b / 2.0, 0.175], &drawer_tex),
+        cuboid([0.02, 0.36, 0.2], [-0.25, 0.19, 0.13], &inside),
+        cuboid([0.02, 0.36, 0.2], [0.25, 0.19, 0.13], &inside),
+        cuboid([0.48, 0.36, 0.01], [0.0, 0.19, 0.035], &inside),
+        cuboid([0.48, 0.02, 0.2], [0.0, 0.37, 0.13], &inside),
+        Shape {
+            primitive: Primitive::Cylinder {
+                radius: 0.015,
+                height: 0.04,
+            },
+            pose: Pose {
+                translation: [0.0, -0.04, 0.175],
+                rotvec_deg: [90.0, 0.0, 0.0],
+            },
+            texture: metal.clone(),
+        },
+    ];
+
+    let mut bodies = vec![];
+    match door {
+        Some(keys) => bodies.push(moving(
+            "door",
+            Joint::Revolute {
+                axis: [0.0, 0.0, -1.0],
+                point: hinge,
+            },
+            Pose::from_translation(hinge),
+            keys,
+            door_shapes,
+        )),
+        None => scenery.extend(door_shapes.into_iter().map(|mut s| {
+            for (x, o) in s.pose.translation.iter_mut().zip(hinge) {
+                *x += o;
+            }
+            s
+        })),
+    }
+    match drawer {
+        Some(keys) => bodies.push(moving(
+            "drawer",
+            Joint::Prismatic {
+                axis: [0.0, -1.0, 0.0],
+            },
+            Pose::default(),
+            keys,
+            drawer_shapes,
+        )),
+        None => scenery.extend(drawer_shapes),
+    }
+    bodies.insert(
+        0,
+        Body {
+            name: "static".into(),
+            parent: None,
+            joint: Joint::Fixed,
+            pose: Pose::default(),
+            keyframes: vec![],
+            free_keyframes: vec![],
+            shapes: scenery,
+        },
+    );
+    scene(
+        name,
+        duration_secs,
+        [0.35, -1.5, 1.0],
+        [0.0, 0.15, 0.4],
+        bodies,
+    )
+}
+
+impl Scene {
+    /// `cabinet`, the default demo scene: the door opens 70° (1–4 s), then the drawer 20 cm
+    /// (5–8 s); 9 s. Body 1 is the door, body 2 the drawer; 18 primitives.
+    #[must_use]
+    pub fn cabinet() -> Self {
+        cabinet_scene(
+            "cabinet",
+            9.0,
+            Some(vec![
+                [0.0, 0.0],
+                [1.0, 0.0],
+                [4.0, deg(70.0)],
+                [9.0, deg(70.0)],
+            ]),
+            Some(vec![[0.0, 0.0], [5.0, 0.0], [8.0, 0.2], [9.0, 0.2]]),
+        )
+    }
+
+    /// `drawer`: the cabinet's drawer opens 20 cm (0.5–3 s) and closes (3–5.5 s); 6 s.
+    #[must_use]
+    pub fn drawer() -> Self {
+        cabinet_scene(
+            "drawer",
+            6.0,
+            None,
+            Some(vec![
+                [0.0, 0.0],
+                [0.5, 0.0],
+                [3.0, 0.2],
+                [5.5, 0.0],
+                [6.0, 0.0],
+            ]),
+        )
+    }
+
+    /// `door`: the cabinet door opens 80° (0.5–6.5 s); 7 s.
+    #[must_use]
+    pub fn door() -> Self {
+        cabinet_scene(
+            "door",
+            7.0,
+            Some(vec![
+                [0.0, 0.0],
+                [0.5, 0.0],
+                [6.5, deg(80.0)],
+                [7.0, deg(80.0)],
+            ]),
+            None,
+        )
+    }
+
+    /// `book`: a book on a table; its cover opens 60° about the spine (1–6 s), stays, and closes
+    /// (8–13 s); 14 s.
+    #[must_use]
+    pub fn book() -> Self {
+        let mut scenery = room(table_wood());
+        scenery.extend([
+            cuboid(
+                [0.2, 0.28, 0.03],
+                [0.0, 0.2, 0.015],
+                &Texture::Noise {
+                    a: [150, 140, 120],
+                    b: [250, 245, 230],
+                    cell_m: 0.01,
+                    octaves: 2,
+                },
+            ),
+            cuboid(
+                [0.15, 0.1, 0.05],
+                [0.3, 0.35, 0.025],
+                &Texture::Checker {
+                    a: [30, 30, 30],
+                    b: [230, 230, 230],
+                    cell_m: 0.025,
+                },
+            ),
+        ]);
+        let spine = [-0.1, 0.2, 0.03];
+        let cover = moving(
+            "cover",
+            Joint::Revolute {
+                axis: [0.0, -1.0, 0.0],
+                point: spine,
+            },
+            Pose::from_translation(spine),
+            vec![
+                [0.0, 0.0],
+                [1.0, 0.0],
+                [6.0, deg(60.0)],
+                [8.0, deg(60.0)],
+                [13.0, 0.0],
+                [14.0, 0.0],
+            ],
+            vec![cuboid(
+                [0.2, 0.28, 0.006],
+                [0.1, 0.0, 0.003],
+                &Texture::Blobs {
+                    a: [150, 30, 40],
+                    b: [240, 200, 60],
+                    cell_m: 0.03,
+                },
+            )],
+        );
+        let scenery = Body {
+            name: "static".into(),
+            parent: None,
+            joint: Joint::Fixed,
+            pose: Pose::default(),
+            keyframes: vec![],
+            free_keyframes: vec![],
+            shapes: scenery,
+        };
+        scene(
+            "book",
+            14.0,
+            [-0.45, -0.45, 0.55],
+            [0.0, 0.2, 0.05],
+            vec![scenery, cover],
+        )
+    }
+
+    /// A built-in scene by name ([`BUILTIN_NAMES`]).
+    #[must_use]
+    pub fn builtin(name: &str) -> Option<Self> {
+        match name {
+            "cabinet" => Some(Self::cabinet()),
+            "drawer" => Some(Self::drawer()),
+            "door" => Some(Self::door()),
+            "book" => Some(Self::book()),
+            _ => None,
+        }
+    }
+
+    /// The TOML file of a built-in scene, as shipped in `frontends/sim/scenes/`.
+    #[must_use]
+    pub fn builtin_toml(name: &str) -> Option<&'static str> {
+        BUILTIN_TOML
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, text)| *text)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FK_TOL: f64 = 1e-12;
+
+    fn two_body(joint: Joint, keyframes: Vec<[f64; 2]>) -> Scene {
+        Scene {
+            name: "t".into(),
+            seed: 1,
+            duration_secs: 2.0,
+            noise: NoiseLevel::None,
+            background: [0; 3],
+            camera: Camera::vga(CameraPose::LookAt(LookAt {
+                eye: [0.0, -2.0, 1.0],
+                target: [0.0, 0.0, 0.5],
+                up: [0.0, 0.0, 1.0],
+            })),
+            light: Light::default(),
+            bodies: vec![
+                Body {
+                    name: "static".into(),
+                    parent: None,
+                    joint: Joint::Fixed,
+                    pose: Pose {
+                        translation: [0.1, 0.2, 0.3],
+                        rotvec_deg: [10.0, -20.0, 30.0],
+                    },
+                    keyframes: vec![],
+                    free_keyframes: vec![],
+                    shapes: vec![],
+                },
+                Body {
+                    name: "child".into(),
+                    parent: Some(0),
+                    joint,
+                    pose: Pose {
+                        translation: [0.5, 0.0, 0.2],
+                        rotvec_deg: [0.0, 0.0, 45.0],
+                    },
+                    keyframes,
+                    free_keyframes: vec![],
+                    shapes: vec![],
+                },
+            ],
+        }
+    }
+
+    #[test]
+    fn revolute_child_keeps_points_on_its_axis_fixed() {
+        let axis = [0.2, -0.3, 1.0];
+        let point = [0.3, 0.1, 0.0];
+        let scene = two_body(
+            Joint::Revolute { axis, point },
+            vec![[0.0, 0.0], [1.0, 1.2], [2.0, -0.4]],
+        );
+        let a = Vector3::from(axis).try_normalize(1e-12).unwrap();
+        let c0 = scene.cam_from_bodies(0.0);
+        let cam_from_parent = c0[0];
+        for k in 0..10 {
+            let t = 0.2 * f64::from(k);
+            let c = scene.cam_from_bodies(t);
+            assert!((c[0].to_matrix() - cam_from_parent.to_matrix()).norm() < FK_TOL);
+            for s in [-1.0, 0.0, 0.7] {
+                // A point on the axis, in the parent frame, expressed in the child frame at t = 0:
+                let p_parent = Vector3::from(point) + a * s;
+                let p_cam = cam_from_parent * p_parent;
+                let p_child0 = c0[1].inverse() * p_cam;
+                let moved = c[1] * p_child0;
+                assert!((moved - p_cam).norm() < 1e-9, "t {t} s {s}");
+            }
+        }
+        // And the joint really moves points off the axis.
+        let off = c0[1].inverse() * (cam_from_parent * Vector3::new(2.0, 0.0, 0.0));
+        let c1 = scene.cam_from_bodies(1.0);
+        assert!((c1[1] * off - c0[1] * off).norm() > 0.5);
+        assert!((scene.bodies[1].joint_value(1.0) - 1.2).abs() < FK_TOL);
+    }
+
+    #[test]
+    fn prismatic_moves_along_axis_by_q() {
+        let scene = two_body(
+            Joint::Prismatic {
+                axis: [0.0, 3.0, 4.0],
+            },
+            vec![[0.0, 0.0], [1.0, 0.2]],
+        );
+        let w0 = {
+            let mut v = Vec::new();
+            scene.world_from_bodies_into(0.0, &mut v);
+            v
+        };
+        let mut w1 = Vec::new();
+        scene.world_from_bodies_into(1.5, &mut w1);
+        let d = w0[0].inverse() * w1[1].translation - w0[0].inverse() * w0[1].translation;
+        assert!((d - Vector3::new(0.0, 0.12, 0.16)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn keyframes_are_smooth_and_hit_their_values() {
+        let keys = [[0.0, 0.0], [1.0, 1.0], [3.0, -1.0]];
+        assert_eq!(interpolate_keyframes(&keys, -1.0)[1], 0.0);
+        assert_eq!(interpolate_keyframes(&keys, 1.0)[1], 1.0);
+        assert_eq!(interpolate_keyframes(&keys, 5.0)[1], -1.0);
+        assert!((interpolate_keyframes(&keys, 0.5)[1] - 0.5).abs() < 1e-12);
+        assert!((interpolate_keyframes(&keys, 2.0)[1]).abs() < 1e-12);
+        // Zero velocity at a keyframe.
+        let h = 1e-5;
+        let v = (interpolate_keyframes(&keys, 1.0 + h)[1]
+            - interpolate_keyframes(&keys, 1.0 - h)[1])
+            / (2.0 * h);
+        assert!(v.abs() < 1e-4);
+    }
+
+    #[test]
+    fn look_at_points_the_optical_axis_at_the_target() {
+        let scene = two_body(Joint::Fixed, vec![]);
+        let cam_from_world = scene.world_from_cam().inverse();
+        let p = cam_from_world * Vector3::new(0.0, 0.0, 0.5);
+        assert!(p.x.abs() < 1e-12 && p.y.abs() < 1e-12 && p.z > 0.0);
+        // World up is image up (negative y).
+        let up = cam_from_world.transform_vector(&Vector3::z());
+        assert!(up.y < 0.0);
+    }
+
+    #[test]
+    fn validation_names_the_key() {
+        let mut scene = two_body(Joint::Fixed, vec![]);
+        scene.bodies[1].parent = Some(1);
+        let e = scene.validate().unwrap_err();
+        assert!(e.to_string().contains("bodies[1].parent"), "{e}");
+        let text = "name = \"x\"\nduration_secs = 1.0\nbodies = []\n[camera]\nfxx = 3.0\npose = { look_at = { eye = [0.0, 0.0, 0.0], target = [0.0, 0.0, 1.0], up = [0.0, -1.0, 0.0] } }\n";
+        let e = Scene::from_toml_str(text).unwrap_err();
+        assert!(e.to_string().contains("fxx"), "{e}");
+        let text = "name = \"x\"\nbodies = []\n[camera]\npose = { look_at = { eye = [0.0, 0.0, 0.0], target = [0.0, 0.0, 1.0], up = [0.0, -1.0, 0.0] } }\n";
+        let e = Scene::from_toml_str(text).unwrap_err();
+        assert!(e.to_string().contains("duration_secs"), "{e}");
+    }
+
+    /// Set `IPERCEPT_WRITE_SCENES=1` to regenerate `frontends/sim/scenes/*.toml` from the
+    /// constructors (then rebuild: the files are compiled in).
+    #[test]
+    fn builtin_scenes_equal_their_toml_files() {
+        for name in BUILTIN_NAMES {
+            let built = Scene::builtin(name).unwrap();
+            built.validate().unwrap();
+            if std::env::var_os("IPERCEPT_WRITE_SCENES").is_some() {
+                let header = format!(
+                    "# Built-in scene `{name}` of ipercept-sim (schema: ipercept_sim::scene docs).\n\
+                     # Joint values: revolute in radians, prismatic in metres.\n\
+                     # Generated from `Scene::{name}()`; a test keeps the two equal.\n\n"
+                );
+                let path = format!("{}/scenes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+                std::fs::write(path, header + &built.to_toml_string().unwrap()).unwrap();
+                continue;
+            }
+            let text = Scene::builtin_toml(name).unwrap();
+            let loaded = Scene::from_toml_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+            assert_eq!(loaded, built, "{name}");
+        }
+        assert!(Scene::builtin("nope").is_none());
+    }
+
+    #[test]
+    fn builtin_scenes_have_the_specified_motions() {
+        let c = Scene::cabinet();
+        assert!(c.primitive_count() >= 16);
+        assert!((c.bodies[1].joint_value(9.0) - 70f64.to_radians()).abs() < 1e-12);
+        assert!((c.bodies[2].joint_value(9.0) - 0.2).abs() < 1e-12);
+        assert_eq!(c.bodies[2].joint_value(4.5), 0.0);
+        let d = Scene::drawer();
+        assert!((d.bodies[1].joint_value(3.0) - 0.2).abs() < 1e-12);
+        assert_eq!(d.bodies[1].joint_value(6.0), 0.0);
+        assert_eq!(d.duration_secs, 6.0);
+        let d = Scene::door();
+        assert!((d.bodies[1].joint_value(7.0) - 80f64.to_radians()).abs() < 1e-12);
+        assert_eq!(d.duration_secs, 7.0);
+        let b = Scene::book();
+        assert!((b.bodies[1].joint_value(7.0) - 60f64.to_radians()).abs() < 1e-12);
+        assert_eq!(b.bodies[1].joint_value(14.0), 0.0);
+        assert_eq!(b.duration_secs, 14.0);
+    }
+}

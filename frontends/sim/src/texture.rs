@@ -1,0 +1,231 @@
+//! Procedural textures with trackable corners, deterministic for a seed.
+//!
+//! Each texture maps surface coordinates `(u, v)` in metres to a colour in `[0, 1]³`. Lattice
+//! values come from an integer hash of the cell and the seed, so the same seed gives the same
+//! surface on every run and platform (the arithmetic is f32 with no platform intrinsics).
+
+use crate::scene::{Rgb8, Texture};
+
+/// A texture prepared for sampling: colours in `[0, 1]`, scales inverted, seed fixed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TextureSampler {
+    kind: Kind,
+    seed: u32,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+enum Kind {
+    Flat([f32; 3]),
+    Checker([f32; 3], [f32; 3], f32),
+    Noise([f32; 3], [f32; 3], f32, u8),
+    Blobs([f32; 3], [f32; 3], f32),
+    Stripes(Vec<[f32; 3]>, f32),
+}
+
+fn unit(c: Rgb8) -> [f32; 3] {
+    [
+        f32::from(c[0]) / 255.0,
+        f32::from(c[1]) / 255.0,
+        f32::from(c[2]) / 255.0,
+    ]
+}
+
+/// A 32-bit integer hash (Murmur3 finaliser over a mixed key).
+#[inline]
+#[must_use]
+pub fn hash3(x: i32, y: i32, seed: u32) -> u32 {
+    let mut h = seed ^ 0x9e37_79b9;
+    h ^= (x as u32).wrapping_mul(0x85eb_ca6b);
+    h = h.rotate_left(13).wrapping_mul(5).wrapping_add(0xe654_6b64);
+    h ^= (y as u32).wrapping_mul(0xc2b2_ae35);
+    h ^= h >> 16;
+    h = h.wrapping_mul(0x85eb_ca6b);
+    h ^= h >> 13;
+    h = h.wrapping_mul(0xc2b2_ae35);
+    h ^ (h >> 16)
+}
+
+#[inline]
+fn to_unit(h: u32) -> f32 {
+    (h >> 8) as f32 * (1.0 / 16_777_216.0)
+}
+
+#[inline]
+fn lerp3(a: &[f32; 3], b: &[f32; 3], s: f32) -> [f32; 3] {
+    [
+        a[0] + (b[0] - a[0]) * s,
+        a[1] + (b[1] - a[1]) * s,
+        a[2] + (b[2] - a[2]) * s,
+    ]
+}
+
+impl TextureSampler {
+    /// Prepares `texture` with `seed`.
+    #[must_use]
+    pub fn new(texture: &Texture, seed: u32) -> Self {
+        // Validated scenes have positive scales; guard anyway so a bad value cannot divide by 0.
+        let inv = |s: f64| if s > 0.0 { (1.0 / s) as f32 } else { 1.0 };
+        let kind = match texture {
+            Texture::Flat { color } => Kind::Flat(unit(*color)),
+            Texture::Checker { a, b, cell_m } => Kind::Checker(unit(*a), unit(*b), inv(*cell_m)),
+            Texture::Noise {
+                a,
+                b,
+                cell_m,
+                octaves,
+            } => Kind::Noise(unit(*a), unit(*b), inv(*cell_m), (*octaves).clamp(1, 4)),
+            Texture::Blobs { a, b, cell_m } => Kind::Blobs(unit(*a), unit(*b), inv(*cell_m)),
+            Texture::Stripes { colors, width_m } => {
+                let mut c: Vec<[f32; 3]> = colors.iter().map(|c| unit(*c)).collect();
+                if c.is_empty() {
+                    c.push([0.5; 3]);
+                }
+                Kind::Stripes(c, inv(*width_m))
+            }
+        };
+        Self { kind, seed }
+    }
+
+    /// True for a single-colour (textureless) surface.
+    #[must_use]
+    pub fn is_flat(&self) -> bool {
+        matches!(self.kind, Kind::Flat(_))
+    }
+
+    /// Colour at surface coordinates `(u, v)` (m).
+    #[inline]
+    #[must_use]
+    pub fn sample(&self, u: f32, v: f32) -> [f32; 3] {
+        match &self.kind {
+            Kind::Flat(c) => *c,
+            Kind::Checker(a, b, inv) => {
+                let i = (u * inv).floor() as i32;
+                let j = (v * inv).floor() as i32;
+                if (i + j) & 1 == 0 {
+                    *a
+                } else {
+                    *b
+                }
+            }
+            Kind::Noise(a, b, inv, octaves) => {
+                let mut sum = 0.0;
+                let mut amp = 1.0;
+                let mut norm = 0.0;
+                let mut f = *inv;
+                for o in 0..*octaves {
+                    sum += amp * self.value_noise(u * f, v * f, u32::from(o));
+                    norm += amp;
+                    amp *= 0.5;
+                    f *= 2.03;
+                }
+                // Stretch the contrast: a sum of octaves clusters around 0.5.
+                let s = ((sum / norm - 0.5) * 1.8 + 0.5).clamp(0.0, 1.0);
+                lerp3(a, b, s)
+            }
+            Kind::Blobs(a, b, inv) => {
+                let x = u * inv;
+                let y = v * inv;
+                let (fx, fy) = (x.floor(), y.floor());
+                let h = hash3(fx as i32, fy as i32, self.seed);
+                // Radius 0.15..0.4 of a cell, centre kept inside the cell so one cell suffices.
+                let r = 0.15 + 0.25 * to_unit(h);
+                let h2 = hash3(h as i32, 0x5bd1, self.seed);
+                let cx = r + (1.0 - 2.0 * r) * to_unit(h2);
+                let cy = r + (1.0 - 2.0 * r) * to_unit(hash3(h2 as i32, 0x27d4, self.seed));
+                let dx = x - fx - cx;
+                let dy = y - fy - cy;
+                if dx * dx + dy * dy < r * r {
+                    *b
+                } else {
+                    *a
+                }
+            }
+            Kind::Stripes(colors, inv) => {
+                let i = (u * inv).floor() as i64;
+                let n = colors.len() as i64;
+                colors[i.rem_euclid(n) as usize]
+            }
+        }
+    }
+
+    #[inline]
+    fn value_noise(&self, x: f32, y: f32, octave: u32) -> f32 {
+        let (fx, fy) = (x.floor(), y.floor());
+        let (ix, iy) = (fx as i32, fy as i32);
+        let s = self.seed.wrapping_add(octave.wrapping_mul(0x68e3_1da4));
+        let (tx, ty) = (x - fx, y - fy);
+        // Smoothstep weights keep the noise C¹ while leaving strong gradients at the lattice.
+        let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
+        let v00 = to_unit(hash3(ix, iy, s));
+        let v10 = to_unit(hash3(ix + 1, iy, s));
+        let v01 = to_unit(hash3(ix, iy + 1, s));
+        let v11 = to_unit(hash3(ix + 1, iy + 1, s));
+        let a = v00 + (v10 - v00) * sx;
+        let b = v01 + (v11 - v01) * sx;
+        a + (b - a) * sy
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn all() -> Vec<Texture> {
+        let a = [20, 30, 40];
+        let b = [220, 200, 180];
+        vec![
+            Texture::Flat { color: a },
+            Texture::Checker { a, b, cell_m: 0.03 },
+            Texture::Noise {
+                a,
+                b,
+                cell_m: 0.02,
+                octaves: 3,
+            },
+            Texture::Blobs { a, b, cell_m: 0.04 },
+            Texture::Stripes {
+                colors: vec![a, b, [200, 30, 30]],
+                width_m: 0.02,
+            },
+        ]
+    }
+
+    #[test]
+    fn deterministic_for_a_seed_and_seed_dependent() {
+        for tex in all() {
+            let s1 = TextureSampler::new(&tex, 5);
+            let s2 = TextureSampler::new(&tex, 5);
+            let s3 = TextureSampler::new(&tex, 6);
+            let mut differs = false;
+            for k in 0..500 {
+                let u = (k as f32) * 0.0137 - 2.0;
+                let v = (k as f32) * 0.0071 + 1.0;
+                assert_eq!(s1.sample(u, v), s2.sample(u, v));
+                differs |= s1.sample(u, v) != s3.sample(u, v);
+            }
+            let seeded = matches!(tex, Texture::Noise { .. } | Texture::Blobs { .. });
+            assert_eq!(differs, seeded, "{tex:?}");
+        }
+    }
+
+    #[test]
+    fn textured_surfaces_vary_flat_ones_do_not() {
+        for tex in all() {
+            let s = TextureSampler::new(&tex, 1);
+            let mut min = f32::MAX;
+            let mut max = f32::MIN;
+            for i in 0..50 {
+                for j in 0..50 {
+                    let c = s.sample(i as f32 * 0.004, j as f32 * 0.004);
+                    min = min.min(c[0]);
+                    max = max.max(c[0]);
+                }
+            }
+            if s.is_flat() {
+                assert_eq!(min, max);
+            } else {
+                assert!(max - min > 0.3, "{tex:?}: {min}..{max}");
+            }
+        }
+    }
+}
