@@ -165,6 +165,8 @@ struct PrimFrame {
     to_light: [f32; 3],
     /// Pixel rectangle `[x0, y0, x1, y1)`; empty when off screen.
     rect: [usize; 4],
+    /// Lower bound of the depth of any hit (nearest bounding-box corner, clipped).
+    z_min: f32,
 }
 
 /// Renders one scene; owns its per-frame scratch so steady-state rendering does not allocate.
@@ -174,6 +176,8 @@ pub struct Renderer {
     noise: SensorNoise,
     prims: Vec<Prim>,
     frames: Vec<PrimFrame>,
+    /// Primitive indices, nearest first: the z-buffer then rejects most hidden work early.
+    order: Vec<u16>,
     world_from_body: Vec<Se3>,
     xs: Vec<f32>,
     ys: Vec<f32>,
@@ -298,12 +302,13 @@ fn surface(geom: &Geom, p: [f32; 3]) -> ([f32; 3], f32, f32) {
     const FACE_OFFSET_M: f32 = 7.31;
     match *geom {
         Geom::Box(h) => {
-            let rx = p[0].abs() / h[0];
-            let ry = p[1].abs() / h[1];
-            let rz = p[2].abs() / h[2];
-            let (k, u, v) = if rx >= ry && rx >= rz {
+            // The hit face is the one whose plane the point is on: the largest |p_k| − h_k.
+            let ex = p[0].abs() - h[0];
+            let ey = p[1].abs() - h[1];
+            let ez = p[2].abs() - h[2];
+            let (k, u, v) = if ex >= ey && ex >= ez {
                 (0, p[1], p[2])
-            } else if ry >= rz {
+            } else if ey >= ez {
                 (1, p[0], p[2])
             } else {
                 (2, p[0], p[1])
@@ -390,6 +395,7 @@ impl Renderer {
             noise: SensorNoise::from_level(scene.noise),
             cam_from_world: scene.world_from_cam().inverse(),
             frames: vec![PrimFrame::default(); prims.len()],
+            order: (0..prims.len() as u16).collect(),
             prims,
             world_from_body: Vec::with_capacity(scene.bodies.len()),
             xs,
@@ -496,6 +502,7 @@ impl Renderer {
             let e = p.geom.half_extents();
             let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
             let mut behind = false;
+            let mut z_min = f64::MAX;
             for k in 0..8 {
                 let corner = Vector3::new(
                     if k & 1 == 0 { -e[0] } else { e[0] },
@@ -503,6 +510,7 @@ impl Renderer {
                     if k & 4 == 0 { -e[2] } else { e[2] },
                 );
                 let pc = cam_from_shape * corner.cast::<f64>();
+                z_min = z_min.min(pc.z);
                 match c.project(&pc) {
                     Some([u, v]) if pc.z > f64::from(NEAR_CLIP_M) => {
                         u0 = u0.min(u);
@@ -513,6 +521,8 @@ impl Renderer {
                     _ => behind = true,
                 }
             }
+            // Corners bound the box, so no hit is nearer than the nearest corner's depth.
+            f.z_min = (z_min as f32 - 1e-4).max(NEAR_CLIP_M);
             f.rect = if behind {
                 [0, 0, w, h]
             } else {
@@ -521,13 +531,22 @@ impl Renderer {
                 [lo(u0, w), lo(v0, h), hi(u1, w), hi(v1, h)]
             };
         }
+        let frames = &self.frames;
+        // Stable sort on (z_min, index): deterministic, ties keep the scene order.
+        self.order.sort_by(|&a, &b| {
+            frames[usize::from(a)]
+                .z_min
+                .total_cmp(&frames[usize::from(b)].z_min)
+                .then(a.cmp(&b))
+        });
     }
 
     fn visibility(&mut self, frame: &mut RenderedFrame) {
         let w = frame.width as usize;
         frame.depth_m.fill(f32::INFINITY);
         self.prim_buf.fill(NO_PRIM);
-        for (pi, (p, f)) in self.prims.iter().zip(self.frames.iter()).enumerate() {
+        for &pi in &self.order {
+            let (p, f) = (&self.prims[usize::from(pi)], &self.frames[usize::from(pi)]);
             let [x0, y0, x1, y1] = f.rect;
             if x0 >= x1 || y0 >= y1 {
                 continue;
@@ -537,11 +556,15 @@ impl Renderer {
                 let depth_row = &mut frame.depth_m[y * w + x0..y * w + x1];
                 let prim_row = &mut self.prim_buf[y * w + x0..y * w + x1];
                 for ((x, z), id) in (x0..x1).zip(depth_row).zip(prim_row) {
+                    if f.z_min > *z {
+                        continue;
+                    }
                     let d = add3(scale3(f.c0, self.xs[x]), add3(scale3(f.c1, ys), f.c2));
                     if let Some(t) = hit(&p.geom, f.o, d) {
-                        if t < *z {
+                        // Equal depths go to the lower index whatever the drawing order.
+                        if t < *z || (t == *z && pi < *id) {
                             *z = t;
-                            *id = pi as u16;
+                            *id = pi;
                         }
                     }
                 }
@@ -554,7 +577,17 @@ impl Renderer {
         let bg = self.scene.background;
         let ambient = self.scene.light.ambient as f32;
         let diffuse = self.scene.light.diffuse as f32;
+        let (mut x, mut y) = (0usize, 0usize);
+        // Incidence angles only feed the grazing-angle depth dropout.
+        let need_cos = self.noise.grazing_cos > 0.0;
         for (i, &id) in self.prim_buf.iter().enumerate() {
+            // Row and column without a division per pixel.
+            if x == w {
+                x = 0;
+                y += 1;
+            }
+            let (px_x, px_y) = (x, y);
+            x += 1;
             let px = &mut frame.rgb[3 * i..3 * i + 3];
             if id == NO_PRIM {
                 px.copy_from_slice(&bg);
@@ -578,7 +611,9 @@ impl Renderer {
                 // Seen from behind (only possible for rectangles): light the visible side.
                 n = scale3(n, -1.0);
             }
-            self.cos_buf[i] = nd.abs() / dot3(d, d).sqrt();
+            if need_cos {
+                self.cos_buf[i] = nd.abs() / dot3(d, d).sqrt();
+            }
             let albedo = p.tex.sample(u, v);
             let light = ambient + diffuse * dot3(n, f.to_light).max(0.0);
             for (c, a) in px.iter_mut().zip(albedo) {

@@ -4,13 +4,36 @@
 //! values come from an integer hash of the cell and the seed, so the same seed gives the same
 //! surface on every run and platform (the arithmetic is f32 with no platform intrinsics).
 
+use std::sync::OnceLock;
+
 use crate::scene::{Rgb8, Texture};
+
+/// Side of the value-noise lattice table; the noise repeats every this many cells (12.8 m for a
+/// 5 cm cell), far beyond any tracking window.
+const LATTICE_SIDE: usize = 256;
+
+/// Lattice values of all value noise, from a fixed hash: each texture and octave reads it at its
+/// own seed-derived offset. A table lookup is ~3× cheaper per pixel than hashing four corners.
+fn lattice() -> &'static [u8; LATTICE_SIDE * LATTICE_SIDE] {
+    static TABLE: OnceLock<Box<[u8; LATTICE_SIDE * LATTICE_SIDE]>> = OnceLock::new();
+    TABLE.get_or_init(|| {
+        let mut t = Box::new([0u8; LATTICE_SIDE * LATTICE_SIDE]);
+        for (i, v) in t.iter_mut().enumerate() {
+            let (x, y) = ((i % LATTICE_SIDE) as i32, (i / LATTICE_SIDE) as i32);
+            *v = (hash3(x, y, 0x1a77_1ce5) >> 24) as u8;
+        }
+        t
+    })
+}
 
 /// A texture prepared for sampling: colours in `[0, 1]`, scales inverted, seed fixed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TextureSampler {
     kind: Kind,
     seed: u32,
+    /// Lattice offsets per noise octave, from the seed.
+    offsets: [(i32, i32); 4],
+    table: &'static [u8; LATTICE_SIDE * LATTICE_SIDE],
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -43,6 +66,18 @@ pub fn hash3(x: i32, y: i32, seed: u32) -> u32 {
     h ^= h >> 13;
     h = h.wrapping_mul(0xc2b2_ae35);
     h ^ (h >> 16)
+}
+
+/// `floor` as an integer. `f32::floor` is a libm call on baseline x86-64 (no SSE4.1), and this
+/// runs several times per pixel; texture coordinates stay far inside the `i32` range.
+#[inline]
+fn floor_i32(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x {
+        i - 1
+    } else {
+        i
+    }
 }
 
 #[inline]
@@ -83,7 +118,17 @@ impl TextureSampler {
                 Kind::Stripes(c, inv(*width_m))
             }
         };
-        Self { kind, seed }
+        let mut offsets = [(0, 0); 4];
+        for (o, off) in offsets.iter_mut().enumerate() {
+            let h = hash3(o as i32, 0x0c7a, seed);
+            *off = ((h & 0xff) as i32, ((h >> 8) & 0xff) as i32);
+        }
+        Self {
+            kind,
+            seed,
+            offsets,
+            table: lattice(),
+        }
     }
 
     /// True for a single-colour (textureless) surface.
@@ -99,8 +144,8 @@ impl TextureSampler {
         match &self.kind {
             Kind::Flat(c) => *c,
             Kind::Checker(a, b, inv) => {
-                let i = (u * inv).floor() as i32;
-                let j = (v * inv).floor() as i32;
+                let i = floor_i32(u * inv);
+                let j = floor_i32(v * inv);
                 if (i + j) & 1 == 0 {
                     *a
                 } else {
@@ -112,8 +157,8 @@ impl TextureSampler {
                 let mut amp = 1.0;
                 let mut norm = 0.0;
                 let mut f = *inv;
-                for o in 0..*octaves {
-                    sum += amp * self.value_noise(u * f, v * f, u32::from(o));
+                for o in 0..usize::from(*octaves) {
+                    sum += amp * self.value_noise(u * f, v * f, o);
                     norm += amp;
                     amp *= 0.5;
                     f *= 2.03;
@@ -125,8 +170,9 @@ impl TextureSampler {
             Kind::Blobs(a, b, inv) => {
                 let x = u * inv;
                 let y = v * inv;
-                let (fx, fy) = (x.floor(), y.floor());
-                let h = hash3(fx as i32, fy as i32, self.seed);
+                let (ix, iy) = (floor_i32(x), floor_i32(y));
+                let (fx, fy) = (ix as f32, iy as f32);
+                let h = hash3(ix, iy, self.seed);
                 // Radius 0.15..0.4 of a cell, centre kept inside the cell so one cell suffices.
                 let r = 0.15 + 0.25 * to_unit(h);
                 let h2 = hash3(h as i32, 0x5bd1, self.seed);
@@ -141,7 +187,7 @@ impl TextureSampler {
                 }
             }
             Kind::Stripes(colors, inv) => {
-                let i = (u * inv).floor() as i64;
+                let i = i64::from(floor_i32(u * inv));
                 let n = colors.len() as i64;
                 colors[i.rem_euclid(n) as usize]
             }
@@ -149,20 +195,22 @@ impl TextureSampler {
     }
 
     #[inline]
-    fn value_noise(&self, x: f32, y: f32, octave: u32) -> f32 {
-        let (fx, fy) = (x.floor(), y.floor());
-        let (ix, iy) = (fx as i32, fy as i32);
-        let s = self.seed.wrapping_add(octave.wrapping_mul(0x68e3_1da4));
-        let (tx, ty) = (x - fx, y - fy);
+    fn value_noise(&self, x: f32, y: f32, octave: usize) -> f32 {
+        const MASK: i32 = LATTICE_SIDE as i32 - 1;
+        let (ix, iy) = (floor_i32(x), floor_i32(y));
+        let (tx, ty) = (x - ix as f32, y - iy as f32);
+        let (ox, oy) = self.offsets[octave & 3];
+        let x0 = (ix.wrapping_add(ox) & MASK) as usize;
+        let x1 = (ix.wrapping_add(ox + 1) & MASK) as usize;
+        let y0 = ((iy.wrapping_add(oy) & MASK) as usize) * LATTICE_SIDE;
+        let y1 = ((iy.wrapping_add(oy + 1) & MASK) as usize) * LATTICE_SIDE;
+        let t = self.table;
+        let at = |i: usize| f32::from(t[i & (LATTICE_SIDE * LATTICE_SIDE - 1)]);
         // Smoothstep weights keep the noise C¹ while leaving strong gradients at the lattice.
         let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-        let v00 = to_unit(hash3(ix, iy, s));
-        let v10 = to_unit(hash3(ix + 1, iy, s));
-        let v01 = to_unit(hash3(ix, iy + 1, s));
-        let v11 = to_unit(hash3(ix + 1, iy + 1, s));
-        let a = v00 + (v10 - v00) * sx;
-        let b = v01 + (v11 - v01) * sx;
-        a + (b - a) * sy
+        let a = at(y0 + x0) + (at(y0 + x1) - at(y0 + x0)) * sx;
+        let b = at(y1 + x0) + (at(y1 + x1) - at(y1 + x0)) * sx;
+        (a + (b - a) * sy) * (1.0 / 255.0)
     }
 }
 

@@ -1,0 +1,36 @@
+//! Benches of `ipercept_sim::render`: one 640×480 RGB-D + mask frame of the built-in `cabinet`
+//! scene (18 primitives), noise-free and with the default Kinect-like sensor noise.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use ipercept_sim::render::{Renderer, SensorNoise};
+use ipercept_sim::scene::{NoiseLevel, Scene};
+
+fn bench_render(c: &mut Criterion) {
+    let mut group = c.benchmark_group("render");
+    group.throughput(Throughput::Elements(1));
+    for (label, level) in [
+        ("cabinet_640x480_clean", NoiseLevel::None),
+        ("cabinet_640x480_noisy", NoiseLevel::Default),
+    ] {
+        let Ok(mut renderer) = Renderer::new(Scene::cabinet()) else {
+            return;
+        };
+        renderer.set_noise(SensorNoise::from_level(level));
+        let mut frame = renderer.new_frame();
+        let mut t = 0.0;
+        group.bench_function(label, |b| {
+            b.iter(|| {
+                // Advance time so every iteration re-poses the bodies (door and drawer move).
+                t = (t + 1.0 / 30.0) % 9.0;
+                renderer.render_into(&mut frame, black_box(t));
+                black_box(frame.rgb[0]);
+            });
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench_render);
+criterion_main!(benches);
