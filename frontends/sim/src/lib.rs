@@ -2,6 +2,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod groundtruth;
 pub mod harness;
 pub mod points;
 pub mod render;

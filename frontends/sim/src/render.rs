@@ -598,10 +598,9 @@ impl Renderer {
             }
             let p = &self.prims[usize::from(id)];
             let f = &self.frames[usize::from(id)];
-            let (x, y) = (i % w, i / w);
             let d = add3(
-                scale3(f.c0, self.xs[x]),
-                add3(scale3(f.c1, self.ys[y]), f.c2),
+                scale3(f.c0, self.xs[px_x]),
+                add3(scale3(f.c1, self.ys[px_y]), f.c2),
             );
             let t = frame.depth_m[i];
             let hit_p = add3(f.o, scale3(d, t));

@@ -10,7 +10,7 @@ use crate::scene::{Rgb8, Texture};
 
 /// Side of the value-noise lattice table; the noise repeats every this many cells (12.8 m for a
 /// 5 cm cell), far beyond any tracking window.
-const LATTICE_SIDE: usize = 256;
+const LATTICE_SIDE: usize = 128;
 
 /// Lattice values of all value noise, from a fixed hash: each texture and octave reads it at its
 /// own seed-derived offset. A table lookup is ~3× cheaper per pixel than hashing four corners.
