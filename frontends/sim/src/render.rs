@@ -577,48 +577,54 @@ impl Renderer {
         let bg = self.scene.background;
         let ambient = self.scene.light.ambient as f32;
         let diffuse = self.scene.light.diffuse as f32;
-        let (mut x, mut y) = (0usize, 0usize);
         // Incidence angles only feed the grazing-angle depth dropout.
         let need_cos = self.noise.grazing_cos > 0.0;
-        for (i, &id) in self.prim_buf.iter().enumerate() {
-            // Row and column without a division per pixel.
-            if x == w {
-                x = 0;
-                y += 1;
+        let (prims, frames, xs, ys) = (&self.prims, &self.frames, &self.xs, &self.ys);
+        let rows = self
+            .prim_buf
+            .chunks_exact(w)
+            .zip(frame.depth_m.chunks_exact_mut(w))
+            .zip(frame.mask.chunks_exact_mut(w))
+            .zip(frame.rgb.chunks_exact_mut(3 * w))
+            .zip(self.cos_buf.chunks_exact_mut(w));
+        for (y, ((((ids, depth), mask), rgb), cos)) in rows.enumerate() {
+            let ys = ys[y];
+            let pixels = ids
+                .iter()
+                .zip(depth.iter_mut())
+                .zip(mask.iter_mut())
+                .zip(rgb.chunks_exact_mut(3))
+                .zip(cos.iter_mut())
+                .zip(xs.iter());
+            for (((((&id, z), m), px), cos), &xs) in pixels {
+                if id == NO_PRIM {
+                    px.copy_from_slice(&bg);
+                    *z = f32::NAN;
+                    *m = NO_BODY;
+                    *cos = 0.0;
+                    continue;
+                }
+                let p = &prims[usize::from(id)];
+                let f = &frames[usize::from(id)];
+                let d = add3(scale3(f.c0, xs), add3(scale3(f.c1, ys), f.c2));
+                let hit_p = add3(f.o, scale3(d, *z));
+                let (mut n, u, v) = surface(&p.geom, hit_p);
+                let nd = dot3(n, d);
+                if nd > 0.0 {
+                    // Seen from behind (only possible for rectangles): light the visible side.
+                    n = scale3(n, -1.0);
+                }
+                if need_cos {
+                    *cos = nd.abs() / dot3(d, d).sqrt();
+                }
+                let albedo = p.tex.sample(u, v);
+                let light = (ambient + diffuse * dot3(n, f.to_light).max(0.0)) * 255.0;
+                for (c, a) in px.iter_mut().zip(albedo) {
+                    // `as u8` saturates (and maps NaN to 0): no clamp needed.
+                    *c = (a * light + 0.5) as u8;
+                }
+                *m = p.body;
             }
-            let (px_x, px_y) = (x, y);
-            x += 1;
-            let px = &mut frame.rgb[3 * i..3 * i + 3];
-            if id == NO_PRIM {
-                px.copy_from_slice(&bg);
-                frame.depth_m[i] = f32::NAN;
-                frame.mask[i] = NO_BODY;
-                self.cos_buf[i] = 0.0;
-                continue;
-            }
-            let p = &self.prims[usize::from(id)];
-            let f = &self.frames[usize::from(id)];
-            let d = add3(
-                scale3(f.c0, self.xs[px_x]),
-                add3(scale3(f.c1, self.ys[px_y]), f.c2),
-            );
-            let t = frame.depth_m[i];
-            let hit_p = add3(f.o, scale3(d, t));
-            let (mut n, u, v) = surface(&p.geom, hit_p);
-            let nd = dot3(n, d);
-            if nd > 0.0 {
-                // Seen from behind (only possible for rectangles): light the visible side.
-                n = scale3(n, -1.0);
-            }
-            if need_cos {
-                self.cos_buf[i] = nd.abs() / dot3(d, d).sqrt();
-            }
-            let albedo = p.tex.sample(u, v);
-            let light = ambient + diffuse * dot3(n, f.to_light).max(0.0);
-            for (c, a) in px.iter_mut().zip(albedo) {
-                *c = (a * light * 255.0 + 0.5).clamp(0.0, 255.0) as u8;
-            }
-            frame.mask[i] = p.body;
         }
     }
 

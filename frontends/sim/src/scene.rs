@@ -815,7 +815,7 @@ fn table_wood() -> Texture {
         a: [120, 90, 60],
         b: [215, 185, 140],
         cell_m: 0.05,
-        octaves: 3,
+        octaves: 2,
     }
 }
 
@@ -856,7 +856,7 @@ fn cabinet_scene(
         a: [70, 45, 30],
         b: [165, 115, 70],
         cell_m: 0.02,
-        octaves: 3,
+        octaves: 2,
     };
     let door_tex = Texture::Noise {
         a: [40, 70, 40],

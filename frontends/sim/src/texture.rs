@@ -12,6 +12,9 @@ use crate::scene::{Rgb8, Texture};
 /// 5 cm cell), far beyond any tracking window.
 const LATTICE_SIDE: usize = 128;
 
+/// Contrast stretch of value noise about its mean 0.5.
+const CONTRAST: f32 = 1.8;
+
 /// Lattice values of all value noise, from a fixed hash: each texture and octave reads it at its
 /// own seed-derived offset. A table lookup is ~3× cheaper per pixel than hashing four corners.
 fn lattice() -> &'static [u8; LATTICE_SIDE * LATTICE_SIDE] {
@@ -40,7 +43,8 @@ pub struct TextureSampler {
 enum Kind {
     Flat([f32; 3]),
     Checker([f32; 3], [f32; 3], f32),
-    Noise([f32; 3], [f32; 3], f32, u8),
+    /// Colours, inverse cell, octaves, contrast gain over the octave weights.
+    Noise([f32; 3], [f32; 3], f32, u8, f32),
     Blobs([f32; 3], [f32; 3], f32),
     Stripes(Vec<[f32; 3]>, f32),
 }
@@ -81,11 +85,6 @@ fn floor_i32(x: f32) -> i32 {
 }
 
 #[inline]
-fn to_unit(h: u32) -> f32 {
-    (h >> 8) as f32 * (1.0 / 16_777_216.0)
-}
-
-#[inline]
 fn lerp3(a: &[f32; 3], b: &[f32; 3], s: f32) -> [f32; 3] {
     [
         a[0] + (b[0] - a[0]) * s,
@@ -108,7 +107,12 @@ impl TextureSampler {
                 b,
                 cell_m,
                 octaves,
-            } => Kind::Noise(unit(*a), unit(*b), inv(*cell_m), (*octaves).clamp(1, 4)),
+            } => {
+                let octaves = (*octaves).clamp(1, 4);
+                // Octave weights 1, 1/2, 1/4, ... sum to 2 − 2^(1 − octaves).
+                let norm = 2.0 - 2f32.powi(1 - i32::from(octaves));
+                Kind::Noise(unit(*a), unit(*b), inv(*cell_m), octaves, CONTRAST / norm)
+            }
             Texture::Blobs { a, b, cell_m } => Kind::Blobs(unit(*a), unit(*b), inv(*cell_m)),
             Texture::Stripes { colors, width_m } => {
                 let mut c: Vec<[f32; 3]> = colors.iter().map(|c| unit(*c)).collect();
@@ -152,19 +156,17 @@ impl TextureSampler {
                     *b
                 }
             }
-            Kind::Noise(a, b, inv, octaves) => {
+            Kind::Noise(a, b, inv, octaves, gain) => {
                 let mut sum = 0.0;
                 let mut amp = 1.0;
-                let mut norm = 0.0;
                 let mut f = *inv;
                 for o in 0..usize::from(*octaves) {
                     sum += amp * self.value_noise(u * f, v * f, o);
-                    norm += amp;
                     amp *= 0.5;
                     f *= 2.03;
                 }
-                // Stretch the contrast: a sum of octaves clusters around 0.5.
-                let s = ((sum / norm - 0.5) * 1.8 + 0.5).clamp(0.0, 1.0);
+                // Stretch the contrast about 0.5: a sum of octaves clusters around its mean.
+                let s = (sum * gain + 0.5 * (1.0 - CONTRAST)).clamp(0.0, 1.0);
                 lerp3(a, b, s)
             }
             Kind::Blobs(a, b, inv) => {
@@ -172,12 +174,19 @@ impl TextureSampler {
                 let y = v * inv;
                 let (ix, iy) = (floor_i32(x), floor_i32(y));
                 let (fx, fy) = (ix as f32, iy as f32);
-                let h = hash3(ix, iy, self.seed);
-                // Radius 0.15..0.4 of a cell, centre kept inside the cell so one cell suffices.
-                let r = 0.15 + 0.25 * to_unit(h);
-                let h2 = hash3(h as i32, 0x5bd1, self.seed);
-                let cx = r + (1.0 - 2.0 * r) * to_unit(h2);
-                let cy = r + (1.0 - 2.0 * r) * to_unit(hash3(h2 as i32, 0x27d4, self.seed));
+                // Three lattice values per cell (table lookups, not hashes): radius 0.15..0.4
+                // of a cell, centre kept inside the cell so one cell suffices.
+                const MASK: i32 = LATTICE_SIDE as i32 - 1;
+                let (ox, oy) = self.offsets[0];
+                let cell = |dx: i32| {
+                    let i = (((iy.wrapping_add(oy) & MASK) as usize) * LATTICE_SIDE)
+                        + ((ix.wrapping_add(ox + dx) & MASK) as usize);
+                    f32::from(self.table[i & (LATTICE_SIDE * LATTICE_SIDE - 1)]) * (1.0 / 255.0)
+                };
+                // Columns 0, 37 and 71 cells apart are independent lattice values.
+                let r = 0.15 + 0.25 * cell(0);
+                let cx = r + (1.0 - 2.0 * r) * cell(37);
+                let cy = r + (1.0 - 2.0 * r) * cell(71);
                 let dx = x - fx - cx;
                 let dy = y - fy - cy;
                 if dx * dx + dy * dy < r * r {
