@@ -26,6 +26,33 @@ pub const NEAR_CLIP_M: f32 = 1e-3;
 /// Depth quantisation step of TUM RGB-D 16-bit depth PNGs (m): value / 5000.
 pub const TUM_DEPTH_STEP_M: f32 = 1.0 / 5000.0;
 const NO_PRIM: u16 = u16::MAX;
+/// log2 of the size of the table of standard-normal samples the sensor noise draws from.
+const GAUSS_TABLE_BITS: u32 = 12;
+/// Fixed seed of that table (the scene seed picks the draws, not the table).
+const GAUSS_TABLE_SEED: u64 = 0x6a09_e667_f3bc_c908;
+
+/// Standard-normal deviates at ~1 ns each: indices into a fixed table of samples, 5 per `u64`
+/// from the seeded generator. Per-pixel ziggurat sampling cost more than rendering the frame.
+struct GaussDraws<'a> {
+    table: &'a [f32],
+    rng: Pcg64,
+    bits: u64,
+    left: u32,
+}
+
+impl GaussDraws<'_> {
+    #[inline]
+    fn next(&mut self) -> f32 {
+        if self.left == 0 {
+            self.bits = rand::RngCore::next_u64(&mut self.rng);
+            self.left = 64 / GAUSS_TABLE_BITS;
+        }
+        let i = (self.bits & ((1 << GAUSS_TABLE_BITS) - 1)) as usize;
+        self.bits >>= GAUSS_TABLE_BITS;
+        self.left -= 1;
+        self.table[i & ((1 << GAUSS_TABLE_BITS) - 1)]
+    }
+}
 
 /// One rendered frame; reuse it across [`Renderer::render_into`] calls.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -187,6 +214,7 @@ pub struct Renderer {
     cam_from_world: Se3,
     to_light_world: Vector3<f64>,
     prepared_t: Option<f64>,
+    gauss: Vec<f32>,
 }
 
 /// The nearest surface along one ray ([`Renderer::cast_ray`]).
@@ -405,6 +433,12 @@ impl Renderer {
             depth_scratch: vec![0.0; n],
             to_light_world,
             prepared_t: None,
+            gauss: {
+                let mut rng = Pcg64::seed_from_u64(GAUSS_TABLE_SEED);
+                (0..1usize << GAUSS_TABLE_BITS)
+                    .map(|_| StandardNormal.sample(&mut rng))
+                    .collect()
+            },
             scene,
         })
     }
@@ -632,7 +666,12 @@ impl Renderer {
         let (w, h) = (frame.width as usize, frame.height as usize);
         let nz = self.noise;
         let seed = self.scene.seed ^ t.to_bits().rotate_left(17) ^ 0x243f_6a88_85a3_08d3;
-        let mut rng = Pcg64::seed_from_u64(seed);
+        let mut gauss = GaussDraws {
+            table: &self.gauss,
+            rng: Pcg64::seed_from_u64(seed),
+            bits: 0,
+            left: 0,
+        };
         self.depth_scratch.copy_from_slice(&frame.depth_m);
         let clean = &self.depth_scratch;
         for y in 0..h {
@@ -657,7 +696,7 @@ impl Renderer {
                 }
                 let mut zn = z;
                 if nz.depth_std_scale > 0.0 {
-                    let g: f32 = StandardNormal.sample(&mut rng);
+                    let g = gauss.next();
                     zn += g * nz.depth_std_scale * kinect_depth_std_m(z);
                 }
                 if nz.quantise_depth {
@@ -668,8 +707,8 @@ impl Renderer {
         }
         if nz.rgb_std > 0.0 {
             for c in &mut frame.rgb {
-                let g: f32 = StandardNormal.sample(&mut rng);
-                *c = (f32::from(*c) + g * nz.rgb_std).round().clamp(0.0, 255.0) as u8;
+                // `as u8` saturates; +0.5 rounds.
+                *c = (f32::from(*c) + gauss.next() * nz.rgb_std + 0.5) as u8;
             }
         }
     }
