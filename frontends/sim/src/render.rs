@@ -8,6 +8,23 @@
 //! parameter is the depth `z` itself because ray directions have unit z.
 //!
 //! Everything is deterministic: the same scene, seed and time give the same bytes.
+//!
+//! # Example
+//!
+//! ```
+//! use ipercept_sim::render::{Renderer, NO_BODY};
+//! use ipercept_sim::scene::Scene;
+//!
+//! let mut renderer = Renderer::new(Scene::cabinet())?;
+//! let mut frame = renderer.new_frame();
+//! renderer.render_into(&mut frame, 2.0); // reuses the buffers frame after frame
+//! assert_eq!(frame.rgb.len(), 3 * 640 * 480);
+//! let centre = 240 * 640 + 320;
+//! assert_ne!(frame.mask[centre], NO_BODY);
+//! let cam_from_door = renderer.scene().cam_from_bodies(2.0)[1];
+//! # let _ = cam_from_door;
+//! # Ok::<(), ipercept_sim::scene::SceneError>(())
+//! ```
 
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -566,8 +583,9 @@ impl Renderer {
             };
         }
         let frames = &self.frames;
-        // Stable sort on (z_min, index): deterministic, ties keep the scene order.
-        self.order.sort_by(|&a, &b| {
+        // A total order on (z_min, index), so the in-place unstable sort is deterministic and
+        // allocation-free.
+        self.order.sort_unstable_by(|&a, &b| {
             frames[usize::from(a)]
                 .z_min
                 .total_cmp(&frames[usize::from(b)].z_min)

@@ -1260,6 +1260,21 @@ mod tests {
     }
 
     #[test]
+    fn free_joint_applies_the_keyframed_twist() {
+        let mut scene = two_body(Joint::Free, vec![]);
+        scene.bodies[1].free_keyframes = vec![
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 0.1, -0.2, 0.3, 0.4, 0.0, -0.1],
+        ];
+        let b = &scene.bodies[1];
+        let xi = Twist::new(Vector3::new(0.1, -0.2, 0.3), Vector3::new(0.4, 0.0, -0.1));
+        let expect = Se3::exp(&xi) * b.pose.to_se3();
+        let got = b.parent_from_body(2.0);
+        assert!((got.to_matrix() - expect.to_matrix()).norm() < FK_TOL);
+        assert_eq!(b.parent_from_body(0.0), b.pose.to_se3());
+    }
+
+    #[test]
     fn validation_names_the_key() {
         let mut scene = two_body(Joint::Fixed, vec![]);
         scene.bodies[1].parent = Some(1);
@@ -1271,6 +1286,23 @@ mod tests {
         let text = "name = \"x\"\nbodies = []\n[camera]\npose = { look_at = { eye = [0.0, 0.0, 0.0], target = [0.0, 0.0, 1.0], up = [0.0, -1.0, 0.0] } }\n";
         let e = Scene::from_toml_str(text).unwrap_err();
         assert!(e.to_string().contains("duration_secs"), "{e}");
+        let bad = Scene::cabinet()
+            .to_toml_string()
+            .unwrap()
+            .replacen("size = [4.0, 2.5]", "size = [4.0, -2.5]", 1)
+            .replacen("size = [6.0, 2.5]", "size = [6.0, -2.5]", 1);
+        let e = Scene::from_toml_str(&bad).unwrap_err();
+        assert!(
+            e.to_string().contains("bodies[0].shapes[1].primitive.size"),
+            "{e}"
+        );
+        let bad = Scene::cabinet().to_toml_string().unwrap().replacen(
+            "type = \"revolute\"",
+            "type = \"screw\"",
+            1,
+        );
+        let e = Scene::from_toml_str(&bad).unwrap_err();
+        assert!(e.to_string().contains("screw"), "{e}");
     }
 
     /// Set `IPERCEPT_WRITE_SCENES=1` to regenerate `frontends/sim/scenes/*.toml` from the
