@@ -1,5 +1,6 @@
 //! Benches of `ipercept_sim::render`: one 640×480 RGB-D + mask frame of the built-in `cabinet`
-//! scene (18 primitives), noise-free and with the default Kinect-like sensor noise.
+//! scene (18 primitives), noise-free and with the default Kinect-like sensor noise, with the
+//! cached static layer (the default: only the door and drawer are re-rendered) and without.
 
 use std::hint::black_box;
 
@@ -10,14 +11,22 @@ use ipercept_sim::scene::{NoiseLevel, Scene};
 fn bench_render(c: &mut Criterion) {
     let mut group = c.benchmark_group("render");
     group.throughput(Throughput::Elements(1));
-    for (label, level) in [
-        ("cabinet_640x480_clean", NoiseLevel::None),
-        ("cabinet_640x480_noisy", NoiseLevel::Default),
-    ] {
+    let cases = [
+        ("cabinet_640x480_clean", NoiseLevel::None, true),
+        ("cabinet_640x480_noisy", NoiseLevel::Default, true),
+        // Every primitive re-rendered every frame: the cost of a first frame or a moving scene.
+        (
+            "cabinet_640x480_clean_no_static_layer",
+            NoiseLevel::None,
+            false,
+        ),
+    ];
+    for (label, level, static_layer) in cases {
         let Ok(mut renderer) = Renderer::new(Scene::cabinet()) else {
             return;
         };
         renderer.set_noise(SensorNoise::from_level(level));
+        renderer.set_static_layer(static_layer);
         let mut frame = renderer.new_frame();
         let mut t = 0.0;
         group.bench_function(label, |b| {

@@ -232,6 +232,22 @@ pub struct Renderer {
     to_light_world: Vector3<f64>,
     prepared_t: Option<f64>,
     gauss: Vec<f32>,
+    /// Primitives `0..static_prims` belong to a fixed body 0; 0 disables the static layer.
+    static_prims: u16,
+    use_static_layer: bool,
+    layer: Option<StaticLayer>,
+}
+
+/// The static scenery rendered alone, once: with a static camera it is the same every frame,
+/// so a frame only re-renders the moving primitives over it (bit-identical to a full render).
+#[derive(Debug, Clone)]
+struct StaticLayer {
+    rgb: Vec<u8>,
+    /// Z-buffer: infinity where nothing static is hit.
+    zbuf: Vec<f32>,
+    mask: Vec<u8>,
+    prim: Vec<u16>,
+    cos: Vec<f32>,
 }
 
 /// The nearest surface along one ray ([`Renderer::cast_ray`]).
@@ -450,6 +466,13 @@ impl Renderer {
             depth_scratch: vec![0.0; n],
             to_light_world,
             prepared_t: None,
+            static_prims: if matches!(scene.bodies[0].joint, crate::scene::Joint::Fixed) {
+                scene.bodies[0].shapes.len() as u16
+            } else {
+                0
+            },
+            use_static_layer: true,
+            layer: None,
             gauss: {
                 let mut rng = Pcg64::seed_from_u64(GAUSS_TABLE_SEED);
                 (0..1usize << GAUSS_TABLE_BITS)
@@ -496,11 +519,63 @@ impl Renderer {
         let (w, h) = (self.scene.camera.width, self.scene.camera.height);
         frame.ensure_size(w, h);
         self.prepare(t);
-        self.visibility(frame);
-        self.shade(frame);
+        let n = self.prims.len() as u16;
+        let full = [0, 0, w as usize, h as usize];
+        let need_cos = self.noise.grazing_cos > 0.0;
+        if self.use_static_layer && self.static_prims > 0 {
+            if self.layer.is_none() {
+                self.build_layer(frame);
+            }
+            if let Some(layer) = &self.layer {
+                frame.rgb.copy_from_slice(&layer.rgb);
+                frame.depth_m.copy_from_slice(&layer.zbuf);
+                frame.mask.copy_from_slice(&layer.mask);
+                self.prim_buf.copy_from_slice(&layer.prim);
+                if need_cos {
+                    self.cos_buf.copy_from_slice(&layer.cos);
+                }
+            }
+            let rect = self.visibility(frame, self.static_prims..n);
+            self.shade(frame, rect, self.static_prims, need_cos);
+        } else {
+            frame.depth_m.fill(f32::INFINITY);
+            self.prim_buf.fill(NO_PRIM);
+            self.visibility(frame, 0..n);
+            self.shade(frame, full, 0, need_cos);
+        }
+        for z in &mut frame.depth_m {
+            if *z == f32::INFINITY {
+                *z = f32::NAN;
+            }
+        }
         if !self.noise.is_none() {
             self.apply_noise(frame, t);
         }
+    }
+
+    /// Uses (default) or bypasses the cached static layer; the output is identical either way,
+    /// only the speed differs (for benchmarks and tests).
+    pub fn set_static_layer(&mut self, on: bool) {
+        self.use_static_layer = on;
+    }
+
+    fn build_layer(&mut self, frame: &mut RenderedFrame) {
+        let full = [0, 0, frame.width as usize, frame.height as usize];
+        frame.depth_m.fill(f32::INFINITY);
+        self.prim_buf.fill(NO_PRIM);
+        self.visibility(frame, 0..self.static_prims);
+        self.shade(frame, full, 0, true);
+        self.layer = Some(StaticLayer {
+            rgb: frame.rgb.clone(),
+            zbuf: frame
+                .depth_m
+                .iter()
+                .map(|&z| if z.is_nan() { f32::INFINITY } else { z })
+                .collect(),
+            mask: frame.mask.clone(),
+            prim: self.prim_buf.clone(),
+            cos: self.cos_buf.clone(),
+        });
     }
 
     /// The nearest surface through sub-pixel position `(u, v)` at time `t`, without noise; at
@@ -593,16 +668,30 @@ impl Renderer {
         });
     }
 
-    fn visibility(&mut self, frame: &mut RenderedFrame) {
+    /// Casts the rays of primitives `range` into the z-buffer; returns the union of their
+    /// pixel rectangles.
+    fn visibility(
+        &mut self,
+        frame: &mut RenderedFrame,
+        range: core::ops::Range<u16>,
+    ) -> [usize; 4] {
         let w = frame.width as usize;
-        frame.depth_m.fill(f32::INFINITY);
-        self.prim_buf.fill(NO_PRIM);
+        let mut union = [usize::MAX, usize::MAX, 0, 0];
         for &pi in &self.order {
+            if !range.contains(&pi) {
+                continue;
+            }
             let (p, f) = (&self.prims[usize::from(pi)], &self.frames[usize::from(pi)]);
             let [x0, y0, x1, y1] = f.rect;
             if x0 >= x1 || y0 >= y1 {
                 continue;
             }
+            union = [
+                union[0].min(x0),
+                union[1].min(y0),
+                union[2].max(x1),
+                union[3].max(y1),
+            ];
             for y in y0..y1 {
                 let ys = self.ys[y];
                 let depth_row = &mut frame.depth_m[y * w + x0..y * w + x1];
@@ -622,33 +711,44 @@ impl Renderer {
                 }
             }
         }
+        union
     }
 
-    fn shade(&mut self, frame: &mut RenderedFrame) {
+    /// Shades the pixels of `rect` whose primitive is `min_id` or later (all of them, including
+    /// background, when `min_id` is 0): with a static layer only the moving primitives.
+    fn shade(&mut self, frame: &mut RenderedFrame, rect: [usize; 4], min_id: u16, need_cos: bool) {
         let w = frame.width as usize;
+        let [x0, y0, x1, y1] = rect;
+        if x0 >= x1 || y0 >= y1 {
+            return;
+        }
         let bg = self.scene.background;
         let ambient = self.scene.light.ambient as f32;
         let diffuse = self.scene.light.diffuse as f32;
-        // Incidence angles only feed the grazing-angle depth dropout.
-        let need_cos = self.noise.grazing_cos > 0.0;
-        let (prims, frames, xs, ys) = (&self.prims, &self.frames, &self.xs, &self.ys);
+        let (prims, frames, xs, ys) = (&self.prims, &self.frames, &self.xs[x0..x1], &self.ys);
         let rows = self
             .prim_buf
             .chunks_exact(w)
             .zip(frame.depth_m.chunks_exact_mut(w))
             .zip(frame.mask.chunks_exact_mut(w))
             .zip(frame.rgb.chunks_exact_mut(3 * w))
-            .zip(self.cos_buf.chunks_exact_mut(w));
-        for (y, ((((ids, depth), mask), rgb), cos)) in rows.enumerate() {
+            .zip(self.cos_buf.chunks_exact_mut(w))
+            .enumerate()
+            .skip(y0)
+            .take(y1 - y0);
+        for (y, ((((ids, depth), mask), rgb), cos)) in rows {
             let ys = ys[y];
-            let pixels = ids
+            let pixels = ids[x0..x1]
                 .iter()
-                .zip(depth.iter_mut())
-                .zip(mask.iter_mut())
-                .zip(rgb.chunks_exact_mut(3))
-                .zip(cos.iter_mut())
+                .zip(depth[x0..x1].iter_mut())
+                .zip(mask[x0..x1].iter_mut())
+                .zip(rgb[3 * x0..3 * x1].chunks_exact_mut(3))
+                .zip(cos[x0..x1].iter_mut())
                 .zip(xs.iter());
             for (((((&id, z), m), px), cos), &xs) in pixels {
+                if min_id > 0 && (id == NO_PRIM || id < min_id) {
+                    continue; // already shaded in the static layer
+                }
                 if id == NO_PRIM {
                     px.copy_from_slice(&bg);
                     *z = f32::NAN;
@@ -834,6 +934,29 @@ mod tests {
         let fc = Renderer::new(other).unwrap().render(2.5);
         assert_ne!(fa.rgb, fc.rgb);
         assert_eq!(fa.mask, fc.mask);
+    }
+
+    #[test]
+    fn the_static_layer_changes_nothing_but_speed() {
+        for name in crate::scene::BUILTIN_NAMES {
+            let scene = Scene::builtin(name).unwrap();
+            let dur = scene.duration_secs;
+            let mut cached = Renderer::new(scene.clone()).unwrap();
+            let mut full = Renderer::new(scene).unwrap();
+            full.set_static_layer(false);
+            for k in 0..5 {
+                let t = dur * f64::from(k) / 4.0;
+                let (a, b) = (cached.render(t), full.render(t));
+                assert!(a.rgb == b.rgb && a.mask == b.mask, "{name} t {t}");
+                assert!(
+                    a.depth_m
+                        .iter()
+                        .zip(&b.depth_m)
+                        .all(|(x, y)| x.to_bits() == y.to_bits()),
+                    "{name} t {t}"
+                );
+            }
+        }
     }
 
     #[test]
