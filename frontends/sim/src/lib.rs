@@ -2,5 +2,9 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod groundtruth;
 pub mod harness;
 pub mod points;
+pub mod render;
+pub mod scene;
+pub mod texture;
