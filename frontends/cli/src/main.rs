@@ -3,6 +3,7 @@
 mod demo;
 mod eval;
 mod formats;
+mod sim;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -44,6 +45,35 @@ enum Command {
         /// The ground truth (groundtruth.json).
         #[arg(long, value_name = "FILE")]
         groundtruth: PathBuf,
+    },
+    /// Simulated articulated RGB-D scenes.
+    Sim {
+        #[command(subcommand)]
+        action: SimAction,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum SimAction {
+    /// Render a scene to a TUM RGB-D folder with masks, camera.yaml and groundtruth.json.
+    Render {
+        /// A built-in scene (cabinet, drawer, door, book) or a scene TOML file.
+        scene: String,
+        /// Output directory (created if missing).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Seed of textures and sensor noise (default: the scene's).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Sensor noise level: none, low, default or high (default: the scene's).
+        #[arg(long)]
+        noise: Option<String>,
+        /// Number of frames (default: the scene's duration at the frame rate, both ends included).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Frame rate (Hz).
+        #[arg(long, default_value_t = 30.0)]
+        rate: f64,
     },
 }
 
@@ -99,6 +129,24 @@ fn run(command: Command) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&metrics)?);
             Ok(())
         }
+        Command::Sim {
+            action:
+                SimAction::Render {
+                    scene,
+                    out,
+                    seed,
+                    noise,
+                    frames,
+                    rate,
+                },
+        } => sim::render(&sim::RenderArgs {
+            scene,
+            out,
+            seed,
+            noise,
+            frames,
+            rate,
+        }),
     }
 }
 
