@@ -513,10 +513,9 @@ fn joseph_finish<const N: usize, const M: usize>(
 ) -> Result<Correction<N, UpdateReport<M>>, EkfError> {
     let s = symmetrize(s);
     ensure_finite(&s, "innovation covariance")?;
-    let chol_s = Cholesky::new(s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
-    // K = P Hᵀ S⁻¹ through the Cholesky inverse of the small S (two triangular solves against I):
-    // cheaper than solving against the N columns of (P Hᵀ)ᵀ.
-    let s_inv = chol_s.inverse();
+    // K = P Hᵀ S⁻¹ through the explicit inverse of the small S: cheaper than solving against
+    // the N columns of (P Hᵀ)ᵀ.
+    let (s_inv, ln_det_s) = spd_inverse(&s).ok_or(EkfError::NotPositiveDefinite { dim: M })?;
     let gain: SMatrix<f64, N, M> = p_ht * s_inv;
     let s_inv_y = s_inv * innovation;
     let nis = finite_nis(innovation.dot(&s_inv_y))?;
@@ -527,7 +526,7 @@ fn joseph_finish<const N: usize, const M: usize>(
     let posterior = nearest_psd(symmetrize(
         &(b - b_ht(&b) * gain.transpose() + gain * r * gain.transpose()),
     ))?;
-    let log_likelihood = log_likelihood(nis, chol_s.ln_determinant(), M);
+    let log_likelihood = log_likelihood(nis, ln_det_s, M);
     ensure_finite(&dx, "state correction")?;
     ensure_finite(&posterior, "updated covariance")?;
     if !log_likelihood.is_finite() {
@@ -798,6 +797,48 @@ fn correlation_condition<const N: usize>(
 }
 
 #[inline]
+/// Inverse and log-determinant of a symmetric positive definite matrix by an in-place Cholesky
+/// factorisation and the inverse of its factor, `S⁻¹ = L⁻ᵀ L⁻¹`: plain loops over a small fixed
+/// size that the compiler unrolls (nalgebra's generic triangular solves dominated the profile of
+/// the joint filters). `None` unless `s` is positive definite.
+fn spd_inverse<const M: usize>(s: &SMatrix<f64, M, M>) -> Option<(SMatrix<f64, M, M>, f64)> {
+    let mut l = SMatrix::<f64, M, M>::zeros();
+    let mut ln_det = 0.0;
+    for j in 0..M {
+        let mut d = s[(j, j)];
+        for k in 0..j {
+            d -= l[(j, k)] * l[(j, k)];
+        }
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        let ljj = crate::math::sqrt(d);
+        l[(j, j)] = ljj;
+        ln_det += 2.0 * crate::math::ln(ljj);
+        for i in j + 1..M {
+            let mut v = s[(i, j)];
+            for k in 0..j {
+                v -= l[(i, k)] * l[(j, k)];
+            }
+            l[(i, j)] = v / ljj;
+        }
+    }
+    // Inverse of the lower-triangular factor, column by column.
+    let mut li = SMatrix::<f64, M, M>::zeros();
+    for j in 0..M {
+        li[(j, j)] = 1.0 / l[(j, j)];
+        for i in j + 1..M {
+            let mut v = 0.0;
+            for k in j..i {
+                v -= l[(i, k)] * li[(k, j)];
+            }
+            li[(i, j)] = v / l[(i, i)];
+        }
+    }
+    let inv = li.transpose() * li;
+    (all_finite(&inv) && ln_det.is_finite()).then_some((symmetrize(&inv), ln_det))
+}
+
 /// A NIS that is not finite (overflow, NaN) is an error, not a zero; rounding below zero is.
 fn finite_nis(nis: f64) -> Result<f64, EkfError> {
     if nis.is_finite() {
@@ -915,6 +956,21 @@ mod tests {
     extern crate std;
 
     use super::*;
+
+    #[test]
+    fn spd_inverse_matches_nalgebra() {
+        let mut rng = Pcg64::seed_from_u64(12);
+        for _ in 0..100 {
+            let a = SMatrix::<f64, 6, 6>::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let s = a * a.transpose() + SMatrix::<f64, 6, 6>::identity() * 1e-2;
+            let (inv, ln_det) = spd_inverse(&s).unwrap();
+            let chol = Cholesky::new(s).unwrap();
+            assert!((inv - chol.inverse()).norm() < 1e-9 * chol.inverse().norm());
+            assert!((ln_det - chol.ln_determinant()).abs() < 1e-9);
+        }
+        assert!(spd_inverse(&-SMatrix::<f64, 3, 3>::identity()).is_none());
+        assert!(spd_inverse(&(SMatrix::<f64, 2, 2>::identity() * f64::NAN)).is_none());
+    }
 
     #[test]
     fn jacobi_eigen_reconstructs() {
