@@ -109,6 +109,12 @@ fn bench_joint_pair(c: &mut Criterion) {
             BatchSize::SmallInput,
         )
     });
+    // The same step on one pair kept warm in cache (the measurement repeats, so the state stays
+    // in the same regime): the arithmetic alone, without the cold-memory cost of fresh copies.
+    let mut warm = pair;
+    c.bench_function("joints/pair_step_revolute_warm", |b| {
+        b.iter(|| black_box(warm.step(black_box(dt), black_box(&next)).ok()))
+    });
 }
 
 fn samples(points: &[Vector3<f64>], cov: Matrix3<f64>) -> Vec<FeatureSample> {
