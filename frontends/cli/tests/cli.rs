@@ -261,3 +261,81 @@ fn demo_with_an_unwritable_out_exits_2() {
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     let _ = fs::remove_dir_all(&dir);
 }
+
+/// `eval` on a model made from the ground truth itself reports no error; with the axis turned by
+/// 10° it reports 10°.
+#[test]
+fn eval_of_the_truth_is_exact_and_a_rotated_axis_is_measured() {
+    let dir = scratch("eval-truth");
+    let (mut model, gt) = demo(&dir, &["revolute", "--seed", "4"]);
+    let tj = &gt["joints"][0];
+    let axis = vec3(&tj["axis"]);
+    let joint = &mut model["joints"][0];
+    joint["type"] = tj["type"].clone();
+    joint["axis"] = tj["axis"].clone();
+    joint["point"] = tj["point"].clone();
+    let trajectory: Vec<Value> = gt["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| serde_json::json!([f["t"], f["joint_values"][0]]))
+        .collect();
+    joint["trajectory"] = Value::Array(trajectory);
+    let eval = |model: &Value| -> Value {
+        let path = dir.join("exact-model.json");
+        fs::write(&path, serde_json::to_string(model).unwrap()).unwrap();
+        let out = ipercept()
+            .arg("eval")
+            .arg("--model")
+            .arg(&path)
+            .arg("--groundtruth")
+            .arg(dir.join("groundtruth.json"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", stderr(&out));
+        let m: Value = serde_json::from_slice(&out.stdout).unwrap();
+        m["joints"][0].clone()
+    };
+    let exact = eval(&model);
+    assert_eq!(exact["type_correct"], true, "{exact}");
+    assert!(exact["axis_error_deg"].as_f64().unwrap() < 1e-6, "{exact}");
+    assert!(exact["point_error_m"].as_f64().unwrap() < 1e-9, "{exact}");
+    assert!(exact["value_rms"].as_f64().unwrap() < 1e-9, "{exact}");
+    // Turn the axis by 10° about a direction orthogonal to it.
+    let a = rotate_orthogonally(axis, 10f64.to_radians());
+    model["joints"][0]["axis"] = serde_json::json!(a);
+    let turned = eval(&model);
+    let err = turned["axis_error_deg"].as_f64().unwrap();
+    assert!((err - 10.0).abs() < 1e-6, "{turned}");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+/// `axis` rotated by `angle` about a unit vector orthogonal to it (Rodrigues, no dependencies).
+fn rotate_orthogonally(axis: [f64; 3], angle: f64) -> [f64; 3] {
+    let [x, y, z] = axis;
+    // Any vector not parallel to the axis, made orthogonal and unit.
+    let h = if x.abs() < 0.9 {
+        [1.0, 0.0, 0.0]
+    } else {
+        [0.0, 1.0, 0.0]
+    };
+    let c = [
+        y * h[2] - z * h[1],
+        z * h[0] - x * h[2],
+        x * h[1] - y * h[0],
+    ];
+    let n = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    let k = [c[0] / n, c[1] / n, c[2] / n];
+    // k ⊥ axis, so the rotated axis is axis cos θ + (k × axis) sin θ.
+    let kxa = [
+        k[1] * z - k[2] * y,
+        k[2] * x - k[0] * z,
+        k[0] * y - k[1] * x,
+    ];
+    let (s, co) = angle.sin_cos();
+    [
+        x * co + kxa[0] * s,
+        y * co + kxa[1] * s,
+        z * co + kxa[2] * s,
+    ]
+}
