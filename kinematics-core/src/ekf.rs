@@ -527,22 +527,33 @@ fn joseph_finish<const N: usize, const M: usize>(
         &(b - b_ht(&b) * gain.transpose() + gain * r * gain.transpose()),
     ))?;
     let log_likelihood = log_likelihood(nis, ln_det_s, M);
+    checked_correction(
+        dx,
+        posterior,
+        log_likelihood,
+        UpdateReport {
+            innovation: *innovation,
+            nis,
+            log_likelihood,
+        },
+    )
+}
+
+/// A correction whose parts are all finite, or the error naming the first part that is not.
+fn checked_correction<const N: usize, R>(
+    dx: SVector<f64, N>,
+    cov: SMatrix<f64, N, N>,
+    log_likelihood: f64,
+    report: R,
+) -> Result<Correction<N, R>, EkfError> {
     ensure_finite(&dx, "state correction")?;
-    ensure_finite(&posterior, "updated covariance")?;
+    ensure_finite(&cov, "updated covariance")?;
     if !log_likelihood.is_finite() {
         return Err(EkfError::NonFinite {
             what: "log-likelihood",
         });
     }
-    Ok(Correction {
-        dx,
-        cov: posterior,
-        report: UpdateReport {
-            innovation: *innovation,
-            nis,
-            log_likelihood,
-        },
-    })
+    Ok(Correction { dx, cov, report })
 }
 
 /// [`joseph_correction`] for a measurement of the leading `M` state components,
@@ -670,23 +681,16 @@ fn information_form<const N: usize>(
     let nis = finite_nis(y_rinv_y - b.dot(&dx))?;
     let ln_det_s = ln_det_r + ln_det_prior + chol_l.ln_determinant();
     let log_likelihood = log_likelihood(nis, ln_det_s, 3 * count);
-
-    ensure_finite(&dx, "state correction")?;
-    ensure_finite(&posterior, "updated covariance")?;
-    if !log_likelihood.is_finite() {
-        return Err(EkfError::NonFinite {
-            what: "log-likelihood",
-        });
-    }
-    Ok(Correction {
+    checked_correction(
         dx,
-        cov: posterior,
-        report: BatchReport {
+        posterior,
+        log_likelihood,
+        BatchReport {
             count,
             nis,
             log_likelihood,
         },
-    })
+    )
 }
 
 /// One point whitened with its noise `R = L Lᵀ`: `W = L⁻¹ H`, `v = L⁻¹ y`, so that

@@ -8,7 +8,7 @@ use ipercept_sim::groundtruth::{frame_time, GroundTruth};
 use ipercept_sim::render::{RenderedFrame, Renderer, SensorNoise};
 use ipercept_sim::scene::{NoiseLevel, Scene};
 use vision_core::camera::Pinhole;
-use vision_core::image::{Image, ImageView, Rgb8};
+use vision_core::image::{Image, ImageView};
 use vision_core::source::RgbdFrame;
 
 /// The options of `ipercept sim render`.
@@ -76,10 +76,17 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
         .write(args.out.join("camera.yaml"))
         .with_context(|| format!("{}: cannot write camera.yaml", args.out.display()))?;
     let mut frame: RenderedFrame = renderer.new_frame();
+    // One frame's buffers, refilled in place for every frame.
+    let (w, h) = (width as usize, height as usize);
+    let mut rgbd = RgbdFrame {
+        t_secs: 0.0,
+        rgb: Image::new(w, h, [0u8; 3])?,
+        depth_m: Image::new(w, h, f32::NAN)?,
+    };
     for index in 0..frames {
         let t = frame_time(index, args.rate);
         renderer.render_into(&mut frame, t);
-        let rgbd = rgbd_frame(&frame, t)?;
+        fill_rgbd(&frame, t, &mut rgbd)?;
         let mask = ImageView::new(
             frame.width as usize,
             frame.height as usize,
@@ -99,18 +106,24 @@ pub fn render(args: &RenderArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn rgbd_frame(frame: &RenderedFrame, t: f64) -> anyhow::Result<RgbdFrame> {
+/// Copies a rendered frame into the writer's frame buffers.
+fn fill_rgbd(frame: &RenderedFrame, t: f64, rgbd: &mut RgbdFrame) -> anyhow::Result<()> {
     let (w, h) = (frame.width as usize, frame.height as usize);
-    let rgb: Vec<Rgb8> = frame
+    let (ew, eh) = (rgbd.rgb.view().width(), rgbd.rgb.view().height());
+    if (ew, eh) != (w, h) || frame.depth_m.len() != w * h || frame.rgb.len() != 3 * w * h {
+        bail!("rendered frame is {w}x{h}, expected the camera's {ew}x{eh}");
+    }
+    for (dst, src) in rgbd
         .rgb
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect();
-    Ok(RgbdFrame {
-        t_secs: t,
-        rgb: Image::from_vec(w, h, rgb)?,
-        depth_m: Image::from_vec(w, h, frame.depth_m.clone())?,
-    })
+        .data_mut()
+        .iter_mut()
+        .zip(frame.rgb.chunks_exact(3))
+    {
+        *dst = [src[0], src[1], src[2]];
+    }
+    rgbd.depth_m.data_mut().copy_from_slice(&frame.depth_m);
+    rgbd.t_secs = t;
+    Ok(())
 }
 
 /// Writes `bytes` to a temporary file beside `path` and renames it into place.
