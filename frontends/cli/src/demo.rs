@@ -18,8 +18,8 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::eval::{axis_sign, evaluate, JointMetrics};
 use crate::formats::{
-    write_json_atomic, GroundTruth, JointType, Model, ModelBody, ModelJoint, Probabilities,
-    TrueBody, TrueFrame, TrueJoint, GROUNDTRUTH_FORMAT, MODEL_FORMAT,
+    write_json_atomic, GroundTruth, GtBody, GtFrame, GtJoint, JointType, Model, ModelBody,
+    ModelJoint, Probabilities, GROUNDTRUTH_FORMAT, MODEL_FORMAT,
 };
 
 /// Initial velocity uncertainty `[rad/s, m/s]` of a new body: the value `run_trial` uses.
@@ -254,7 +254,7 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
                 cam_from_body.insert(PARENT.to_string(), f.parent_pose.to_row_major());
             }
             cam_from_body.insert(CHILD.to_string(), f.child_pose.to_row_major());
-            TrueFrame {
+            GtFrame {
                 t: f.t,
                 rgb: None,
                 depth: None,
@@ -268,18 +268,18 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
         format: GROUNDTRUTH_FORMAT.to_owned(),
         camera: None,
         bodies: vec![
-            TrueBody {
+            GtBody {
                 id: PARENT,
                 name: if parent_moves { "parent" } else { "static" }.to_owned(),
                 centroid: Some(arr(&centroid(&scene.parent_points))),
             },
-            TrueBody {
+            GtBody {
                 id: CHILD,
                 name: "child".to_owned(),
                 centroid: Some(arr(&scene.child_centroid())),
             },
         ],
-        joints: vec![TrueJoint {
+        joints: vec![GtJoint {
             parent: PARENT,
             child: CHILD,
             kind,

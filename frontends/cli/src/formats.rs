@@ -1,7 +1,6 @@
 //! The JSON files of DESIGN.md ("Files and formats"): `model.json` and `groundtruth.json`, their
 //! validation, reading with one-line errors that name the file, and atomic writing.
 
-use std::collections::BTreeMap;
 use std::fs;
 use std::io::Write;
 use std::path::Path;
@@ -14,55 +13,9 @@ use serde::{Deserialize, Serialize};
 /// `format` of `model.json`.
 pub const MODEL_FORMAT: &str = "ipercept.model/1";
 /// `format` of `groundtruth.json`.
-pub const GROUNDTRUTH_FORMAT: &str = "ipercept.groundtruth/1";
+pub const GROUNDTRUTH_FORMAT: &str = ipercept_sim::groundtruth::FORMAT;
 
-/// A joint type as written in the files.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum JointType {
-    /// Rotation about an axis.
-    Revolute,
-    /// Translation along an axis.
-    Prismatic,
-    /// No relative motion.
-    Rigid,
-    /// No constraint.
-    Disconnected,
-}
-
-impl JointType {
-    /// The name used in the files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Revolute => "revolute",
-            Self::Prismatic => "prismatic",
-            Self::Rigid => "rigid",
-            Self::Disconnected => "disconnected",
-        }
-    }
-
-    /// `true` for the types with an axis.
-    pub fn has_axis(self) -> bool {
-        matches!(self, Self::Revolute | Self::Prismatic)
-    }
-}
-
-impl From<JointKind> for JointType {
-    fn from(k: JointKind) -> Self {
-        match k {
-            JointKind::Revolute => Self::Revolute,
-            JointKind::Prismatic => Self::Prismatic,
-            JointKind::Rigid => Self::Rigid,
-            JointKind::Disconnected => Self::Disconnected,
-        }
-    }
-}
-
-impl std::fmt::Display for JointType {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(self.name())
-    }
-}
+pub use ipercept_sim::groundtruth::{GroundTruth, GtBody, GtFrame, GtJoint, JointType};
 
 /// `model.json`: the estimated kinematic model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -150,91 +103,6 @@ pub struct ModelJoint {
     pub trajectory: Vec<(f64, f64)>,
 }
 
-/// `groundtruth.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GroundTruth {
-    /// [`GROUNDTRUTH_FORMAT`].
-    pub format: String,
-    /// Camera intrinsics (absent for scenes without images).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub camera: Option<Camera>,
-    /// The bodies.
-    pub bodies: Vec<TrueBody>,
-    /// The joints.
-    pub joints: Vec<TrueJoint>,
-    /// The frames.
-    pub frames: Vec<TrueFrame>,
-}
-
-/// Pinhole intrinsics.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Camera {
-    /// Image width (px).
-    pub width: u32,
-    /// Image height (px).
-    pub height: u32,
-    /// Focal length x (px).
-    pub fx: f64,
-    /// Focal length y (px).
-    pub fy: f64,
-    /// Principal point x (px).
-    pub cx: f64,
-    /// Principal point y (px).
-    pub cy: f64,
-}
-
-/// A ground-truth body.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrueBody {
-    /// Body id.
-    pub id: usize,
-    /// Name (`static` for the scenery).
-    pub name: String,
-    /// Centroid of the body's points at t = 0, camera frame (an extension of the DESIGN.md format:
-    /// the revolute position error needs it).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub centroid: Option<[f64; 3]>,
-}
-
-/// A ground-truth joint.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrueJoint {
-    /// Parent body id.
-    pub parent: usize,
-    /// Child body id.
-    pub child: usize,
-    /// Type.
-    #[serde(rename = "type")]
-    pub kind: JointType,
-    /// Unit axis, camera frame at t = 0 (revolute, prismatic).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub axis: Option<[f64; 3]>,
-    /// A point on the axis, camera frame at t = 0 (revolute).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub point: Option<[f64; 3]>,
-}
-
-/// A ground-truth frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct TrueFrame {
-    /// Timestamp (s).
-    pub t: f64,
-    /// RGB image path (absent without images).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rgb: Option<String>,
-    /// Depth image path.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub depth: Option<String>,
-    /// Mask image path.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub mask: Option<String>,
-    /// `joint_values[j]` belongs to `joints[j]`.
-    pub joint_values: Vec<f64>,
-    /// Row-major 4×4 pose of each moving body, keyed by body id.
-    #[serde(default)]
-    pub cam_from_body: BTreeMap<String, [f64; 16]>,
-}
-
 /// Just the `format` key, read first so a wrong file gets a clear message.
 #[derive(Deserialize)]
 struct FormatOnly {
@@ -255,28 +123,6 @@ fn validate_model(m: &Model) -> Result<(), String> {
         }
         if j.kind == JointType::Revolute && j.point.is_none() {
             return Err(format!("{name} has no point"));
-        }
-    }
-    Ok(())
-}
-
-fn validate_groundtruth(g: &GroundTruth) -> Result<(), String> {
-    for j in &g.joints {
-        let name = format!("joint {}->{} ({})", j.parent, j.child, j.kind);
-        if j.kind.has_axis() && !j.axis.is_some_and(|a| axis_ok(&a)) {
-            return Err(format!("{name} has no usable axis"));
-        }
-        if j.kind == JointType::Revolute && j.point.is_none() {
-            return Err(format!("{name} has no point"));
-        }
-    }
-    for (k, f) in g.frames.iter().enumerate() {
-        if f.joint_values.len() != g.joints.len() {
-            return Err(format!(
-                "frame {k} has {} joint values for {} joints",
-                f.joint_values.len(),
-                g.joints.len()
-            ));
         }
     }
     Ok(())
@@ -315,7 +161,8 @@ pub fn read_model(path: &Path) -> anyhow::Result<Model> {
 /// One line naming the file and what is wrong with it.
 pub fn read_groundtruth(path: &Path) -> anyhow::Result<GroundTruth> {
     let g: GroundTruth = read_json(path, GROUNDTRUTH_FORMAT)?;
-    validate_groundtruth(&g).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    g.validate()
+        .map_err(|e| anyhow!("{}: {e}", path.display()))?;
     Ok(g)
 }
 

@@ -45,6 +45,9 @@ enum Command {
         /// The ground truth (groundtruth.json).
         #[arg(long, value_name = "FILE")]
         groundtruth: PathBuf,
+        /// Estimated per-frame body-label masks, DIR/<frame index, 6 digits>.png (8-bit).
+        #[arg(long, value_name = "DIR")]
+        masks: Option<PathBuf>,
     },
     /// Simulated articulated RGB-D scenes.
     Sim {
@@ -100,11 +103,20 @@ const EVAL_HELP: &str = "\
 Score a model.json against a groundtruth.json; prints the metrics as JSON on stdout:
 
   {\"joints\":[{\"parent\",\"child\",\"true_type\",\"estimated_type\",\"type_correct\",
-    \"axis_error_deg\",\"point_error_m\",\"value_rms\",\"value_frames\"}]}
+    \"axis_error_deg\",\"point_error_m\",\"value_rms\",\"value_frames\"}],
+   \"bodies\":[{\"id\",\"name\",\"matched\",\"pixel_agreement\",\"iou\",\"iou_label\"}]}
 
-One entry per ground-truth joint. The model's joint with the same (parent, child), in that order,
-is matched to it; a pair the model does not list counts as estimated \"disconnected\". Metrics that
-do not apply are null.
+Bodies: each model body is matched to the ground-truth body that its `pixels` samples
+([frame, u, v]) fall on most often in the ground-truth masks (mask/ beside groundtruth.json);
+a body without samples, or ground truth without masks, matches the body with its own id.
+pixel_agreement is the fraction of the matched bodies' samples on that body.
+
+Joints: one entry per ground-truth joint (p, c). The model joint whose bodies match (p, c) is
+used; one matching (c, p) counts with its joint values negated. A pair the model does not
+list counts as estimated \"disconnected\". Metrics that do not apply are null.
+
+--masks DIR: estimated label masks DIR/000000.png ... (8-bit, any labels). iou is the pooled
+  IoU over all frames present in both of the best estimated label against each true body.
 
 axis_error_deg: angle between estimated and true axis, sign-agnostic (min(a, 180° - a)), when both
   joints have an axis.
@@ -122,10 +134,29 @@ Exit code 2 with a one-line cause when a file is missing or not valid.";
 fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Demo { scene, seed, out } => demo::run(scene, seed, &out),
-        Command::Eval { model, groundtruth } => {
+        Command::Eval {
+            model,
+            groundtruth,
+            masks,
+        } => {
             let m = formats::read_model(&model)?;
             let g = formats::read_groundtruth(&groundtruth)?;
-            let metrics = eval::evaluate(&m, &g);
+            let gt_dir = groundtruth.parent().unwrap_or(std::path::Path::new("."));
+            let estimated = masks
+                .as_deref()
+                .map(|dir| eval::read_estimated_masks(&g, dir))
+                .transpose()?;
+            let sampled = m.bodies.iter().flat_map(|b| b.pixels.iter().map(|p| p.0));
+            let frames: Vec<usize> = match &estimated {
+                Some(e) => sampled.chain(e.keys().copied()).collect(),
+                None => sampled.collect(),
+            };
+            let truth = eval::read_truth_masks(&g, gt_dir, frames)?;
+            let matches = eval::match_bodies(&m, &g, &truth)?;
+            let iou = estimated
+                .map(|estimated| eval::segmentation_iou(&eval::MaskInputs { truth, estimated }))
+                .transpose()?;
+            let metrics = eval::evaluate_with(&m, &g, &matches, iou.as_ref());
             println!("{}", serde_json::to_string_pretty(&metrics)?);
             Ok(())
         }

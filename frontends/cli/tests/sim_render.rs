@@ -113,3 +113,118 @@ fn bad_scene_arguments_exit_2_with_a_cause() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains(bad.to_str().unwrap()));
 }
+
+/// `ipercept eval` on a rendered recording: a model whose bodies carry other ids than the ground
+/// truth is matched through the masks under its pixel samples, a joint listed child-first is
+/// scored with its values negated, and relabelled true masks score IoU 1.
+#[test]
+fn eval_matches_bodies_through_pixels_and_scores_masks() {
+    use ipercept_rgbd::png_io::{read_mask_png, write_mask_png};
+    use serde_json::{json, Value};
+
+    const N: usize = 60;
+    let out = scratch("eval");
+    let status = ipercept()
+        .args([
+            "sim",
+            "render",
+            "drawer",
+            "--frames",
+            &N.to_string(),
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    let gt: Value =
+        serde_json::from_str(&fs::read_to_string(out.join("groundtruth.json")).unwrap()).unwrap();
+    let est_dir = out.join("est");
+    fs::create_dir_all(&est_dir).unwrap();
+    // Estimated ids: 3 for the static scenery (true 0), 8 for the drawer (true 1).
+    let (mut on_static, mut on_drawer) = (vec![], vec![]);
+    for (k, f) in gt["frames"].as_array().unwrap().iter().enumerate() {
+        let mask = read_mask_png(&out.join(f["mask"].as_str().unwrap())).unwrap();
+        for (i, &id) in mask.data().iter().enumerate().step_by(997) {
+            let p = json!([k, (i % 640) as f64, (i / 640) as f64]);
+            match id {
+                0 => on_static.push(p),
+                1 => on_drawer.push(p),
+                _ => {}
+            }
+        }
+        let relabelled: Vec<u8> = mask
+            .data()
+            .iter()
+            .map(|&l| l.wrapping_mul(10).wrapping_add(10))
+            .collect();
+        let img = vision_core::image::Image::from_vec(640, 480, relabelled).unwrap();
+        write_mask_png(&est_dir.join(format!("{k:06}.png")), img.view()).unwrap();
+    }
+    assert!(on_drawer.len() > 100, "{} drawer samples", on_drawer.len());
+    let j = &gt["joints"][0];
+    let trajectory: Vec<Value> = gt["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| json!([f["t"], -f["joint_values"][0].as_f64().unwrap()]))
+        .collect();
+    let model = json!({
+        "format": "ipercept.model/1",
+        "frames": N,
+        "bodies": [
+            {"id": 3, "static": true, "features": on_static.len(), "pixels": on_static},
+            {"id": 8, "static": false, "features": on_drawer.len(), "pixels": on_drawer},
+        ],
+        "joints": [{
+            "parent": 8, "child": 3, "type": "prismatic", "axis": j["axis"],
+            "probabilities": {"revolute": 0.0, "prismatic": 1.0, "rigid": 0.0, "disconnected": 0.0},
+            "value": 0.0, "value_std": 0.0, "trajectory": trajectory,
+        }],
+    });
+    fs::write(out.join("model.json"), model.to_string()).unwrap();
+    let run = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(out.join("model.json"))
+        .arg("--groundtruth")
+        .arg(out.join("groundtruth.json"))
+        .arg("--masks")
+        .arg(&est_dir)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let m: Value = serde_json::from_slice(&run.stdout).unwrap();
+    let joint = &m["joints"][0];
+    assert_eq!(joint["type_correct"], true, "{m}");
+    assert!(joint["axis_error_deg"].as_f64().unwrap() < 1e-9);
+    assert!(joint["value_rms"].as_f64().unwrap() < 1e-9);
+    assert!(joint["value_frames"].as_u64().unwrap() > 10);
+    for (b, id, label) in [(0, 3, 10), (1, 8, 20)] {
+        let body = &m["bodies"][b];
+        assert_eq!(body["matched"], json!([id]), "{m}");
+        assert_eq!(body["pixel_agreement"], 1.0);
+        assert_eq!(body["iou"], 1.0);
+        assert_eq!(body["iou_label"], label);
+    }
+    // A masks folder with none of the frames is named in a clear error, exit 2.
+    let empty = out.join("empty");
+    fs::create_dir_all(&empty).unwrap();
+    let run = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(out.join("model.json"))
+        .arg("--groundtruth")
+        .arg(out.join("groundtruth.json"))
+        .arg("--masks")
+        .arg(&empty)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("none of the 60 frames"));
+    let _ = fs::remove_dir_all(&out);
+}

@@ -12,10 +12,62 @@ use std::collections::BTreeMap;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use kinematics_core::joints::JointKind;
+
 use crate::scene::{Joint, Scene};
 
 /// The format tag.
 pub const FORMAT: &str = "ipercept.groundtruth/1";
+
+/// A joint type as written in `groundtruth.json` and `model.json`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JointType {
+    /// Rotation about an axis.
+    Revolute,
+    /// Translation along an axis.
+    Prismatic,
+    /// No relative motion.
+    Rigid,
+    /// No constraint.
+    Disconnected,
+}
+
+impl JointType {
+    /// The name used in the files.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Revolute => "revolute",
+            Self::Prismatic => "prismatic",
+            Self::Rigid => "rigid",
+            Self::Disconnected => "disconnected",
+        }
+    }
+
+    /// `true` for the types with an axis.
+    #[must_use]
+    pub fn has_axis(self) -> bool {
+        matches!(self, Self::Revolute | Self::Prismatic)
+    }
+}
+
+impl From<JointKind> for JointType {
+    fn from(k: JointKind) -> Self {
+        match k {
+            JointKind::Revolute => Self::Revolute,
+            JointKind::Prismatic => Self::Prismatic,
+            JointKind::Rigid => Self::Rigid,
+            JointKind::Disconnected => Self::Disconnected,
+        }
+    }
+}
+
+impl core::fmt::Display for JointType {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(self.name())
+    }
+}
 
 /// Camera intrinsics.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -37,26 +89,32 @@ pub struct GtCamera {
 /// A body: its id is its mask value.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GtBody {
-    /// Mask id (0 = static scenery).
-    pub id: u8,
-    /// Name.
+    /// Body id and mask value (0 = static scenery).
+    pub id: usize,
+    /// Name (`static` for the scenery).
     pub name: String,
+    /// Centroid of the body's points at t = 0, camera frame (point scenes without images give
+    /// it; the revolute position error of a joint without a true point needs it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub centroid: Option<[f64; 3]>,
 }
 
 /// A joint between a parent and a child body.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GtJoint {
     /// Parent body id.
-    pub parent: u8,
+    pub parent: usize,
     /// Child body id.
-    pub child: u8,
-    /// `revolute`, `prismatic`, `rigid` or `disconnected`.
+    pub child: usize,
+    /// The type.
     #[serde(rename = "type")]
-    pub kind: String,
-    /// Unit axis in the t = 0 camera frame (zero for rigid and disconnected joints).
-    pub axis: [f64; 3],
-    /// A point on a revolute axis, t = 0 camera frame (m); the child's origin otherwise.
-    pub point: [f64; 3],
+    pub kind: JointType,
+    /// Unit axis in the t = 0 camera frame (revolute, prismatic).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub axis: Option<[f64; 3]>,
+    /// A point on the axis (revolute) or the child's origin (other types), t = 0 camera frame (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub point: Option<[f64; 3]>,
 }
 
 /// One frame.
@@ -64,15 +122,19 @@ pub struct GtJoint {
 pub struct GtFrame {
     /// Timestamp (s), as in `rgb.txt`.
     pub t: f64,
-    /// RGB file, relative to the recording folder.
-    pub rgb: String,
+    /// RGB file, relative to the recording folder (absent for point scenes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rgb: Option<String>,
     /// Depth file.
-    pub depth: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<String>,
     /// Mask file.
-    pub mask: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<String>,
     /// Joint values, one per joint.
     pub joint_values: Vec<f64>,
     /// `cam_from_body` (row-major 4×4) by body id.
+    #[serde(default)]
     pub cam_from_body: BTreeMap<String, [f64; 16]>,
 }
 
@@ -81,14 +143,20 @@ pub struct GtFrame {
 pub struct GroundTruth {
     /// Always [`FORMAT`].
     pub format: String,
-    /// Intrinsics.
-    pub camera: GtCamera,
+    /// Intrinsics (absent for point scenes without images).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<GtCamera>,
     /// Bodies.
     pub bodies: Vec<GtBody>,
     /// Joints.
     pub joints: Vec<GtJoint>,
     /// Frames.
     pub frames: Vec<GtFrame>,
+}
+
+fn axis_ok(a: &[f64; 3]) -> bool {
+    let n2: f64 = a.iter().map(|x| x * x).sum();
+    n2.is_finite() && n2 > 0.0
 }
 
 /// TUM-style file name of a timestamp: `<t with 6 decimals>.png`.
@@ -109,21 +177,22 @@ impl GroundTruth {
     #[must_use]
     pub fn from_scene(scene: &Scene, rate_hz: f64, frame_count: usize) -> Self {
         let c = &scene.camera;
-        let camera = GtCamera {
+        let camera = Some(GtCamera {
             width: c.width,
             height: c.height,
             fx: c.fx,
             fy: c.fy,
             cx: c.cx,
             cy: c.cy,
-        };
+        });
         let bodies = scene
             .bodies
             .iter()
             .enumerate()
             .map(|(i, b)| GtBody {
-                id: i as u8,
+                id: i,
                 name: b.name.clone(),
+                centroid: None,
             })
             .collect();
         let cam0 = scene.cam_from_bodies(0.0);
@@ -141,20 +210,20 @@ impl GroundTruth {
             let origin: [f64; 3] = cam0[i].translation.into();
             let (kind, axis, point) = match b.joint {
                 Joint::Revolute { axis, point } => (
-                    "revolute",
-                    unit(axis),
+                    JointType::Revolute,
+                    Some(unit(axis)),
                     (cam_from_parent * Vector3::from(point)).into(),
                 ),
-                Joint::Prismatic { axis } => ("prismatic", unit(axis), origin),
-                Joint::Fixed => ("rigid", [0.0; 3], origin),
-                Joint::Free => ("disconnected", [0.0; 3], origin),
+                Joint::Prismatic { axis } => (JointType::Prismatic, Some(unit(axis)), origin),
+                Joint::Fixed => (JointType::Rigid, None, origin),
+                Joint::Free => (JointType::Disconnected, None, origin),
             };
             joints.push(GtJoint {
-                parent: parent as u8,
-                child: i as u8,
-                kind: kind.into(),
+                parent,
+                child: i,
+                kind,
                 axis,
-                point,
+                point: Some(point),
             });
             joint_bodies.push(i);
         }
@@ -174,9 +243,9 @@ impl GroundTruth {
                     .collect();
                 GtFrame {
                     t,
-                    rgb: format!("rgb/{}", tum_file_name(t)),
-                    depth: format!("depth/{}", tum_file_name(t)),
-                    mask: format!("mask/{k:06}.png"),
+                    rgb: Some(format!("rgb/{}", tum_file_name(t))),
+                    depth: Some(format!("depth/{}", tum_file_name(t))),
+                    mask: Some(format!("mask/{k:06}.png")),
                     joint_values,
                     cam_from_body: poses
                         .iter()
@@ -203,12 +272,45 @@ impl GroundTruth {
         serde_json::to_string_pretty(self)
     }
 
-    /// Parses `groundtruth.json`.
+    /// Parses `groundtruth.json` (no semantic checks: see [`GroundTruth::validate`]).
     ///
     /// # Errors
     /// A [`serde_json::Error`] naming the line and the problem.
     pub fn from_json(text: &str) -> Result<Self, serde_json::Error> {
         serde_json::from_str(text)
+    }
+
+    /// Checks what serde cannot: the format tag, axes present and non-zero where the type needs
+    /// them, a point on every revolute axis, one joint value per joint in every frame.
+    ///
+    /// # Errors
+    /// One line naming the offending joint or frame.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.format != FORMAT {
+            return Err(format!(
+                "format is \"{}\", expected \"{FORMAT}\"",
+                self.format
+            ));
+        }
+        for j in &self.joints {
+            let name = format!("joint {}->{} ({})", j.parent, j.child, j.kind);
+            if j.kind.has_axis() && !j.axis.is_some_and(|a| axis_ok(&a)) {
+                return Err(format!("{name} has no usable axis"));
+            }
+            if j.kind == JointType::Revolute && j.point.is_none() {
+                return Err(format!("{name} has no point"));
+            }
+        }
+        for (k, f) in self.frames.iter().enumerate() {
+            if f.joint_values.len() != self.joints.len() {
+                return Err(format!(
+                    "frame {k} has {} joint values for {} joints",
+                    f.joint_values.len(),
+                    self.joints.len()
+                ));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -260,8 +362,8 @@ mod tests {
         let scene = Scene::door();
         let gt = GroundTruth::from_scene(&scene, 10.0, 71);
         let j = &gt.joints[0];
-        let axis = Vector3::from(j.axis);
-        let point = Vector3::from(j.point);
+        let axis = Vector3::from(j.axis.unwrap());
+        let point = Vector3::from(j.point.unwrap());
         let pose = |k: usize, id: &str| {
             Se3::try_from_row_major_eps(&gt.frames[k].cam_from_body[id], 1e-9).unwrap()
         };
