@@ -466,7 +466,10 @@ impl Renderer {
             depth_scratch: vec![0.0; n],
             to_light_world,
             prepared_t: None,
-            static_prims: if matches!(scene.bodies[0].joint, crate::scene::Joint::Fixed) {
+            // The cached static layer needs a static camera as well as a fixed body 0.
+            static_prims: if matches!(scene.bodies[0].joint, crate::scene::Joint::Fixed)
+                && !scene.camera_moves()
+            {
                 scene.bodies[0].shapes.len() as u16
             } else {
                 0
@@ -607,6 +610,9 @@ impl Renderer {
         self.prepared_t = Some(t);
         self.scene
             .world_from_bodies_into(t, &mut self.world_from_body);
+        if self.scene.camera_moves() {
+            self.cam_from_world = self.scene.world_from_cam_at(t).inverse();
+        }
         let c = self.scene.camera;
         let (w, h) = (c.width as usize, c.height as usize);
         for (p, f) in self.prims.iter().zip(self.frames.iter_mut()) {
@@ -872,6 +878,7 @@ mod tests {
             duration_secs: 1.0,
             noise: NoiseLevel::None,
             background: [0, 0, 0],
+            camera_motion: vec![],
             // Camera at the origin looking along world +z with image y along world +y.
             camera: Camera::vga(CameraPose::LookAt(LookAt {
                 eye: [0.0, 0.0, 0.0],
@@ -1043,8 +1050,18 @@ mod tests {
     /// 1 px on the same body with depth within 1 mm.
     #[test]
     fn reprojection_through_true_poses_lands_on_the_same_body() {
-        for name in crate::scene::BUILTIN_NAMES {
-            let mut scene = Scene::builtin(name).unwrap();
+        let mut scenes: Vec<(&str, Scene)> = crate::scene::BUILTIN_NAMES
+            .iter()
+            .map(|&n| (n, Scene::builtin(n).unwrap()))
+            .collect();
+        // A moving camera: it slides 30 cm sideways and pans back 12° while the drawer moves.
+        let mut pan = Scene::drawer();
+        pan.camera_motion = vec![
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [6.0, 0.3, 0.05, -0.1, 0.0, -12.0, 2.0],
+        ];
+        scenes.push(("drawer, moving camera", pan));
+        for (name, mut scene) in scenes {
             scene.noise = NoiseLevel::None;
             let cam = scene.camera;
             let dur = scene.duration_secs;
@@ -1054,6 +1071,7 @@ mod tests {
             let mut checked = 0;
             let mut moved = 0;
             let mut occluded = 0;
+            let mut contact = 0;
             for pair in 0..8 {
                 let t0 = dur * f64::from(pair / 2) / 4.0;
                 let (ta, tb) = if pair % 2 == 0 {
@@ -1091,6 +1109,14 @@ mod tests {
                     // them in front the other way and fails there.
                     if f64::from(hb.depth_m) < q.z - DEPTH_TOL_M {
                         occluded += 1;
+                        continue;
+                    }
+                    // Where a body rests on another (a laptop on the table), the two surfaces
+                    // meet: within the depth tolerance of the contact line either body is right.
+                    if usize::from(hb.body) != id
+                        && (f64::from(hb.depth_m) - q.z).abs() <= DEPTH_TOL_M
+                    {
+                        contact += 1;
                         continue;
                     }
                     checked += 1;
@@ -1134,6 +1160,10 @@ mod tests {
                 "{name}: {checked}, {occluded} hidden"
             );
             assert!(moved > 100, "{name}: only {moved} points moved");
+            assert!(
+                contact * 100 < checked,
+                "{name}: {contact} on contact lines"
+            );
         }
     }
 }

@@ -28,7 +28,7 @@
 //! noise = "default"           # "none" | "low" | "default" | "high" ["none"]
 //! background = [0, 0, 0]      # RGB where no geometry is hit [black]
 //!
-//! [camera]                    # pinhole, static
+//! [camera]                    # pinhole; static unless camera_motion is given
 //! width = 640                 # [640]
 //! height = 480                # [480]
 //! fx = 525.0                  # focal lengths and principal point (px) [525, 525, 319.5, 239.5]
@@ -38,6 +38,9 @@
 //! # world_from_cam, either looking at a target (camera y points along -up) ...
 //! pose = { look_at = { eye = [0.3, -1.4, 0.9], target = [0.0, 0.1, 0.4], up = [0.0, 0.0, 1.0] } }
 //! # ... or as a transform: pose = { transform = { translation = [..], rotvec_deg = [..] } }
+//!
+//! # camera_motion = [[t, dx, dy, dz, rx, ry, rz], ...]  # top-level key, before [camera]:
+//! #   a moving camera, displaced by d (m, world) and turned by r (deg, camera frame) at t
 //!
 //! [light]                     # Lambert: albedo · (ambient + diffuse · max(0, n·l))
 //! ambient = 0.35              # [0.35]
@@ -466,6 +469,12 @@ pub struct Scene {
     pub background: Rgb8,
     /// The camera.
     pub camera: Camera,
+    /// Keyframes `[t, dx, dy, dz, rx, ry, rz]` of a moving camera (empty: static): at `t` the
+    /// camera is displaced by `d` (m, world frame) and turned by the rotation vector `r` (degrees,
+    /// camera frame, about its optical centre), `world_from_cam(t) = T(d) · world_from_cam · R(r)`;
+    /// smoothstep between keyframes like the joints.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub camera_motion: Vec<[f64; 7]>,
     /// The light.
     #[serde(default)]
     pub light: Light,
@@ -605,6 +614,11 @@ impl Scene {
         if c.try_world_from_cam().is_none_or(|p| !p.is_finite()) {
             return Err(invalid("camera.pose", "degenerate camera pose"));
         }
+        if self.camera_motion.iter().flatten().any(|x| !x.is_finite())
+            || self.camera_motion.windows(2).any(|w| w[1][0] < w[0][0])
+        {
+            return Err(invalid("camera_motion", "not finite or not sorted by t"));
+        }
         finite("light.ambient", self.light.ambient)?;
         finite("light.diffuse", self.light.diffuse)?;
         if self.bodies.is_empty() {
@@ -695,10 +709,31 @@ impl Scene {
         Ok(())
     }
 
-    /// `world_from_cam` (identity if the pose is degenerate; [`Scene::validate`] rejects that).
+    /// `world_from_cam` at t = 0 without camera motion (identity if the pose is degenerate;
+    /// [`Scene::validate`] rejects that).
     #[must_use]
     pub fn world_from_cam(&self) -> Se3 {
         self.camera.try_world_from_cam().unwrap_or_default()
+    }
+
+    /// `true` if the camera moves ([`Scene::camera_motion`] is not empty).
+    #[must_use]
+    pub fn camera_moves(&self) -> bool {
+        !self.camera_motion.is_empty()
+    }
+
+    /// `world_from_cam` at `t`, with the camera motion.
+    #[must_use]
+    pub fn world_from_cam_at(&self, t: f64) -> Se3 {
+        let base = self.world_from_cam();
+        if self.camera_motion.is_empty() {
+            return base;
+        }
+        let k = interpolate_keyframes(&self.camera_motion, t);
+        let turn = Vector3::new(k[4], k[5], k[6]) * (PI / 180.0);
+        Se3::from_translation(Vector3::new(k[1], k[2], k[3]))
+            * base
+            * Se3::new(so3_exp(&turn), Vector3::zeros())
     }
 
     /// Forward kinematics: `world_from_body` of every body at `t`, written into `out`.
@@ -719,7 +754,7 @@ impl Scene {
     pub fn cam_from_bodies(&self, t: f64) -> Vec<Se3> {
         let mut out = Vec::with_capacity(self.bodies.len());
         self.world_from_bodies_into(t, &mut out);
-        let cam_from_world = self.world_from_cam().inverse();
+        let cam_from_world = self.world_from_cam_at(t).inverse();
         for p in &mut out {
             *p = cam_from_world * *p;
         }
@@ -743,13 +778,36 @@ impl Scene {
 // Built-in scenes. Each also exists as `frontends/sim/scenes/<name>.toml`; a test keeps them equal.
 
 /// Names of the built-in scenes; the first is the default of `ipercept demo`.
-pub const BUILTIN_NAMES: [&str; 4] = ["cabinet", "drawer", "door", "book"];
+pub const BUILTIN_NAMES: [&str; 13] = [
+    "cabinet",
+    "drawer",
+    "door",
+    "book",
+    "umbrella",
+    "arm2",
+    "laptop",
+    "globe",
+    "cabinet-book",
+    "pusher",
+    "train",
+    "scissors",
+    "pliers2",
+];
 
-const BUILTIN_TOML: [(&str, &str); 4] = [
+const BUILTIN_TOML: [(&str, &str); 13] = [
     ("cabinet", include_str!("../scenes/cabinet.toml")),
     ("drawer", include_str!("../scenes/drawer.toml")),
     ("door", include_str!("../scenes/door.toml")),
     ("book", include_str!("../scenes/book.toml")),
+    ("umbrella", include_str!("../scenes/umbrella.toml")),
+    ("arm2", include_str!("../scenes/arm2.toml")),
+    ("laptop", include_str!("../scenes/laptop.toml")),
+    ("globe", include_str!("../scenes/globe.toml")),
+    ("cabinet-book", include_str!("../scenes/cabinet-book.toml")),
+    ("pusher", include_str!("../scenes/pusher.toml")),
+    ("train", include_str!("../scenes/train.toml")),
+    ("scissors", include_str!("../scenes/scissors.toml")),
+    ("pliers2", include_str!("../scenes/pliers2.toml")),
 ];
 
 fn deg(x: f64) -> f64 {
@@ -784,6 +842,83 @@ fn moving(
         free_keyframes: vec![],
         shapes,
     }
+}
+
+/// A body with any parent.
+fn child(
+    name: &str,
+    parent: usize,
+    joint: Joint,
+    pose: Pose,
+    keyframes: Vec<[f64; 2]>,
+    shapes: Vec<Shape>,
+) -> Body {
+    Body {
+        parent: Some(parent),
+        ..moving(name, joint, pose, keyframes, shapes)
+    }
+}
+
+/// A body on a free joint (parent: the scenery) following `poses`: `[t, world-frame
+/// displacement]` keyframes, each displacement turned into the twist `log(D)` of the free joint.
+fn pushed(name: &str, pose: Pose, poses: &[(f64, Se3)], shapes: Vec<Shape>) -> Body {
+    let free_keyframes = poses
+        .iter()
+        .map(|(t, d)| {
+            // `parent_from_body = exp(ξ) · pose`, so ξ = log(D) for a displacement D of the body.
+            let xi = d.log();
+            [
+                *t,
+                xi.angular.x,
+                xi.angular.y,
+                xi.angular.z,
+                xi.linear.x,
+                xi.linear.y,
+                xi.linear.z,
+            ]
+        })
+        .collect();
+    Body {
+        joint: Joint::Free,
+        free_keyframes,
+        ..moving(name, Joint::Free, pose, vec![], shapes)
+    }
+}
+
+/// `shape` with a rotation.
+fn turned(
+    primitive: Primitive,
+    translation: [f64; 3],
+    rotvec_deg: [f64; 3],
+    texture: &Texture,
+) -> Shape {
+    Shape {
+        primitive,
+        pose: Pose {
+            translation,
+            rotvec_deg,
+        },
+        texture: texture.clone(),
+    }
+}
+
+fn scenery(shapes: Vec<Shape>) -> Body {
+    Body {
+        name: "static".into(),
+        parent: None,
+        joint: Joint::Fixed,
+        pose: Pose::default(),
+        keyframes: vec![],
+        free_keyframes: vec![],
+        shapes,
+    }
+}
+
+/// A displacement: rotation by `deg` about the vertical line through `centre`, then a shift.
+fn planar_move(centre: [f64; 2], deg_z: f64, shift: [f64; 2]) -> Se3 {
+    let r = so3_exp(&Vector3::new(0.0, 0.0, deg(deg_z)));
+    let c = Vector3::new(centre[0], centre[1], 0.0);
+    Se3::new(r, c - r * c + Vector3::new(shift[0], shift[1], 0.0))
 }
 
 fn room(table_texture: Texture) -> Vec<Shape> {
@@ -832,6 +967,7 @@ fn scene(
         duration_secs,
         noise: NoiseLevel::Default,
         background: [0, 0, 0],
+        camera_motion: vec![],
         camera: Camera::vga(CameraPose::LookAt(LookAt {
             eye,
             target,
@@ -840,6 +976,29 @@ fn scene(
         light: Light::default(),
         bodies,
     }
+}
+
+/// A scene seen straight down from `height` above `centre` on the table, image y along −y.
+fn top_view(
+    name: &str,
+    duration_secs: f64,
+    centre: [f64; 2],
+    height: f64,
+    bodies: Vec<Body>,
+) -> Scene {
+    let mut s = scene(
+        name,
+        duration_secs,
+        [centre[0], centre[1], height],
+        [centre[0], centre[1], 0.0],
+        bodies,
+    );
+    s.camera.pose = CameraPose::LookAt(LookAt {
+        eye: [centre[0], centre[1], height],
+        target: [centre[0], centre[1], 0.0],
+        up: [0.0, 1.0, 0.0],
+    });
+    s
 }
 
 /// A cabinet 0.6 m wide, 0.4 m deep, 0.8 m high on a table in front of a wall: an upper
@@ -1112,6 +1271,671 @@ impl Scene {
         )
     }
 
+    /// `umbrella`: a folded umbrella lying on the table; its shaft and canopy slide 40 cm out of
+    /// the handle tube (prismatic along +x, 1–9 s); 10 s.
+    #[must_use]
+    pub fn umbrella() -> Self {
+        let along_x = [0.0, 90.0, 0.0];
+        let mut shapes = room(table_wood());
+        shapes.extend([
+            turned(
+                Primitive::Cylinder {
+                    radius: 0.022,
+                    height: 0.45,
+                },
+                [-0.1, 0.2, 0.022],
+                along_x,
+                &Texture::Stripes {
+                    colors: vec![[30, 30, 35], [200, 200, 210]],
+                    width_m: 0.03,
+                },
+            ),
+            cuboid(
+                [0.14, 0.05, 0.05],
+                [-0.39, 0.2, 0.025],
+                &Texture::Noise {
+                    a: [60, 30, 20],
+                    b: [170, 110, 60],
+                    cell_m: 0.01,
+                    octaves: 2,
+                },
+            ),
+        ]);
+        let canopy = Texture::Blobs {
+            a: [30, 60, 150],
+            b: [240, 220, 60],
+            cell_m: 0.03,
+        };
+        let metal = Texture::Checker {
+            a: [90, 90, 100],
+            b: [210, 210, 220],
+            cell_m: 0.01,
+        };
+        let sliding = moving(
+            "canopy",
+            Joint::Prismatic {
+                axis: [1.0, 0.0, 0.0],
+            },
+            Pose::default(),
+            vec![[0.0, 0.0], [1.0, 0.0], [9.0, 0.4], [10.0, 0.4]],
+            vec![
+                turned(
+                    Primitive::Cylinder {
+                        radius: 0.012,
+                        height: 0.5,
+                    },
+                    [0.0, 0.2, 0.022],
+                    along_x,
+                    &metal,
+                ),
+                turned(
+                    Primitive::Cylinder {
+                        radius: 0.07,
+                        height: 0.35,
+                    },
+                    [0.3, 0.2, 0.07],
+                    along_x,
+                    &canopy,
+                ),
+                turned(
+                    Primitive::Cylinder {
+                        radius: 0.01,
+                        height: 0.08,
+                    },
+                    [0.515, 0.2, 0.07],
+                    along_x,
+                    &metal,
+                ),
+            ],
+        );
+        scene(
+            "umbrella",
+            10.0,
+            [0.3, -0.5, 0.5],
+            [0.3, 0.2, 0.05],
+            vec![scenery(shapes), sliding],
+        )
+    }
+
+    /// `arm2`: a two-link arm on the table, two revolute joints about the vertical in a chain;
+    /// the shoulder turns 90° (1–7 s), then the elbow 140° (8–14 s); 15 s.
+    #[must_use]
+    pub fn arm2() -> Self {
+        let mut shapes = room(table_wood());
+        shapes.push(shape(
+            Primitive::Cylinder {
+                radius: 0.06,
+                height: 0.04,
+            },
+            [0.0, 0.2, 0.02],
+            &Texture::Checker {
+                a: [40, 40, 40],
+                b: [200, 200, 200],
+                cell_m: 0.02,
+            },
+        ));
+        let link1 = moving(
+            "link1",
+            Joint::Revolute {
+                axis: [0.0, 0.0, 1.0],
+                point: [0.0, 0.2, 0.04],
+            },
+            Pose::default(),
+            vec![[0.0, 0.0], [1.0, 0.0], [7.0, deg(90.0)], [15.0, deg(90.0)]],
+            vec![cuboid(
+                [0.34, 0.07, 0.03],
+                [0.14, 0.2, 0.06],
+                &Texture::Noise {
+                    a: [150, 40, 30],
+                    b: [250, 200, 120],
+                    cell_m: 0.012,
+                    octaves: 2,
+                },
+            )],
+        );
+        let link2 = child(
+            "link2",
+            1,
+            Joint::Revolute {
+                axis: [0.0, 0.0, 1.0],
+                point: [0.28, 0.2, 0.07],
+            },
+            Pose::default(),
+            vec![
+                [0.0, 0.0],
+                [8.0, 0.0],
+                [14.0, deg(140.0)],
+                [15.0, deg(140.0)],
+            ],
+            vec![
+                cuboid(
+                    [0.3, 0.06, 0.03],
+                    [0.4, 0.2, 0.095],
+                    &Texture::Blobs {
+                        a: [30, 90, 60],
+                        b: [230, 240, 200],
+                        cell_m: 0.02,
+                    },
+                ),
+                shape(
+                    Primitive::Cylinder {
+                        radius: 0.035,
+                        height: 0.03,
+                    },
+                    [0.28, 0.2, 0.095],
+                    &Texture::Checker {
+                        a: [40, 40, 40],
+                        b: [200, 200, 200],
+                        cell_m: 0.015,
+                    },
+                ),
+            ],
+        );
+        scene(
+            "arm2",
+            15.0,
+            [0.15, -0.3, 0.6],
+            [0.1, 0.35, 0.0],
+            vec![scenery(shapes), link1, link2],
+        )
+    }
+
+    /// `laptop`: the lid opens from 30° to 110° (1–7 s) while the base is pushed 30 cm across
+    /// the table with a 25° turn (3–11 s); body 1 (base) is on a free joint, body 2 (lid) on a
+    /// revolute joint to it; 12 s.
+    #[must_use]
+    pub fn laptop() -> Self {
+        let shell = Texture::Noise {
+            a: [70, 70, 80],
+            b: [190, 190, 200],
+            cell_m: 0.012,
+            octaves: 3,
+        };
+        let base_centre = [-0.1, 0.25];
+        let base = pushed(
+            "base",
+            Pose::from_translation([base_centre[0], base_centre[1], 0.0]),
+            &[
+                (0.0, Se3::IDENTITY),
+                (3.0, Se3::IDENTITY),
+                (11.0, planar_move(base_centre, 25.0, [0.3, 0.0])),
+                (12.0, planar_move(base_centre, 25.0, [0.3, 0.0])),
+            ],
+            vec![
+                cuboid([0.32, 0.22, 0.02], [0.0, 0.0, 0.01], &shell),
+                cuboid(
+                    [0.27, 0.1, 0.002],
+                    [0.0, -0.03, 0.021],
+                    &Texture::Checker {
+                        a: [20, 20, 20],
+                        b: [150, 150, 160],
+                        cell_m: 0.015,
+                    },
+                ),
+            ],
+        );
+        let hinge = [0.0, 0.11, 0.02];
+        let lid = child(
+            "lid",
+            1,
+            Joint::Revolute {
+                axis: [-1.0, 0.0, 0.0],
+                point: hinge,
+            },
+            Pose::from_translation(hinge),
+            vec![
+                [0.0, deg(30.0)],
+                [1.0, deg(30.0)],
+                [7.0, deg(110.0)],
+                [12.0, deg(110.0)],
+            ],
+            vec![cuboid(
+                [0.32, 0.22, 0.01],
+                [0.0, -0.11, 0.005],
+                &Texture::Blobs {
+                    a: [200, 60, 50],
+                    b: [250, 230, 200],
+                    cell_m: 0.025,
+                },
+            )],
+        );
+        scene(
+            "laptop",
+            12.0,
+            [0.1, -0.5, 0.55],
+            [0.1, 0.3, 0.05],
+            vec![scenery(room(table_wood())), base, lid],
+        )
+    }
+
+    /// `globe`: a globe turns 300° about its vertical axis (0.5–30.5 s), so every surface point
+    /// seen at the start leaves the view; 31 s.
+    #[must_use]
+    pub fn globe() -> Self {
+        let stand = Texture::Noise {
+            a: [60, 40, 20],
+            b: [150, 110, 60],
+            cell_m: 0.01,
+            octaves: 2,
+        };
+        let mut shapes = room(table_wood());
+        shapes.extend([
+            shape(
+                Primitive::Cylinder {
+                    radius: 0.1,
+                    height: 0.02,
+                },
+                [0.0, 0.3, 0.01],
+                &stand,
+            ),
+            shape(
+                Primitive::Cylinder {
+                    radius: 0.012,
+                    height: 0.1,
+                },
+                [0.0, 0.3, 0.07],
+                &stand,
+            ),
+        ]);
+        let globe = moving(
+            "globe",
+            Joint::Revolute {
+                axis: [0.0, 0.0, 1.0],
+                point: [0.0, 0.3, 0.0],
+            },
+            Pose::default(),
+            vec![
+                [0.0, 0.0],
+                [0.5, 0.0],
+                [30.5, deg(300.0)],
+                [31.0, deg(300.0)],
+            ],
+            vec![shape(
+                Primitive::Cylinder {
+                    radius: 0.15,
+                    height: 0.25,
+                },
+                [0.0, 0.3, 0.245],
+                &Texture::Noise {
+                    a: [20, 60, 170],
+                    b: [120, 200, 90],
+                    cell_m: 0.05,
+                    octaves: 4,
+                },
+            )],
+        );
+        scene(
+            "globe",
+            31.0,
+            [0.0, -0.75, 0.55],
+            [0.0, 0.3, 0.22],
+            vec![scenery(shapes), globe],
+        )
+    }
+
+    /// `cabinet-book`: the cabinet door opens 95° (0.5–3.5 s), revealing a book on the shelf
+    /// whose cover then opens 30° (4.5–7.5 s); 9 s. Body 1 is the door, body 2 the cover.
+    #[must_use]
+    pub fn cabinet_book() -> Self {
+        let mut s = cabinet_scene(
+            "cabinet-book",
+            9.0,
+            Some(vec![
+                [0.0, 0.0],
+                [0.5, 0.0],
+                [3.5, deg(95.0)],
+                [9.0, deg(95.0)],
+            ]),
+            None,
+        );
+        s.camera.pose = CameraPose::LookAt(LookAt {
+            eye: [0.3, -0.9, 0.9],
+            target: [0.05, 0.2, 0.45],
+            up: [0.0, 0.0, 1.0],
+        });
+        // The shelf's top is at z = 0.35; the book lies on the right of the compartment.
+        s.bodies[0].shapes.push(cuboid(
+            [0.2, 0.26, 0.03],
+            [0.13, 0.17, 0.365],
+            &Texture::Noise {
+                a: [150, 140, 120],
+                b: [250, 245, 230],
+                cell_m: 0.01,
+                octaves: 2,
+            },
+        ));
+        let spine = [0.03, 0.17, 0.38];
+        s.bodies.push(moving(
+            "cover",
+            Joint::Revolute {
+                axis: [0.0, -1.0, 0.0],
+                point: spine,
+            },
+            Pose::from_translation(spine),
+            vec![[0.0, 0.0], [4.5, 0.0], [7.5, deg(30.0)], [9.0, deg(30.0)]],
+            vec![cuboid(
+                [0.2, 0.26, 0.006],
+                [0.1, 0.0, 0.003],
+                &Texture::Blobs {
+                    a: [40, 90, 160],
+                    b: [250, 240, 120],
+                    cell_m: 0.025,
+                },
+            )],
+        ));
+        s
+    }
+
+    /// `pusher` (paper 001, top view): a finger pushes a block textured like the table 15 cm
+    /// (2–4 s), retreats, then pushes a striped multi-colour folder 15 cm (7–9 s); 10 s. Body 1 is
+    /// the finger (the manipulator), 2 the block, 3 the folder, all on free joints.
+    #[must_use]
+    pub fn pusher() -> Self {
+        let still = Se3::IDENTITY;
+        let shift = |x: f64, y: f64| Se3::from_translation(Vector3::new(x, y, 0.0));
+        let finger = pushed(
+            "finger",
+            Pose::from_translation([-0.2, -0.25, 0.06]),
+            &[
+                (0.0, still),
+                (1.5, shift(0.0, 0.22)),
+                (2.0, shift(0.0, 0.22)),
+                (4.0, shift(0.0, 0.37)),
+                (5.0, shift(0.0, 0.15)),
+                (6.5, shift(0.31, 0.2)),
+                (7.0, shift(0.31, 0.2)),
+                (9.0, shift(0.46, 0.2)),
+                (10.0, shift(0.34, 0.2)),
+            ],
+            vec![shape(
+                Primitive::Cylinder {
+                    radius: 0.03,
+                    height: 0.1,
+                },
+                [0.0, 0.0, 0.0],
+                &Texture::Checker {
+                    a: [30, 30, 30],
+                    b: [230, 120, 30],
+                    cell_m: 0.015,
+                },
+            )],
+        );
+        let block = pushed(
+            "block",
+            Pose::from_translation([-0.2, 0.05, 0.025]),
+            &[
+                (0.0, still),
+                (2.0, still),
+                (4.0, shift(0.0, 0.15)),
+                (10.0, shift(0.0, 0.15)),
+            ],
+            vec![cuboid([0.1, 0.1, 0.05], [0.0; 3], &table_wood())],
+        );
+        let folder = pushed(
+            "folder",
+            Pose::from_translation([0.25, -0.05, 0.005]),
+            &[
+                (0.0, still),
+                (7.0, still),
+                (9.0, shift(0.15, 0.0)),
+                (10.0, shift(0.15, 0.0)),
+            ],
+            vec![cuboid(
+                [0.22, 0.3, 0.01],
+                [0.0; 3],
+                &Texture::Stripes {
+                    colors: vec![[220, 40, 40], [240, 200, 40], [40, 160, 70], [40, 90, 200]],
+                    width_m: 0.02,
+                },
+            )],
+        );
+        top_view(
+            "pusher",
+            10.0,
+            [0.05, 0.0],
+            0.8,
+            vec![scenery(room(table_wood())), finger, block, folder],
+        )
+    }
+
+    /// `train` (paper 000): a toy engine and car pushed together 15 cm (1–4 s), then the engine
+    /// alone turned 30° and moved aside (5–8 s), among static tokens; 9 s. Bodies 1 (engine) and
+    /// 2 (car) are on free joints.
+    #[must_use]
+    pub fn train() -> Self {
+        let mut shapes = room(table_wood());
+        for (k, (x, y, c)) in [
+            (-0.3, 0.2, [200, 40, 40]),
+            (0.3, 0.25, [40, 160, 60]),
+            (0.1, -0.15, [40, 70, 200]),
+            (-0.25, -0.12, [230, 200, 40]),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            shapes.push(shape(
+                Primitive::Cylinder {
+                    radius: 0.025 + 0.005 * k as f64,
+                    height: 0.012,
+                },
+                [x, y, 0.006],
+                &Texture::Blobs {
+                    a: c,
+                    b: [245, 245, 245],
+                    cell_m: 0.012,
+                },
+            ));
+        }
+        let paint = Texture::Noise {
+            a: [20, 60, 30],
+            b: [90, 200, 110],
+            cell_m: 0.012,
+            octaves: 2,
+        };
+        let dark = Texture::Checker {
+            a: [20, 20, 20],
+            b: [180, 160, 60],
+            cell_m: 0.015,
+        };
+        let shift = Se3::from_translation(Vector3::new(0.15, 0.0, 0.0));
+        let engine_centre = [0.15, 0.05];
+        let engine = pushed(
+            "engine",
+            Pose::from_translation([0.0, 0.05, 0.0]),
+            &[
+                (0.0, Se3::IDENTITY),
+                (1.0, Se3::IDENTITY),
+                (4.0, shift),
+                (5.0, shift),
+                (8.0, planar_move(engine_centre, 30.0, [0.02, 0.08]) * shift),
+                (9.0, planar_move(engine_centre, 30.0, [0.02, 0.08]) * shift),
+            ],
+            vec![
+                cuboid([0.16, 0.08, 0.05], [0.0, 0.0, 0.025], &paint),
+                turned(
+                    Primitive::Cylinder {
+                        radius: 0.03,
+                        height: 0.1,
+                    },
+                    [0.02, 0.0, 0.08],
+                    [0.0, 90.0, 0.0],
+                    &dark,
+                ),
+                shape(
+                    Primitive::Cylinder {
+                        radius: 0.012,
+                        height: 0.04,
+                    },
+                    [0.05, 0.0, 0.125],
+                    &dark,
+                ),
+            ],
+        );
+        let car = pushed(
+            "car",
+            Pose::from_translation([-0.17, 0.05, 0.0]),
+            &[
+                (0.0, Se3::IDENTITY),
+                (1.0, Se3::IDENTITY),
+                (4.0, shift),
+                (9.0, shift),
+            ],
+            vec![cuboid(
+                [0.14, 0.08, 0.06],
+                [0.0, 0.0, 0.03],
+                &Texture::Stripes {
+                    colors: vec![[200, 50, 40], [240, 230, 210]],
+                    width_m: 0.02,
+                },
+            )],
+        );
+        scene(
+            "train",
+            9.0,
+            [0.05, -0.45, 0.45],
+            [0.05, 0.07, 0.0],
+            vec![scenery(shapes), engine, car],
+        )
+    }
+
+    /// `scissors` (paper 003, top view): one blade lies still (rigidly attached, body 1), the
+    /// other opens 35° about the pivot (1–5 s, body 2 on a revolute joint to body 1); 6 s.
+    #[must_use]
+    pub fn scissors() -> Self {
+        let blade = Texture::Noise {
+            a: [110, 110, 120],
+            b: [230, 230, 240],
+            cell_m: 0.006,
+            octaves: 2,
+        };
+        let handle = |c: Rgb8| Texture::Blobs {
+            a: c,
+            b: [245, 245, 240],
+            cell_m: 0.012,
+        };
+        let half = |z: f64, c: Rgb8| {
+            vec![
+                cuboid([0.2, 0.035, 0.004], [0.1, 0.0, z], &blade),
+                cuboid([0.12, 0.035, 0.004], [-0.06, 0.0, z], &handle(c)),
+                shape(
+                    Primitive::Cylinder {
+                        radius: 0.035,
+                        height: 0.004,
+                    },
+                    [-0.15, 0.0, z],
+                    &handle(c),
+                ),
+            ]
+        };
+        let fixed = Body {
+            name: "blade_a".into(),
+            parent: Some(0),
+            joint: Joint::Fixed,
+            pose: Pose {
+                translation: [0.0, 0.0, 0.0],
+                rotvec_deg: [0.0, 0.0, 12.0],
+            },
+            keyframes: vec![],
+            free_keyframes: vec![],
+            shapes: half(0.002, [200, 40, 40]),
+        };
+        let opening = child(
+            "blade_b",
+            1,
+            Joint::Revolute {
+                axis: [0.0, 0.0, -1.0],
+                point: [0.0, 0.0, 0.0],
+            },
+            Pose {
+                translation: [0.0, 0.0, 0.0],
+                rotvec_deg: [0.0, 0.0, -24.0],
+            },
+            vec![[0.0, 0.0], [1.0, 0.0], [5.0, deg(35.0)], [6.0, deg(35.0)]],
+            half(0.006, [40, 80, 200]),
+        );
+        top_view(
+            "scissors",
+            6.0,
+            [0.0, 0.0],
+            0.55,
+            vec![scenery(room(table_wood())), fixed, opening],
+        )
+    }
+
+    /// `pliers2` (paper 003, top view): a three-link tool with two joints in a chain; the first
+    /// link lies still (body 1), the middle one turns 30° (1–4 s), then the last 45° (5–8 s); 9 s.
+    #[must_use]
+    pub fn pliers2() -> Self {
+        let tex = |a: Rgb8| Texture::Noise {
+            a,
+            b: [235, 235, 225],
+            cell_m: 0.008,
+            octaves: 2,
+        };
+        let first = Body {
+            name: "link_a".into(),
+            parent: Some(0),
+            joint: Joint::Fixed,
+            pose: Pose::default(),
+            keyframes: vec![],
+            free_keyframes: vec![],
+            shapes: vec![cuboid(
+                [0.16, 0.035, 0.005],
+                [-0.08, 0.0, 0.003],
+                &tex([160, 40, 40]),
+            )],
+        };
+        let middle = child(
+            "link_b",
+            1,
+            Joint::Revolute {
+                axis: [0.0, 0.0, 1.0],
+                point: [0.0, 0.0, 0.0],
+            },
+            Pose::default(),
+            vec![[0.0, 0.0], [1.0, 0.0], [4.0, deg(30.0)], [9.0, deg(30.0)]],
+            vec![
+                cuboid([0.14, 0.03, 0.005], [0.06, 0.0, 0.008], &tex([40, 120, 60])),
+                shape(
+                    Primitive::Cylinder {
+                        radius: 0.02,
+                        height: 0.005,
+                    },
+                    [0.0, 0.0, 0.008],
+                    &tex([40, 120, 60]),
+                ),
+            ],
+        );
+        let last = child(
+            "link_c",
+            2,
+            Joint::Revolute {
+                axis: [0.0, 0.0, 1.0],
+                point: [0.12, 0.0, 0.0],
+            },
+            Pose::default(),
+            vec![[0.0, 0.0], [5.0, 0.0], [8.0, deg(45.0)], [9.0, deg(45.0)]],
+            vec![
+                cuboid([0.12, 0.03, 0.005], [0.18, 0.0, 0.013], &tex([40, 60, 170])),
+                shape(
+                    Primitive::Cylinder {
+                        radius: 0.02,
+                        height: 0.005,
+                    },
+                    [0.12, 0.0, 0.013],
+                    &tex([40, 60, 170]),
+                ),
+            ],
+        );
+        top_view(
+            "pliers2",
+            9.0,
+            [0.05, 0.03],
+            0.6,
+            vec![scenery(room(table_wood())), first, middle, last],
+        )
+    }
+
     /// A built-in scene by name ([`BUILTIN_NAMES`]).
     #[must_use]
     pub fn builtin(name: &str) -> Option<Self> {
@@ -1120,6 +1944,15 @@ impl Scene {
             "drawer" => Some(Self::drawer()),
             "door" => Some(Self::door()),
             "book" => Some(Self::book()),
+            "umbrella" => Some(Self::umbrella()),
+            "arm2" => Some(Self::arm2()),
+            "laptop" => Some(Self::laptop()),
+            "globe" => Some(Self::globe()),
+            "cabinet-book" => Some(Self::cabinet_book()),
+            "pusher" => Some(Self::pusher()),
+            "train" => Some(Self::train()),
+            "scissors" => Some(Self::scissors()),
+            "pliers2" => Some(Self::pliers2()),
             _ => None,
         }
     }
@@ -1147,6 +1980,7 @@ mod tests {
             duration_secs: 2.0,
             noise: NoiseLevel::None,
             background: [0; 3],
+            camera_motion: vec![],
             camera: Camera::vga(CameraPose::LookAt(LookAt {
                 eye: [0.0, -2.0, 1.0],
                 target: [0.0, 0.0, 0.5],
@@ -1347,5 +2181,42 @@ mod tests {
         assert!((b.bodies[1].joint_value(7.0) - 60f64.to_radians()).abs() < 1e-12);
         assert_eq!(b.bodies[1].joint_value(14.0), 0.0);
         assert_eq!(b.duration_secs, 14.0);
+        let u = Scene::umbrella();
+        assert!((u.bodies[1].joint_value(10.0) - 0.4).abs() < 1e-12);
+        assert_eq!(u.duration_secs, 10.0);
+        let a = Scene::arm2();
+        assert_eq!(a.bodies[2].parent, Some(1));
+        assert!((a.bodies[1].joint_value(15.0) - 90f64.to_radians()).abs() < 1e-12);
+        assert!((a.bodies[2].joint_value(15.0) - 140f64.to_radians()).abs() < 1e-12);
+        assert_eq!(a.duration_secs, 15.0);
+        let g = Scene::globe();
+        assert!((g.bodies[1].joint_value(31.0) - 300f64.to_radians()).abs() < 1e-12);
+        assert_eq!(g.duration_secs, 31.0);
+        let cb = Scene::cabinet_book();
+        assert!((cb.bodies[2].joint_value(9.0) - 30f64.to_radians()).abs() < 1e-12);
+        // The cover starts opening only once the door is open.
+        assert_eq!(cb.bodies[2].joint_value(3.5), 0.0);
+        let l = Scene::laptop();
+        assert!(matches!(l.bodies[1].joint, Joint::Free) && l.bodies[2].parent == Some(1));
+        // The base's push: 30 cm and 25° about its own centre.
+        let moved =
+            l.bodies[1].parent_from_body(12.0) * l.bodies[1].parent_from_body(0.0).inverse();
+        let c = Vector3::new(-0.1, 0.25, 0.0);
+        assert!((moved * c - c - Vector3::new(0.3, 0.0, 0.0)).norm() < 1e-9);
+        assert!((moved.rotation.angle() - 25f64.to_radians()).abs() < 1e-9);
+        // The pusher's finger touches the block's face when the block starts to move.
+        let p = Scene::pusher();
+        let finger = p.bodies[1].parent_from_body(2.0).translation;
+        let block = p.bodies[2].parent_from_body(2.0).translation;
+        assert!(((block.y - 0.05) - (finger.y + 0.03)).abs() < 1e-9);
+        for (name, joints) in [("scissors", 1), ("pliers2", 2)] {
+            let s = Scene::builtin(name).unwrap();
+            let revolute = s
+                .bodies
+                .iter()
+                .filter(|b| matches!(b.joint, Joint::Revolute { .. }))
+                .count();
+            assert_eq!(revolute, joints, "{name}");
+        }
     }
 }
