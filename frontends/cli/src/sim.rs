@@ -33,8 +33,7 @@ fn load_scene(arg: &str) -> anyhow::Result<Scene> {
             ipercept_sim::scene::BUILTIN_NAMES.join(", ")
         );
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("{arg}: cannot read"))?;
-    Scene::from_toml_str(&text).with_context(|| format!("{arg}: invalid scene"))
+    Scene::from_toml_file(path).with_context(|| format!("{arg}: invalid scene"))
 }
 
 /// Renders the scene frame by frame into `out`; each frame is on disk before the next is

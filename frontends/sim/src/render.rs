@@ -26,6 +26,8 @@
 //! # Ok::<(), ipercept_sim::scene::SceneError>(())
 //! ```
 
+use std::path::Path;
+
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -33,7 +35,7 @@ use rand_pcg::Pcg64;
 
 use kinematics_core::se3::Se3;
 
-use crate::scene::{NoiseLevel, Primitive, Scene, SceneError};
+use crate::scene::{NoiseLevel, Primitive, Scene, SceneError, Texture};
 use crate::texture::{hash3, TextureSampler};
 
 /// Mask value of pixels with no geometry.
@@ -412,6 +414,8 @@ impl Renderer {
             });
         }
         let mut prims = Vec::with_capacity(scene.primitive_count());
+        // Image textures, decoded once per file.
+        let mut images: std::collections::HashMap<String, TextureSampler> = Default::default();
         for (bi, b) in scene.bodies.iter().enumerate() {
             for (si, s) in b.shapes.iter().enumerate() {
                 let geom = match s.primitive {
@@ -433,11 +437,37 @@ impl Renderer {
                     si as i32,
                     (scene.seed ^ (scene.seed >> 32)) as u32,
                 );
+                let tex = match &s.texture {
+                    Texture::Image { path, size_m } => {
+                        if let Some(t) = images.get(path) {
+                            t.clone()
+                        } else {
+                            let img = ipercept_rgbd::png_io::read_rgb_png(Path::new(path))
+                                .map_err(|e| SceneError::Io {
+                                    path: format!("bodies[{bi}].shapes[{si}].texture.path"),
+                                    reason: e.to_string(),
+                                })?;
+                            let t = TextureSampler::image(
+                                img.data(),
+                                img.width(),
+                                img.height(),
+                                *size_m,
+                            )
+                            .ok_or_else(|| SceneError::Io {
+                                path: path.clone(),
+                                reason: "empty image".into(),
+                            })?;
+                            images.insert(path.clone(), t.clone());
+                            t
+                        }
+                    }
+                    texture => TextureSampler::new(texture, seed),
+                };
                 prims.push(Prim {
                     body: bi as u8,
                     body_from_shape: s.pose.to_se3(),
                     geom,
-                    tex: TextureSampler::new(&s.texture, seed),
+                    tex,
                 });
             }
         }
@@ -1165,5 +1195,70 @@ mod tests {
                 "{name}: {contact} on contact lines"
             );
         }
+    }
+
+    /// A PNG poster on a rectangle facing the camera, loaded through a scene file with a
+    /// relative path: with ambient light only, each quadrant's centre pixel is its texel colour.
+    #[test]
+    fn image_textures_load_relative_to_the_scene_file_and_render_their_pixels() {
+        let dir = std::env::temp_dir().join(format!("ipercept-imgtex-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let quadrant = |x: usize, y: usize| match (x / 2, y / 2) {
+            (0, 0) => [200, 30, 30],
+            (1, 0) => [30, 200, 30],
+            (0, _) => [30, 30, 200],
+            _ => [240, 240, 240],
+        };
+        let px: Vec<[u8; 3]> = (0..16).map(|i| quadrant(i % 4, i / 4)).collect();
+        let img = vision_core::image::Image::from_vec(4, 4, px).unwrap();
+        ipercept_rgbd::png_io::write_rgb_png(&dir.join("poster.png"), img.view()).unwrap();
+        let toml = r#"
+name = "poster"
+duration_secs = 1.0
+[camera]
+pose = { look_at = { eye = [0.0, -1.0, 0.0], target = [0.0, 0.0, 0.0], up = [0.0, 0.0, 1.0] } }
+[light]
+ambient = 1.0
+diffuse = 0.0
+[[bodies]]
+name = "static"
+[[bodies.shapes]]
+primitive = { type = "rect", size = [0.4, 0.4] }
+pose = { rotvec_deg = [90.0, 0.0, 0.0] }
+texture = { type = "image", path = "poster.png", size_m = [0.4, 0.4] }
+"#;
+        let file = dir.join("poster.toml");
+        std::fs::write(&file, toml).unwrap();
+        let scene = Scene::from_toml_file(&file).unwrap();
+        let mut r = Renderer::new(scene.clone()).unwrap();
+        let f = r.render(0.0);
+        // Quadrant centres at ±0.1 m, 1 m away: ±52.5 px from the principal point.
+        for (u, v, c) in [
+            (267, 187, [200, 30, 30]),
+            (372, 187, [30, 200, 30]),
+            (267, 292, [30, 30, 200]),
+            (372, 292, [240, 240, 240]),
+        ] {
+            let i = 3 * (v * 640 + u);
+            let got = [f.rgb[i], f.rgb[i + 1], f.rgb[i + 2]];
+            assert!(
+                got.iter().zip(&c).all(|(a, b)| a.abs_diff(*b) <= 1),
+                "({u},{v}): {got:?} vs {c:?}"
+            );
+        }
+        // A missing image names the key and the file; so does a corrupt one.
+        let mut missing = scene.clone();
+        if let Texture::Image { path, .. } = &mut missing.bodies[0].shapes[0].texture {
+            *path = dir.join("nope.png").display().to_string();
+        }
+        let e = Renderer::new(missing).unwrap_err().to_string();
+        assert!(
+            e.contains("bodies[0].shapes[0].texture.path") && e.contains("nope.png"),
+            "{e}"
+        );
+        std::fs::write(dir.join("poster.png"), b"\x89PNG\r\n\x1a\n garbage").unwrap();
+        let e = Renderer::new(scene).unwrap_err().to_string();
+        assert!(e.contains("poster.png"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

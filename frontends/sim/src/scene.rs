@@ -68,6 +68,7 @@
 //! # texture = { type = "checker", a = [..], b = [..], cell_m = 0.03 }
 //! # texture = { type = "blobs", a = [..], b = [..], cell_m = 0.04 }    # one disc per cell
 //! # texture = { type = "stripes", colors = [[..], [..], ...], width_m = 0.02 }  # along x
+//! # texture = { type = "image", path = "poster.png", size_m = [0.3, 0.2] }  # PNG, tiled
 //! ```
 //!
 //! Texture coordinates are the primitive's own surface coordinates in metres (box and rect: the
@@ -92,6 +93,14 @@ pub enum SceneError {
     Invalid {
         /// Path of the key, e.g. `bodies[2].parent`.
         key: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A file (the scene or an image texture) cannot be read or decoded.
+    #[error("{path}: {reason}")]
+    Io {
+        /// The file.
+        path: String,
         /// What is wrong.
         reason: String,
     },
@@ -409,6 +418,15 @@ pub enum Texture {
         /// Stripe width (m).
         width_m: f64,
     },
+    /// A PNG image (8-bit RGB, RGBA or gray) covering `size_m` of the surface, centred on the
+    /// surface origin, upright along +v, repeated beyond; sampled bilinearly.
+    Image {
+        /// The PNG file; relative paths are relative to the scene file when loaded with
+        /// [`Scene::from_toml_file`], else to the working directory.
+        path: String,
+        /// Surface extent of one copy of the image, along u and v (m).
+        size_m: [f64; 2],
+    },
 }
 
 /// A textured primitive placed in its body.
@@ -575,6 +593,28 @@ impl Scene {
         Ok(scene)
     }
 
+    /// Reads, parses and validates a scene file; relative image-texture paths are made relative
+    /// to the file's directory.
+    ///
+    /// # Errors
+    /// [`SceneError::Io`] when the file cannot be read, else as [`Scene::from_toml_str`].
+    pub fn from_toml_file(path: &std::path::Path) -> Result<Self, SceneError> {
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let mut scene = Self::from_toml_str(&text)?;
+        let dir = path.parent().unwrap_or(std::path::Path::new(""));
+        for shape in scene.bodies.iter_mut().flat_map(|b| b.shapes.iter_mut()) {
+            if let Texture::Image { path, .. } = &mut shape.texture {
+                if std::path::Path::new(path.as_str()).is_relative() {
+                    *path = dir.join(path.as_str()).display().to_string();
+                }
+            }
+        }
+        Ok(scene)
+    }
+
     /// The scene as TOML text that [`Scene::from_toml_str`] reads back to an equal scene.
     ///
     /// # Errors
@@ -701,6 +741,14 @@ impl Scene {
                         positive(&key("texture.width_m"), *width_m)?;
                         if colors.is_empty() {
                             return Err(invalid(key("texture.colors"), "at least one colour"));
+                        }
+                    }
+                    Texture::Image { path, size_m } => {
+                        for x in size_m {
+                            positive(&key("texture.size_m"), *x)?;
+                        }
+                        if path.is_empty() {
+                            return Err(invalid(key("texture.path"), "empty"));
                         }
                     }
                 }

@@ -4,7 +4,7 @@
 //! values come from an integer hash of the cell and the seed, so the same seed gives the same
 //! surface on every run and platform (the arithmetic is f32 with no platform intrinsics).
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 use crate::scene::{Rgb8, Texture};
 
@@ -47,6 +47,17 @@ enum Kind {
     Noise([f32; 3], [f32; 3], f32, u8, f32),
     Blobs([f32; 3], [f32; 3], f32),
     Stripes(Vec<[f32; 3]>, f32),
+    Image(ImageTexels),
+}
+
+/// Linear-scale texels of an image texture and its surface scale.
+#[derive(Debug, Clone, PartialEq)]
+struct ImageTexels {
+    texels: Arc<[[f32; 3]]>,
+    width: usize,
+    height: usize,
+    /// Texels per metre along u and v.
+    scale: [f32; 2],
 }
 
 fn unit(c: Rgb8) -> [f32; 3] {
@@ -121,6 +132,8 @@ impl TextureSampler {
                 }
                 Kind::Stripes(c, inv(*width_m))
             }
+            // The pixels come from [`TextureSampler::image`]; without them the surface is grey.
+            Texture::Image { .. } => Kind::Flat([0.5; 3]),
         };
         let mut offsets = [(0, 0); 4];
         for (o, off) in offsets.iter_mut().enumerate() {
@@ -133,6 +146,31 @@ impl TextureSampler {
             offsets,
             table: lattice(),
         }
+    }
+
+    /// An image texture: `pixels` row-major `width × height` (top row first) covering
+    /// `size_m` of the surface (see [`Texture::Image`]); `None` for an empty image or a
+    /// non-positive size.
+    #[must_use]
+    pub fn image(pixels: &[Rgb8], width: usize, height: usize, size_m: [f64; 2]) -> Option<Self> {
+        if width == 0 || height == 0 || pixels.len() != width * height {
+            return None;
+        }
+        if !(size_m[0] > 0.0 && size_m[1] > 0.0 && size_m.iter().all(|x| x.is_finite())) {
+            return None;
+        }
+        let texels: Arc<[[f32; 3]]> = pixels.iter().map(|&p| unit(p)).collect();
+        let mut s = Self::new(&Texture::Flat { color: [0; 3] }, 0);
+        s.kind = Kind::Image(ImageTexels {
+            texels,
+            width,
+            height,
+            scale: [
+                (width as f64 / size_m[0]) as f32,
+                (height as f64 / size_m[1]) as f32,
+            ],
+        });
+        Some(s)
     }
 
     /// True for a single-colour (textureless) surface.
@@ -200,6 +238,7 @@ impl TextureSampler {
                 let n = colors.len() as i64;
                 colors[i.rem_euclid(n) as usize]
             }
+            Kind::Image(img) => img.sample(u, v),
         }
     }
 
@@ -220,6 +259,27 @@ impl TextureSampler {
         let a = at(y0 + x0) + (at(y0 + x1) - at(y0 + x0)) * sx;
         let b = at(y1 + x0) + (at(y1 + x1) - at(y1 + x0)) * sx;
         (a + (b - a) * sy) * (1.0 / 255.0)
+    }
+}
+
+impl ImageTexels {
+    /// Bilinear sample at surface `(u, v)`: image centre at the origin, +v towards the top row,
+    /// repeated in both directions.
+    #[inline]
+    fn sample(&self, u: f32, v: f32) -> [f32; 3] {
+        let (w, h) = (self.width as i64, self.height as i64);
+        // Texel centres at half-integers of the image coordinates.
+        let x = u * self.scale[0] + 0.5 * self.width as f32 - 0.5;
+        let y = 0.5 * self.height as f32 - v * self.scale[1] - 0.5;
+        let (ix, iy) = (floor_i32(x), floor_i32(y));
+        let (fx, fy) = (x - ix as f32, y - iy as f32);
+        let at = |i: i32, j: i32| {
+            let (i, j) = (i64::from(i).rem_euclid(w), i64::from(j).rem_euclid(h));
+            self.texels[(j * w + i) as usize]
+        };
+        let top = lerp3(&at(ix, iy), &at(ix + 1, iy), fx);
+        let bottom = lerp3(&at(ix, iy + 1), &at(ix + 1, iy + 1), fx);
+        lerp3(&top, &bottom, fy)
     }
 }
 
@@ -284,5 +344,27 @@ mod tests {
                 assert!(max - min > 0.3, "{tex:?}: {min}..{max}");
             }
         }
+    }
+
+    #[test]
+    fn image_textures_hit_texel_centres_blend_between_and_repeat() {
+        // 2×2 texels over 0.2 m × 0.2 m: top row red, green; bottom row blue, white.
+        let px = [[255, 0, 0], [0, 255, 0], [0, 0, 255], [255, 255, 255]];
+        let t = TextureSampler::image(&px, 2, 2, [0.2, 0.2]).unwrap();
+        let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6);
+        assert!(close(t.sample(-0.05, 0.05), [1.0, 0.0, 0.0]));
+        assert!(close(t.sample(0.05, 0.05), [0.0, 1.0, 0.0]));
+        assert!(close(t.sample(-0.05, -0.05), [0.0, 0.0, 1.0]));
+        assert!(close(t.sample(0.05, -0.05), [1.0, 1.0, 1.0]));
+        // Half way between red and green.
+        assert!(close(t.sample(0.0, 0.05), [0.5, 0.5, 0.0]));
+        // One period (0.2 m) away in u and in v: the same texel.
+        assert!(close(t.sample(0.15, 0.05), [1.0, 0.0, 0.0]));
+        assert!(close(t.sample(-0.05, -0.35), [1.0, 0.0, 0.0]));
+        assert!(!t.is_flat());
+        // Degenerate images are refused.
+        assert!(TextureSampler::image(&px, 3, 2, [0.2, 0.2]).is_none());
+        assert!(TextureSampler::image(&px, 2, 2, [0.0, 0.2]).is_none());
+        assert!(TextureSampler::image(&[], 0, 0, [0.2, 0.2]).is_none());
     }
 }
