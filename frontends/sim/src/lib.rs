@@ -2,6 +2,7 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod arm;
 pub mod groundtruth;
 pub mod harness;
 pub mod points;

@@ -894,6 +894,8 @@ mod tests {
             pose: Pose::default(),
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: vec![Shape {
                 primitive: Primitive::Box {
                     size: [size, size, size],
@@ -1091,6 +1093,25 @@ mod tests {
             [6.0, 0.3, 0.05, -0.1, 0.0, -12.0, 2.0],
         ];
         scenes.push(("drawer, moving camera", pan));
+        // The arm pulls the drawer open 20 cm, lets go and rises out of the way.
+        let mut pulled = Scene::drawer();
+        pulled.bodies[1].keyframes.clear();
+        pulled.duration_secs = 3.0;
+        let h = crate::arm::SimArm::handle_position(&pulled, 1, 0.0).unwrap();
+        let mut arm = crate::arm::SimArm::attach(&mut pulled, h.into(), 0.0).unwrap();
+        arm.grasp(&pulled, 1).unwrap();
+        for k in 1..=90 {
+            if k == 61 {
+                arm.release();
+            }
+            let v = if k <= 60 {
+                Vector3::new(0.0, -0.1, 0.0)
+            } else {
+                Vector3::new(0.0, -0.05, 0.2)
+            };
+            arm.step(&mut pulled, f64::from(k) / 30.0, v).unwrap();
+        }
+        scenes.push(("drawer pulled by the arm", pulled));
         for (name, mut scene) in scenes {
             scene.noise = NoiseLevel::None;
             let cam = scene.camera;

@@ -57,6 +57,8 @@
 //! # joint = { type = "free" }
 //! # keyframes = [[t, q], ...]                   # revolute (rad) and prismatic (m)
 //! # free_keyframes = [[t, wx, wy, wz, vx, vy, vz], ...]   # free joints: ξ per keyframe
+//! # handle = [x, y, z]                          # grasp point for the sim arm (body frame)
+//! # limits = [lo, hi]                           # joint limits the sim arm respects
 //!
 //! [[bodies.shapes]]           # primitives of the last body, in its frame
 //! primitive = { type = "box", size = [0.6, 0.4, 0.02] }   # axis-aligned, centred at the origin
@@ -463,6 +465,12 @@ pub struct Body {
     /// Keyframes `[t, ωx, ωy, ωz, vx, vy, vz]` of a free joint, increasing in t.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub free_keyframes: Vec<[f64; 7]>,
+    /// Where a hand grasps the body (body frame, m): a door's knob, a drawer's pull.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub handle: Option<[f64; 3]>,
+    /// Joint limits `[lo, hi]` (rad or m) that arm-driven motion respects.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limits: Option<[f64; 2]>,
     /// The primitives.
     #[serde(default)]
     pub shapes: Vec<Shape>,
@@ -695,6 +703,14 @@ impl Scene {
             {
                 return Err(invalid(key("keyframes"), "not finite or not sorted by t"));
             }
+            if b.handle.is_some_and(|h| h.iter().any(|x| !x.is_finite())) {
+                return Err(invalid(key("handle"), "not finite"));
+            }
+            if b.limits
+                .is_some_and(|[lo, hi]| !(lo.is_finite() && hi.is_finite() && lo <= hi))
+            {
+                return Err(invalid(key("limits"), "must be finite with lo <= hi"));
+            }
             if b.free_keyframes.iter().flatten().any(|x| !x.is_finite())
                 || b.free_keyframes.windows(2).any(|w| w[1][0] < w[0][0])
             {
@@ -888,6 +904,8 @@ fn moving(
         pose,
         keyframes,
         free_keyframes: vec![],
+        handle: None,
+        limits: None,
         shapes,
     }
 }
@@ -929,6 +947,8 @@ fn pushed(name: &str, pose: Pose, poses: &[(f64, Se3)], shapes: Vec<Shape>) -> B
     Body {
         joint: Joint::Free,
         free_keyframes,
+        handle: None,
+        limits: None,
         ..moving(name, Joint::Free, pose, vec![], shapes)
     }
 }
@@ -958,6 +978,8 @@ fn scenery(shapes: Vec<Shape>) -> Body {
         pose: Pose::default(),
         keyframes: vec![],
         free_keyframes: vec![],
+        handle: None,
+        limits: None,
         shapes,
     }
 }
@@ -1177,6 +1199,15 @@ fn cabinet_scene(
         )),
         None => scenery.extend(drawer_shapes),
     }
+    // Grasp points at the front of the door's handle and the drawer's pull.
+    for b in &mut bodies {
+        let (handle, limits) = match b.name.as_str() {
+            "door" => ([w - 0.06, -0.04, 0.575], [0.0, deg(100.0)]),
+            _ => ([0.0, -0.06, 0.175], [0.0, 0.3]),
+        };
+        b.handle = Some(handle);
+        b.limits = Some(limits);
+    }
     bodies.insert(
         0,
         Body {
@@ -1186,6 +1217,8 @@ fn cabinet_scene(
             pose: Pose::default(),
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: scenery,
         },
     );
@@ -1301,6 +1334,11 @@ impl Scene {
                 },
             )],
         );
+        let cover = Body {
+            handle: Some([0.19, 0.0, 0.006]),
+            limits: Some([0.0, deg(170.0)]),
+            ..cover
+        };
         let scenery = Body {
             name: "static".into(),
             parent: None,
@@ -1308,6 +1346,8 @@ impl Scene {
             pose: Pose::default(),
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: scenery,
         };
         scene(
@@ -1401,7 +1441,14 @@ impl Scene {
             10.0,
             [0.3, -0.5, 0.5],
             [0.3, 0.2, 0.05],
-            vec![scenery(shapes), sliding],
+            vec![
+                scenery(shapes),
+                Body {
+                    handle: Some([0.555, 0.2, 0.07]),
+                    limits: Some([0.0, 0.45]),
+                    ..sliding
+                },
+            ],
         )
     }
 
@@ -1484,7 +1531,19 @@ impl Scene {
             15.0,
             [0.15, -0.3, 0.6],
             [0.1, 0.35, 0.0],
-            vec![scenery(shapes), link1, link2],
+            vec![
+                scenery(shapes),
+                Body {
+                    handle: Some([0.3, 0.2, 0.075]),
+                    limits: Some([-PI, PI]),
+                    ..link1
+                },
+                Body {
+                    handle: Some([0.54, 0.2, 0.11]),
+                    limits: Some([-PI, PI]),
+                    ..link2
+                },
+            ],
         )
     }
 
@@ -1552,7 +1611,15 @@ impl Scene {
             12.0,
             [0.1, -0.5, 0.55],
             [0.1, 0.3, 0.05],
-            vec![scenery(room(table_wood())), base, lid],
+            vec![
+                scenery(room(table_wood())),
+                base,
+                Body {
+                    handle: Some([0.0, -0.21, 0.01]),
+                    limits: Some([0.0, deg(135.0)]),
+                    ..lid
+                },
+            ],
         )
     }
 
@@ -1617,7 +1684,13 @@ impl Scene {
             31.0,
             [0.0, -0.75, 0.55],
             [0.0, 0.3, 0.22],
-            vec![scenery(shapes), globe],
+            vec![
+                scenery(shapes),
+                Body {
+                    handle: Some([0.0, 0.15, 0.245]),
+                    ..globe
+                },
+            ],
         )
     }
 
@@ -1671,6 +1744,10 @@ impl Scene {
                 },
             )],
         ));
+        if let Some(cover) = s.bodies.last_mut() {
+            cover.handle = Some([0.19, 0.0, 0.006]);
+            cover.limits = Some([0.0, deg(120.0)]);
+        }
         s
     }
 
@@ -1885,6 +1962,8 @@ impl Scene {
             },
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: half(0.002, [200, 40, 40]),
         };
         let opening = child(
@@ -1906,7 +1985,15 @@ impl Scene {
             6.0,
             [0.0, 0.0],
             0.55,
-            vec![scenery(room(table_wood())), fixed, opening],
+            vec![
+                scenery(room(table_wood())),
+                fixed,
+                Body {
+                    handle: Some([-0.15, 0.0, 0.008]),
+                    limits: Some([0.0, deg(90.0)]),
+                    ..opening
+                },
+            ],
         )
     }
 
@@ -1927,6 +2014,8 @@ impl Scene {
             pose: Pose::default(),
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: vec![cuboid(
                 [0.16, 0.035, 0.005],
                 [-0.08, 0.0, 0.003],
@@ -1980,7 +2069,20 @@ impl Scene {
             9.0,
             [0.05, 0.03],
             0.6,
-            vec![scenery(room(table_wood())), first, middle, last],
+            vec![
+                scenery(room(table_wood())),
+                first,
+                Body {
+                    handle: Some([0.1, 0.0, 0.0105]),
+                    limits: Some([-deg(90.0), deg(90.0)]),
+                    ..middle
+                },
+                Body {
+                    handle: Some([0.23, 0.0, 0.0155]),
+                    limits: Some([-deg(90.0), deg(90.0)]),
+                    ..last
+                },
+            ],
         )
     }
 
@@ -2046,6 +2148,8 @@ mod tests {
                     },
                     keyframes: vec![],
                     free_keyframes: vec![],
+                    handle: None,
+                    limits: None,
                     shapes: vec![],
                 },
                 Body {
@@ -2058,6 +2162,8 @@ mod tests {
                     },
                     keyframes,
                     free_keyframes: vec![],
+                    handle: None,
+                    limits: None,
                     shapes: vec![],
                 },
             ],
