@@ -883,9 +883,17 @@ pub fn project_psd<const N: usize>(p: SMatrix<f64, N, N>) -> Result<SMatrix<f64,
     Ok(repaired)
 }
 
-/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations, `A = V diag(λ) Vᵀ`.
-/// Any `N` without the type-level bounds nalgebra's solver needs; only used on the rare repair
-/// path, so simplicity beats speed.
+/// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations, `A = V diag(λ) Vᵀ`
+/// (eigenvalues unsorted, eigenvectors in the columns of `V`). Any `N` without the type-level
+/// bounds nalgebra's solver needs; used on the rare covariance repair path and for small
+/// matrices (Horn's 4×4 in [`crate::rigid_fit`]), so simplicity beats speed.
+#[must_use]
+pub fn symmetric_eigen<const N: usize>(
+    a: SMatrix<f64, N, N>,
+) -> (SVector<f64, N>, SMatrix<f64, N, N>) {
+    jacobi_eigen(a)
+}
+
 fn jacobi_eigen<const N: usize>(
     mut a: SMatrix<f64, N, N>,
 ) -> (SVector<f64, N>, SMatrix<f64, N, N>) {

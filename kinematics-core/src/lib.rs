@@ -18,4 +18,5 @@ pub mod math;
 #[cfg(feature = "alloc")]
 pub mod multi_body;
 pub mod rigid_body;
+pub mod rigid_fit;
 pub mod se3;
