@@ -94,6 +94,8 @@ struct Pair {
     /// Created once both references are known.
     filters: Option<JointPair>,
     pending_dt: f64,
+    /// The child was found after it started moving: its first measurement is not at rest.
+    born_moving: bool,
 }
 
 /// One pair of bodies with its selection.
@@ -150,6 +152,28 @@ impl KinematicModel {
         birth_cov: Matrix6<f64>,
         existing: &[(usize, BodyMeasurement)],
     ) -> Result<(), ModelError> {
+        self.add_body_since(id, centroid, birth_cov, existing, 0.0)
+    }
+
+    /// [`KinematicModel::add_body`] for a body whose motion began `elapsed_secs` before now:
+    /// its first measurement is the displacement over that time (a body found once it has
+    /// moved), so its pairs take `elapsed_secs` as the time of their first step.
+    ///
+    /// # Errors
+    /// [`ModelError::DuplicateBody`].
+    pub fn add_body_since(
+        &mut self,
+        id: usize,
+        centroid: Vector3<f64>,
+        birth_cov: Matrix6<f64>,
+        existing: &[(usize, BodyMeasurement)],
+        elapsed_secs: f64,
+    ) -> Result<(), ModelError> {
+        let elapsed = if elapsed_secs.is_finite() {
+            elapsed_secs.max(0.0)
+        } else {
+            0.0
+        };
         if self.bodies.iter().any(|b| b.id == id) {
             return Err(ModelError::DuplicateBody { id });
         }
@@ -165,10 +189,12 @@ impl KinematicModel {
                 },
                 reference_point: centroid,
                 filters: None,
-                pending_dt: 0.0,
+                pending_dt: elapsed,
+                born_moving: elapsed > 0.0,
             };
             if let Some(pr) = parent_ref {
-                pair.filters = Some(self.pair_filters(&pr, &pair.child_ref, centroid));
+                pair.filters =
+                    Some(self.pair_filters(&pr, &pair.child_ref, centroid, pair.born_moving));
             }
             self.pairs.push(pair);
         }
@@ -181,9 +207,15 @@ impl KinematicModel {
         parent_ref: &BodyMeasurement,
         child_ref: &BodyMeasurement,
         reference_point: Vector3<f64>,
+        born_moving: bool,
     ) -> JointPair {
-        JointPair::new(self.joint_params, self.selection, reference_point)
-            .with_reference_cov(parent_ref.cov, child_ref.cov)
+        let pair = JointPair::new(self.joint_params, self.selection, reference_point)
+            .with_reference_cov(parent_ref.cov, child_ref.cov);
+        if born_moving {
+            pair.moving_from_start()
+        } else {
+            pair
+        }
     }
 
     /// Ids of the bodies, in insertion order.
@@ -217,7 +249,12 @@ impl KinematicModel {
             if self.pairs[k].filters.is_none() {
                 let pair = &self.pairs[k];
                 let parent_ref = *p;
-                let filters = self.pair_filters(&parent_ref, &pair.child_ref, pair.reference_point);
+                let filters = self.pair_filters(
+                    &parent_ref,
+                    &pair.child_ref,
+                    pair.reference_point,
+                    pair.born_moving,
+                );
                 let pair = &mut self.pairs[k];
                 pair.parent_ref = Some(parent_ref);
                 pair.filters = Some(filters);

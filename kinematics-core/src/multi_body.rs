@@ -69,6 +69,15 @@ impl fmt::Display for MultiBodyError {
 
 impl core::error::Error for MultiBodyError {}
 
+/// Frames an unseen body follows its joint's prediction before it is held still.
+pub const COAST_MAX_FRAMES: usize = 10;
+
+/// Frames a pair must have been observed before its joint predicts the child's motion.
+pub const FEEDBACK_MIN_FRAMES: usize = 30;
+
+/// Probability the selected joint type must reach before it predicts the child's motion.
+pub const FEEDBACK_MIN_PROBABILITY: f64 = 0.9;
+
 /// A feature's current position (camera frame, m) and covariance; `None` when not observed.
 pub type FeatureSample = Option<(Vector3<f64>, Matrix3<f64>)>;
 
@@ -83,6 +92,8 @@ struct TrackedBody {
     stepped: bool,
     last_process: Option<ProcessKind>,
     last_inliers: usize,
+    /// Consecutive frames without an update.
+    unseen: usize,
 }
 
 /// What one body did in a step.
@@ -127,17 +138,38 @@ impl MultiBodyEstimator {
         birth_cov: Matrix3<f64>,
         velocity_std: [f64; 2],
     ) -> Result<(), MultiBodyError> {
+        let n = birth.len().max(1) as f64;
+        let centroid = birth.iter().sum::<Vector3<f64>>() / n;
+        self.add_body_with_state(
+            id,
+            birth,
+            birth_cov,
+            BodyState::at_rest(&centroid, velocity_std),
+            0.0,
+        )
+    }
+
+    /// Adds a body found after it started moving: `birth` are its features' positions at rest
+    /// (camera frame), `state` its displacement since then with velocity and covariance, reached
+    /// over `elapsed_secs`. The kinematic model measures its joints from the rest positions.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::DuplicateBody`], [`MultiBodyError::Body`] for an invalid state.
+    pub fn add_body_with_state(
+        &mut self,
+        id: usize,
+        birth: &[Vector3<f64>],
+        birth_cov: Matrix3<f64>,
+        state: BodyState,
+        elapsed_secs: f64,
+    ) -> Result<(), MultiBodyError> {
         if self.bodies.iter().any(|b| b.id == id) {
             return Err(MultiBodyError::DuplicateBody { id });
         }
         let n = birth.len().max(1) as f64;
         let centroid = birth.iter().sum::<Vector3<f64>>() / n;
-        let filter = RigidBodyFilter::new(
-            self.rigid,
-            BodyState::at_rest(&centroid, velocity_std),
-            centroid,
-        )
-        .map_err(|error| MultiBodyError::Body { id, error })?;
+        let filter = RigidBodyFilter::new(self.rigid, state, centroid)
+            .map_err(|error| MultiBodyError::Body { id, error })?;
         let birth_cov6 = birth_frame_cov(birth, &birth_cov);
         // The other bodies' frames now: a body that has not been updated yet is still at its own
         // birth and as uncertain as its birth observations.
@@ -160,7 +192,7 @@ impl MultiBodyEstimator {
             })
             .collect();
         self.model
-            .add_body(id, centroid, birth_cov6, &existing)
+            .add_body_since(id, centroid, birth_cov6, &existing, elapsed_secs)
             .map_err(MultiBodyError::Model)?;
         self.bodies.push(TrackedBody {
             id,
@@ -179,12 +211,16 @@ impl MultiBodyEstimator {
             stepped: false,
             last_process: None,
             last_inliers: 0,
+            unseen: 0,
         });
         Ok(())
     }
 
     /// One frame: `dt_secs` since the last one and, per body, the current positions of its
-    /// features in birth order (`None` = not observed this frame) with a covariance each.
+    /// features in birth order (`None` = not observed this frame) with a covariance each. A body
+    /// not listed (none of its features seen) coasts: for [`COAST_MAX_FRAMES`] frames it follows
+    /// the kinematic prediction from an updated parent when there is one, otherwise (and after
+    /// that) it keeps its pose with a growing uncertainty.
     /// Parents are updated before children so the kinematic prediction of a child uses the
     /// parent's fresh state.
     ///
@@ -200,6 +236,22 @@ impl MultiBodyEstimator {
         for bi in 0..self.bodies.len() {
             let id = self.bodies[bi].id;
             let Some((_, obs)) = observations.iter().find(|(i, _)| *i == id) else {
+                // Unseen: coast on the kinematic prediction from a parent for a few frames (a
+                // joint's constant rate would carry a lost door round for ever), then stay put.
+                let external = if self.bodies[bi].unseen < COAST_MAX_FRAMES {
+                    self.external_prediction(bi, dt_secs, &measured)
+                } else {
+                    None
+                };
+                let body = &mut self.bodies[bi];
+                body.unseen += 1;
+                if body.stepped {
+                    if let Err(error) = body.filter.coast(dt_secs, external.as_ref()) {
+                        first_error.get_or_insert(MultiBodyError::Body { id, error });
+                    }
+                }
+                body.last_process = None;
+                body.last_inliers = 0;
                 continue;
             };
             if obs.len() != self.bodies[bi].features.len() {
@@ -232,6 +284,7 @@ impl MultiBodyEstimator {
             // Restore birth order.
             restore_order(&mut body.features, obs);
             body.stepped = true;
+            body.unseen = 0;
             match result {
                 Ok(rep) => {
                     body.last_process = Some(rep.process);
@@ -272,6 +325,12 @@ impl MultiBodyEstimator {
             .model
             .connections()
             .filter(|j| j.child == child.id)
+            // Early selections are unreliable (a door's first degrees look like a slide): feed
+            // back only a joint that has been observed for a while and is clearly selected.
+            .filter(|j| {
+                j.frames >= FEEDBACK_MIN_FRAMES
+                    && j.probabilities[j.kind.index()] >= FEEDBACK_MIN_PROBABILITY
+            })
             .filter_map(|j| {
                 let parent = self.bodies.iter().find(|b| b.id == j.parent)?;
                 measured
@@ -299,6 +358,105 @@ impl MultiBodyEstimator {
             cov,
         };
         state.is_finite().then_some(state)
+    }
+
+    /// Appends a feature to body `id` with its position at the body's birth (`pose⁻¹ · current`
+    /// for a feature seen after the birth) and that position's covariance; returns its index in
+    /// the body's observation order.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::UnknownBody`].
+    pub fn add_feature(
+        &mut self,
+        id: usize,
+        birth: Vector3<f64>,
+        birth_cov: Matrix3<f64>,
+    ) -> Result<usize, MultiBodyError> {
+        let body = self
+            .bodies
+            .iter_mut()
+            .find(|b| b.id == id)
+            .ok_or(MultiBodyError::UnknownBody { id })?;
+        body.features.push(FeatureObservation {
+            birth,
+            birth_cov,
+            current: birth,
+            cov: birth_cov,
+        });
+        body.mask.push(false);
+        Ok(body.features.len() - 1)
+    }
+
+    /// Replaces feature `index` of body `id` (a slot freed by a lost feature) with a new one.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::UnknownBody`], [`MultiBodyError::FeatureCount`] for an index out of
+    /// range.
+    pub fn replace_feature(
+        &mut self,
+        id: usize,
+        index: usize,
+        birth: Vector3<f64>,
+        birth_cov: Matrix3<f64>,
+    ) -> Result<(), MultiBodyError> {
+        let body = self
+            .bodies
+            .iter_mut()
+            .find(|b| b.id == id)
+            .ok_or(MultiBodyError::UnknownBody { id })?;
+        let expected = body.features.len();
+        let f = body
+            .features
+            .get_mut(index)
+            .ok_or(MultiBodyError::FeatureCount {
+                id,
+                expected,
+                got: index + 1,
+            })?;
+        *f = FeatureObservation {
+            birth,
+            birth_cov,
+            current: birth,
+            cov: birth_cov,
+        };
+        Ok(())
+    }
+
+    /// Replaces the rigid-body parameters of body `id` (the others keep the estimator's).
+    ///
+    /// # Errors
+    /// [`MultiBodyError::UnknownBody`].
+    pub fn set_body_params(
+        &mut self,
+        id: usize,
+        params: RigidBodyParams,
+    ) -> Result<(), MultiBodyError> {
+        let body = self
+            .bodies
+            .iter_mut()
+            .find(|b| b.id == id)
+            .ok_or(MultiBodyError::UnknownBody { id })?;
+        body.filter.set_params(params);
+        Ok(())
+    }
+
+    /// Number of feature slots of body `id`.
+    #[must_use]
+    pub fn feature_count(&self, id: usize) -> Option<usize> {
+        self.bodies
+            .iter()
+            .find(|b| b.id == id)
+            .map(|b| b.features.len())
+    }
+
+    /// Birth position of feature `index` of body `id`.
+    #[must_use]
+    pub fn feature_birth(&self, id: usize, index: usize) -> Option<Vector3<f64>> {
+        self.bodies
+            .iter()
+            .find(|b| b.id == id)
+            .and_then(|b| b.features.get(index))
+            .map(|f| f.birth)
     }
 
     /// The kinematic model.

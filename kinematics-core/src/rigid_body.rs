@@ -340,6 +340,12 @@ impl RigidBodyFilter {
         &self.params
     }
 
+    /// Replaces the parameters (e.g. a near-zero process noise for the static environment of
+    /// a fixed camera).
+    pub fn set_params(&mut self, params: RigidBodyParams) {
+        self.params = params;
+    }
+
     /// Constant-velocity prediction of the state `dt_secs` ahead (used for KLT guesses too).
     ///
     /// # Errors
@@ -379,6 +385,28 @@ impl RigidBodyFilter {
             velocity: Twist::ZERO,
             cov,
         })
+    }
+
+    /// Advances the state without measurements, for a body none of whose features is seen: to
+    /// `external` (the kinematic level's prediction) when given, else by the sudden-stop model
+    /// (a body lost from view is assumed to stay where it was last seen, ever less certainly).
+    ///
+    /// # Errors
+    /// [`RigidBodyError::InvalidDt`]; [`RigidBodyError::NonFiniteState`] for a non-finite external
+    /// state. The state is unchanged then.
+    pub fn coast(
+        &mut self,
+        dt_secs: f64,
+        external: Option<&BodyState>,
+    ) -> Result<(), RigidBodyError> {
+        check_dt(dt_secs)?;
+        let next = match external {
+            Some(e) if e.is_finite() => *e,
+            Some(_) => return Err(RigidBodyError::NonFiniteState),
+            None => self.predict_stop(dt_secs)?,
+        };
+        self.state = next;
+        Ok(())
     }
 
     /// `true` when the velocity differs from zero by more than

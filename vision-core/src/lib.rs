@@ -10,4 +10,6 @@ extern crate std;
 
 pub mod camera;
 pub mod image;
+#[cfg(feature = "alloc")]
+pub mod online;
 pub mod source;

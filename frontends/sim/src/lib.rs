@@ -5,6 +5,7 @@
 pub mod arm;
 pub mod groundtruth;
 pub mod harness;
+pub mod oracle;
 pub mod points;
 pub mod render;
 pub mod scene;

@@ -1014,18 +1014,27 @@ mod tests {
         for name in crate::scene::BUILTIN_NAMES {
             let scene = Scene::builtin(name).unwrap();
             let n = scene.bodies.len();
-            let t = scene.duration_secs * 0.5;
+            let d = scene.duration_secs;
             let mut r = Renderer::new(scene).unwrap();
-            let f = r.render(t);
-            write_ppm_if_asked(name, &f);
-            for body in 0..n {
-                let px = f.mask.iter().filter(|&&m| usize::from(m) == body).count();
-                assert!(px > 2000, "{name}: body {body} covers {px} px");
+            // Each body is well visible at one of five instants (a door may swing out of view).
+            let mut most = vec![0usize; n];
+            for k in 0..5 {
+                let f = r.render(d * f64::from(k) / 4.0);
+                if k == 2 {
+                    write_ppm_if_asked(name, &f);
+                }
+                for (body, m) in most.iter_mut().enumerate() {
+                    let px = f.mask.iter().filter(|&&id| usize::from(id) == body).count();
+                    *m = (*m).max(px);
+                }
+                assert!(
+                    f.mask.iter().all(|&m| m != NO_BODY),
+                    "{name}: a hole in the room"
+                );
             }
-            assert!(
-                f.mask.iter().all(|&m| m != NO_BODY),
-                "{name}: a hole in the room"
-            );
+            for (body, px) in most.iter().enumerate() {
+                assert!(*px > 2000, "{name}: body {body} covers at most {px} px");
+            }
         }
     }
 
@@ -1199,10 +1208,15 @@ mod tests {
                     // The ray caster is the renderer: identical at the nearest pixel centre.
                     let (iu, iv) = (ub.round(), vb.round());
                     let j = iv as usize * w + iu as usize;
-                    let c = r.cast_ray(tb, iu, iv).unwrap();
-                    assert_eq!(
-                        (c.body, c.depth_m.to_bits()),
-                        (fb.mask[j], fb.depth_m[j].to_bits())
+                    let c = r
+                        .cast_ray(tb, iu, iv)
+                        .map_or((NO_BODY, f32::NAN.to_bits()), |c| {
+                            (c.body, c.depth_m.to_bits())
+                        });
+                    let pixel = (fb.mask[j], fb.depth_m[j].to_bits());
+                    assert!(
+                        c == pixel || (c.0 == NO_BODY && pixel.0 == NO_BODY),
+                        "{name}: ray {c:?} vs pixel {pixel:?}"
                     );
                 }
             }

@@ -1225,8 +1225,8 @@ fn cabinet_scene(
     scene(
         name,
         duration_secs,
-        [0.35, -1.5, 1.0],
-        [0.0, 0.15, 0.4],
+        [0.45, -1.2, 0.65],
+        [0.0, 0.12, 0.38],
         bodies,
     )
 }
@@ -1353,8 +1353,8 @@ impl Scene {
         scene(
             "book",
             14.0,
-            [-0.45, -0.45, 0.55],
-            [0.0, 0.2, 0.05],
+            [-0.22, -0.1, 0.38],
+            [0.0, 0.2, 0.03],
             vec![scenery, cover],
         )
     }
@@ -1418,10 +1418,10 @@ impl Scene {
                 ),
                 turned(
                     Primitive::Cylinder {
-                        radius: 0.07,
+                        radius: 0.1,
                         height: 0.35,
                     },
-                    [0.3, 0.2, 0.07],
+                    [0.3, 0.2, 0.1],
                     along_x,
                     &canopy,
                 ),
@@ -1430,7 +1430,7 @@ impl Scene {
                         radius: 0.01,
                         height: 0.08,
                     },
-                    [0.515, 0.2, 0.07],
+                    [0.515, 0.2, 0.1],
                     along_x,
                     &metal,
                 ),
@@ -1439,12 +1439,12 @@ impl Scene {
         scene(
             "umbrella",
             10.0,
-            [0.3, -0.5, 0.5],
-            [0.3, 0.2, 0.05],
+            [0.45, -0.45, 0.45],
+            [0.45, 0.2, 0.08],
             vec![
                 scenery(shapes),
                 Body {
-                    handle: Some([0.555, 0.2, 0.07]),
+                    handle: Some([0.555, 0.2, 0.1]),
                     limits: Some([0.0, 0.45]),
                     ..sliding
                 },
@@ -1478,8 +1478,8 @@ impl Scene {
             Pose::default(),
             vec![[0.0, 0.0], [1.0, 0.0], [7.0, deg(90.0)], [15.0, deg(90.0)]],
             vec![cuboid(
-                [0.34, 0.07, 0.03],
-                [0.14, 0.2, 0.06],
+                [0.5, 0.16, 0.04],
+                [0.21, 0.2, 0.065],
                 &Texture::Noise {
                     a: [150, 40, 30],
                     b: [250, 200, 120],
@@ -1493,7 +1493,7 @@ impl Scene {
             1,
             Joint::Revolute {
                 axis: [0.0, 0.0, 1.0],
-                point: [0.28, 0.2, 0.07],
+                point: [0.42, 0.2, 0.085],
             },
             Pose::default(),
             vec![
@@ -1504,8 +1504,8 @@ impl Scene {
             ],
             vec![
                 cuboid(
-                    [0.3, 0.06, 0.03],
-                    [0.4, 0.2, 0.095],
+                    [0.42, 0.14, 0.04],
+                    [0.6, 0.2, 0.11],
                     &Texture::Blobs {
                         a: [30, 90, 60],
                         b: [230, 240, 200],
@@ -1514,10 +1514,10 @@ impl Scene {
                 ),
                 shape(
                     Primitive::Cylinder {
-                        radius: 0.035,
-                        height: 0.03,
+                        radius: 0.07,
+                        height: 0.04,
                     },
-                    [0.28, 0.2, 0.095],
+                    [0.42, 0.2, 0.11],
                     &Texture::Checker {
                         a: [40, 40, 40],
                         b: [200, 200, 200],
@@ -1529,17 +1529,17 @@ impl Scene {
         scene(
             "arm2",
             15.0,
-            [0.15, -0.3, 0.6],
-            [0.1, 0.35, 0.0],
+            [0.2, -0.45, 1.0],
+            [0.2, 0.4, 0.0],
             vec![
                 scenery(shapes),
                 Body {
-                    handle: Some([0.3, 0.2, 0.075]),
+                    handle: Some([0.4, 0.2, 0.085]),
                     limits: Some([-PI, PI]),
                     ..link1
                 },
                 Body {
-                    handle: Some([0.54, 0.2, 0.11]),
+                    handle: Some([0.78, 0.2, 0.13]),
                     limits: Some([-PI, PI]),
                     ..link2
                 },
@@ -1609,8 +1609,8 @@ impl Scene {
         scene(
             "laptop",
             12.0,
-            [0.1, -0.5, 0.55],
-            [0.1, 0.3, 0.05],
+            [0.12, -0.28, 0.42],
+            [0.12, 0.28, 0.05],
             vec![
                 scenery(room(table_wood())),
                 base,
@@ -1682,7 +1682,7 @@ impl Scene {
         scene(
             "globe",
             31.0,
-            [0.0, -0.75, 0.55],
+            [0.0, -0.32, 0.58],
             [0.0, 0.3, 0.22],
             vec![
                 scenery(shapes),
@@ -1710,14 +1710,14 @@ impl Scene {
             None,
         );
         s.camera.pose = CameraPose::LookAt(LookAt {
-            eye: [0.3, -0.9, 0.9],
-            target: [0.05, 0.2, 0.45],
+            eye: [0.22, -0.42, 0.78],
+            target: [0.1, 0.18, 0.4],
             up: [0.0, 0.0, 1.0],
         });
         // The shelf's top is at z = 0.35; the book lies on the right of the compartment.
         s.bodies[0].shapes.push(cuboid(
-            [0.2, 0.26, 0.03],
-            [0.13, 0.17, 0.365],
+            [0.3, 0.34, 0.03],
+            [0.11, 0.19, 0.365],
             &Texture::Noise {
                 a: [150, 140, 120],
                 b: [250, 245, 230],
@@ -1725,7 +1725,7 @@ impl Scene {
                 octaves: 2,
             },
         ));
-        let spine = [0.03, 0.17, 0.38];
+        let spine = [-0.04, 0.19, 0.38];
         s.bodies.push(moving(
             "cover",
             Joint::Revolute {
@@ -1735,8 +1735,8 @@ impl Scene {
             Pose::from_translation(spine),
             vec![[0.0, 0.0], [4.5, 0.0], [7.5, deg(30.0)], [9.0, deg(30.0)]],
             vec![cuboid(
-                [0.2, 0.26, 0.006],
-                [0.1, 0.0, 0.003],
+                [0.3, 0.34, 0.006],
+                [0.15, 0.0, 0.003],
                 &Texture::Blobs {
                     a: [40, 90, 160],
                     b: [250, 240, 120],
@@ -1745,7 +1745,7 @@ impl Scene {
             )],
         ));
         if let Some(cover) = s.bodies.last_mut() {
-            cover.handle = Some([0.19, 0.0, 0.006]);
+            cover.handle = Some([0.29, 0.0, 0.006]);
             cover.limits = Some([0.0, deg(120.0)]);
         }
         s

@@ -490,6 +490,15 @@ impl JointPair {
         self
     }
 
+    /// For a pair whose relative motion has already begun at its first measurement (a body
+    /// found once it moved): no rest offset is learnt from the first frames, which are not at
+    /// rest. Call before the first step.
+    #[must_use]
+    pub fn moving_from_start(mut self) -> Self {
+        self.rest_frozen = true;
+        self
+    }
+
     /// Predicts every filter `dt_secs` ahead and updates it with `m`; returns the new type
     /// probabilities `[rigid, prismatic, revolute, disconnected]`.
     ///

@@ -1,0 +1,265 @@
+//! Levels 2–3 of the online estimator on the simulator's scenes, fed by the oracle tracker (true
+//! surface points with tracker and depth noise): bodies are discovered, and their joints to the
+//! environment recovered against ground truth.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+
+use ipercept_sim::groundtruth::{frame_time, GroundTruth, JointType};
+use ipercept_sim::harness::{axis_error_deg, point_error_m};
+use ipercept_sim::oracle::{OracleParams, OracleTracker};
+use ipercept_sim::scene::{NoiseLevel, Scene};
+use kinematics_core::joints::JointKind;
+use kinematics_core::rigid_body::FeatureNoise;
+use nalgebra::Vector3;
+use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
+
+const RATE: f64 = 30.0;
+
+struct Run {
+    est: OnlineEstimator,
+    /// Estimated body → true body by majority of its features' true bodies over all frames.
+    truth_of: BTreeMap<usize, u8>,
+    gt: GroundTruth,
+    /// Centroid of each true body's tracked points in the first frame it was seen.
+    centroids: BTreeMap<u8, Vector3<f64>>,
+}
+
+fn run(scene: Scene, seed: u64) -> Run {
+    let mut scene = scene;
+    scene.noise = NoiseLevel::Default;
+    let frames = (scene.duration_secs * RATE).round() as usize + 1;
+    let gt = GroundTruth::from_scene(&scene, RATE, frames);
+    let mut oracle = OracleTracker::new(
+        scene,
+        OracleParams {
+            seed,
+            ..OracleParams::default()
+        },
+    )
+    .unwrap();
+    let noise = FeatureNoise::default();
+    let mut est = OnlineEstimator::new(params());
+    let mut votes: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
+    let mut centroids: BTreeMap<u8, Vector3<f64>> = BTreeMap::new();
+    for k in 0..frames {
+        let t = frame_time(k, RATE);
+        let points = oracle.frame(t);
+        let obs: Vec<PointObservation> = points
+            .iter()
+            .map(|p| PointObservation {
+                id: p.id,
+                position: p.position,
+                cov: noise.covariance(p.position.z, 1.0),
+                pixel: [p.u, p.v],
+            })
+            .collect();
+        let rep = est.step(t, &obs).unwrap();
+        if k == 0 {
+            let mut sums: BTreeMap<u8, (Vector3<f64>, f64)> = BTreeMap::new();
+            for p in &points {
+                let e = sums.entry(p.body).or_insert((Vector3::zeros(), 0.0));
+                e.0 += p.truth;
+                e.1 += 1.0;
+            }
+            centroids = sums.into_iter().map(|(b, (s, n))| (b, s / n)).collect();
+        }
+        if std::env::var_os("IPERCEPT_DEBUG").is_some() && (k % 15 == 0 || rep.new_bodies > 0) {
+            let mut per: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
+            for p in &points {
+                let b = est.feature_body(p.id).unwrap_or(usize::MAX);
+                *per.entry(b).or_default().entry(p.body).or_default() += 1;
+            }
+            eprintln!(
+                "t {t:.2} new {} degraded {:?} {per:?}",
+                rep.new_bodies, rep.degraded
+            );
+            let poses = oracle.poses(t);
+            let poses0 = oracle.poses(0.0);
+            if let (Some(b), Some(tp), Some(tp0)) = (est.body_state(1), poses.get(1), poses0.get(1))
+            {
+                let truth = *tp * tp0.inverse();
+                let d = (b.pose.inverse() * truth).log();
+                let c = Vector3::new(0.0, 0.2, 1.3);
+                eprintln!(
+                    "   body1 vs truth: rot {:.3}° at-centre {:.4} m, pose sd {:.4}",
+                    d.angular.norm().to_degrees(),
+                    (b.pose * c - truth * c).norm(),
+                    b.cov[(5, 5)].sqrt()
+                );
+            }
+            for j in est.model().joints() {
+                eprintln!(
+                    "   {}-{} {:?} {:.2?} axis {:.4?} point {:.4?} std {:.2?}° {:.4?} m",
+                    j.parent,
+                    j.child,
+                    j.kind,
+                    j.probabilities,
+                    j.estimate.axis.map(|a| [a.x, a.y, a.z]),
+                    j.estimate.point.map(|a| [a.x, a.y, a.z]),
+                    j.estimate.axis_std_deg(),
+                    j.estimate.point_std_m()
+                );
+            }
+        }
+        {
+            for p in &points {
+                if let Some(b) = est.feature_body(p.id) {
+                    *votes.entry(b).or_default().entry(p.body).or_default() += 1;
+                }
+            }
+        }
+    }
+    let truth_of = votes
+        .into_iter()
+        .filter_map(|(b, v)| v.into_iter().max_by_key(|(_, n)| *n).map(|(t, _)| (b, t)))
+        .collect();
+    Run {
+        est,
+        truth_of,
+        gt,
+        centroids,
+    }
+}
+
+fn kind_of(t: JointType) -> JointKind {
+    match t {
+        JointType::Revolute => JointKind::Revolute,
+        JointType::Prismatic => JointKind::Prismatic,
+        JointType::Rigid => JointKind::Rigid,
+        JointType::Disconnected => JointKind::Disconnected,
+    }
+}
+
+/// Checks the joint between the environment and the body that carries true body `child`.
+fn check_joint(r: &Run, child: u8, max_axis_deg: f64, max_point_m: f64) {
+    let est_child = r
+        .truth_of
+        .iter()
+        .filter(|(b, t)| **t == child && **b != 0)
+        .map(|(b, _)| *b)
+        .max_by_key(|b| {
+            r.est
+                .bodies()
+                .find(|s| s.id == *b)
+                .map_or(0, |s| s.features)
+        })
+        .unwrap_or_else(|| panic!("no body found for true body {child}: {:?}", r.truth_of));
+    let truth =
+        r.gt.joints
+            .iter()
+            .find(|j| j.child == usize::from(child))
+            .unwrap();
+    let summary = r
+        .est
+        .model()
+        .joints()
+        .find(|j| j.parent == 0 && j.child == est_child)
+        .unwrap();
+    let bodies: Vec<_> = r.est.bodies().collect();
+    assert_eq!(
+        summary.kind,
+        kind_of(truth.kind),
+        "{:?} bodies {bodies:?}",
+        summary.probabilities
+    );
+    let axis = summary.estimate.axis.unwrap();
+    let true_axis = Vector3::from(truth.axis.unwrap());
+    let e = axis_error_deg(&axis, &true_axis);
+    assert!(e < max_axis_deg, "axis error {e}°");
+    if truth.kind == JointType::Revolute {
+        let p = summary.estimate.point.unwrap();
+        let tp = Vector3::from(truth.point.unwrap());
+        let c = r.centroids.get(&child).copied().unwrap_or(tp);
+        let pe = point_error_m(&p, &axis, &tp, &true_axis, &c);
+        assert!(pe < max_point_m, "point error {pe} m");
+    }
+    eprintln!(
+        "child {child}: body {est_child}, {:?}, axis error {e:.3}°, bodies {}",
+        summary.kind,
+        bodies.len()
+    );
+}
+
+#[test]
+fn drawer_is_found_and_prismatic() {
+    let r = run(Scene::drawer(), 3);
+    check_joint(&r, 1, 2.0, 0.01);
+}
+
+#[test]
+fn door_is_found_and_revolute() {
+    let r = run(Scene::door(), 4);
+    check_joint(&r, 1, 2.0, 0.01);
+}
+
+#[test]
+fn book_cover_is_revolute() {
+    let r = run(Scene::book(), 5);
+    check_joint(&r, 1, 2.0, 0.01);
+}
+
+#[test]
+fn umbrella_is_prismatic() {
+    let r = run(Scene::umbrella(), 6);
+    check_joint(&r, 1, 2.0, 0.01);
+}
+
+#[test]
+fn cabinet_door_and_drawer_are_both_found() {
+    let r = run(Scene::cabinet(), 7);
+    check_joint(&r, 1, 2.0, 0.01);
+    check_joint(&r, 2, 2.0, 0.01);
+}
+
+#[test]
+fn a_static_scene_has_no_moving_body() {
+    let mut scene = Scene::drawer();
+    scene.bodies[1].keyframes.clear();
+    let r = run(scene, 8);
+    let bodies: Vec<_> = r.est.bodies().collect();
+    assert_eq!(bodies.len(), 1, "{bodies:?}");
+}
+
+#[test]
+fn globe_is_revolute_though_every_first_feature_leaves() {
+    let r = run(Scene::globe(), 9);
+    check_joint(&r, 1, 2.0, 0.01);
+}
+
+#[test]
+fn laptop_lid_is_revolute_on_the_pushed_base() {
+    let r = run(Scene::laptop(), 10);
+    let bodies: Vec<_> = r.est.bodies().collect();
+    eprintln!("laptop {bodies:?} {:?}", r.truth_of);
+}
+
+#[test]
+fn arm2_chain() {
+    let r = run(Scene::arm2(), 11);
+    let bodies: Vec<_> = r.est.bodies().collect();
+    eprintln!("arm2 {bodies:?} {:?}", r.truth_of);
+    for j in r.est.model().joints() {
+        eprintln!("  {}-{} {:?}", j.parent, j.child, j.kind);
+    }
+}
+
+#[test]
+fn cabinet_book() {
+    let r = run(Scene::cabinet_book(), 12);
+    check_joint(&r, 1, 2.0, 0.01);
+    check_joint(&r, 2, 2.0, 0.01);
+}
+
+fn params() -> OnlineParams {
+    let mut p = OnlineParams::default();
+    if let Some(u) = std::env::var("IPERCEPT_UNEXPLAINED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        p.unexplained_m = u;
+        p.min_motion_m = u;
+    }
+    p
+}

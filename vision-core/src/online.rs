@@ -1,0 +1,831 @@
+//! The online multi-level estimator of paper 004 (section IV), levels 2 and 3 with body
+//! discovery: from 3-D feature observations (level 1: tracked pixels with depth) to rigid bodies
+//! and the joints between them, frame by frame.
+//!
+//! # What happens in a frame
+//!
+//! 1. Every body's rigid-body filter is updated with the features assigned to it; the kinematic
+//!    model is updated with the bodies' poses, and predicts the children's motion back to the
+//!    rigid-body level ([`kinematics_core::multi_body`]).
+//! 2. A feature its body no longer explains (further than
+//!    [`OnlineParams::unexplained_m`] from its predicted position for
+//!    [`OnlineParams::miss_frames`] frames in a row) leaves the body. It remembers where it would
+//!    be had it stayed: its *rest* position on the old body.
+//! 3. Features that left the same body are given to RANSAC ([`ransac_rigid`]): a rigid motion
+//!    from their rest positions to where they are that at least
+//!    [`OnlineParams::min_new_body_features`] agree on, displacing them by more than
+//!    [`OnlineParams::min_motion_m`], is a new body. Its frame is born at the rest positions, so
+//!    the joint to the old body is measured from rest, and its state starts at the RANSAC
+//!    displacement with the velocity of the last frame's motion.
+//! 4. A feature seen for the first time is assigned, once it has been tracked for
+//!    [`OnlineParams::assign_frames`] frames, to the body whose motion over those frames explains
+//!    its own best (within half of [`OnlineParams::unexplained_m`]).
+//! 5. A feature not seen for [`OnlineParams::lost_frames`] frames is forgotten; its slot in the
+//!    body is reused.
+//!
+//! Body 0 is the static environment: every feature of the first frame starts on it. Bodies
+//! whose features are all lost are kept (not updated), not deleted.
+//!
+//! Deterministic: the same observations give the same model; time comes from the timestamps.
+
+use alloc::collections::BTreeMap;
+use alloc::vec;
+use alloc::vec::Vec;
+use core::fmt;
+
+use kinematics_core::joints::{JointParams, SelectionParams};
+use kinematics_core::kinematic_model::KinematicModel;
+use kinematics_core::multi_body::{FeatureSample, MultiBodyError, MultiBodyEstimator};
+use kinematics_core::rigid_body::{BodyState, RigidBodyParams};
+use kinematics_core::rigid_fit::{fit_rigid, ransac_rigid, RansacParams};
+use kinematics_core::se3::{Se3, Twist};
+use nalgebra::{Matrix3, Vector3};
+
+/// Parameters of the online estimator; defaults from paper 004 where it gives them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OnlineParams {
+    /// Rigid-body filters.
+    pub rigid: RigidBodyParams,
+    /// Joint filters.
+    pub joints: JointParams,
+    /// Joint model selection.
+    pub selection: SelectionParams,
+    /// A feature further than this from where its body predicts it is unexplained (m; paper:
+    /// 2 cm).
+    pub unexplained_m: f64,
+    /// Consecutive unexplained frames before a feature leaves its body (default 3).
+    pub miss_frames: usize,
+    /// Agreeing features needed for a new body (paper: f_min = 15).
+    pub min_new_body_features: usize,
+    /// A new body must have moved its features at least this far from rest (m; default 0.02).
+    pub min_motion_m: f64,
+    /// RANSAC for new bodies (threshold default 1 cm).
+    pub ransac: RansacParams,
+    /// Frames a new feature is tracked before it is assigned to a body (default 5).
+    pub assign_frames: usize,
+    /// Frames a feature may go unseen before it is forgotten (default 5).
+    pub lost_frames: usize,
+    /// Velocity standard deviations `[rad/s, m/s]` of a body at its birth (default
+    /// `[0.5, 0.2]`).
+    pub birth_velocity_std: [f64; 2],
+    /// Pixel samples kept per body for `model.json` (default 2000).
+    pub pixel_samples_per_body: usize,
+    /// Process noise `[angular, linear]` (spectral densities as in [`RigidBodyParams`]) of body
+    /// 0, the static environment; `None` treats it as any body (a moving camera). Default
+    /// `Some([1e-6, 1e-7])`: a fixed camera, so body 0 cannot follow a large moving part (a
+    /// door filling most of the view) and the parts leave it instead.
+    pub environment_accel_psd: Option<[f64; 2]>,
+}
+
+impl Default for OnlineParams {
+    fn default() -> Self {
+        Self {
+            rigid: RigidBodyParams::default(),
+            joints: JointParams::default(),
+            selection: SelectionParams::default(),
+            unexplained_m: 0.02,
+            miss_frames: 3,
+            min_new_body_features: 15,
+            min_motion_m: 0.02,
+            ransac: RansacParams::default(),
+            assign_frames: 5,
+            lost_frames: 5,
+            birth_velocity_std: [0.5, 0.2],
+            pixel_samples_per_body: 2000,
+            environment_accel_psd: Some([1e-6, 1e-7]),
+        }
+    }
+}
+
+/// One feature observed in one frame (level 1's output).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointObservation {
+    /// Stable feature id.
+    pub id: u64,
+    /// Position (camera frame, m).
+    pub position: Vector3<f64>,
+    /// Its covariance.
+    pub cov: Matrix3<f64>,
+    /// Pixel position `[u, v]` (for the model's pixel samples).
+    pub pixel: [f64; 2],
+}
+
+/// Why a frame was refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum OnlineError {
+    /// The timestamp is not finite.
+    BadTime,
+    /// The timestamp is before the previous frame's.
+    TimeBackwards {
+        /// This frame's timestamp (s).
+        t: f64,
+        /// The previous frame's (s).
+        previous: f64,
+    },
+}
+
+impl fmt::Display for OnlineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BadTime => f.write_str("frame timestamp is not finite"),
+            Self::TimeBackwards { t, previous } => {
+                write!(
+                    f,
+                    "frame at {t} s comes before the previous one at {previous} s"
+                )
+            }
+        }
+    }
+}
+
+impl core::error::Error for OnlineError {}
+
+/// What a frame did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameReport {
+    /// Bodies after the frame.
+    pub bodies: usize,
+    /// Bodies found in this frame.
+    pub new_bodies: usize,
+    /// Observations used (finite, within a body or waiting for one).
+    pub observations: usize,
+    /// A body or pair that failed to update (the others were updated); the estimator goes on.
+    pub degraded: Option<MultiBodyError>,
+}
+
+/// A body as the estimator sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodySummary {
+    /// Id (0 = the static environment).
+    pub id: usize,
+    /// Features assigned now.
+    pub features: usize,
+    /// Of those, observed in the last frame.
+    pub observed: usize,
+    /// Displacement since its birth.
+    pub pose: Se3,
+    /// Frame of its birth.
+    pub born_frame: usize,
+}
+
+/// Frames of body pose history kept for assigning new features.
+const POSE_HISTORY: usize = 32;
+
+/// Residuals within this of each other (plus 50 %) do not tell two bodies apart (m).
+const AMBIGUOUS_M: f64 = 0.002;
+
+#[derive(Debug, Clone)]
+struct Feature {
+    /// `(body id, slot)` while assigned.
+    assigned: Option<(usize, usize)>,
+    /// Birth position in the assigned body.
+    birth: Vector3<f64>,
+    /// Consecutive frames its body did not explain it.
+    misses: usize,
+    /// Time of the first miss of the current run.
+    first_miss_t: f64,
+    /// After leaving a body: `(old body, birth in it)`, i.e. its rest position there.
+    left: Option<(usize, Vector3<f64>)>,
+    position: Vector3<f64>,
+    previous: Option<Vector3<f64>>,
+    cov: Matrix3<f64>,
+    pixel: [f64; 2],
+    /// Frame of the last observation.
+    seen: usize,
+    /// First observation (frame, position), for assignment by displacement.
+    first: (usize, Vector3<f64>),
+}
+
+#[derive(Debug, Clone)]
+struct BodyTrack {
+    id: usize,
+    slots: Vec<Option<u64>>,
+    free_slots: Vec<usize>,
+    /// `(frame, pose, measured)` of the last [`POSE_HISTORY`] frames, oldest first; `measured`
+    /// is false for frames the body coasted through unseen.
+    history: Vec<(usize, Se3, bool)>,
+    pixels: Vec<(usize, f64, f64)>,
+    observed: usize,
+    born_frame: usize,
+    /// The body it split from and that body's pose at the split.
+    origin: Option<(usize, Se3)>,
+}
+
+impl BodyTrack {
+    fn new(id: usize, frame: usize) -> Self {
+        Self {
+            id,
+            slots: Vec::new(),
+            free_slots: Vec::new(),
+            history: Vec::with_capacity(POSE_HISTORY),
+            pixels: Vec::new(),
+            observed: 0,
+            born_frame: frame,
+            origin: None,
+        }
+    }
+
+    fn pose_at(&self, frame: usize) -> Option<Se3> {
+        self.history
+            .iter()
+            .find(|(f, _, _)| *f == frame)
+            .map(|(_, p, _)| *p)
+    }
+
+    /// `true` when the body was measured in every frame from `first` to the last.
+    fn measured_since(&self, first: usize) -> bool {
+        self.history.first().is_some_and(|h| h.0 <= first)
+            && self
+                .history
+                .iter()
+                .filter(|(f, _, _)| *f >= first)
+                .all(|(_, _, m)| *m)
+    }
+
+    fn assigned(&self) -> usize {
+        self.slots.iter().filter(|s| s.is_some()).count()
+    }
+}
+
+/// The estimator; see the module docs.
+#[derive(Debug, Clone)]
+pub struct OnlineEstimator {
+    params: OnlineParams,
+    est: MultiBodyEstimator,
+    bodies: Vec<BodyTrack>,
+    features: BTreeMap<u64, Feature>,
+    frame: usize,
+    last_t: Option<f64>,
+    next_body: usize,
+}
+
+fn finite_obs(o: &PointObservation) -> bool {
+    o.position.iter().all(|x| x.is_finite())
+        && o.cov.iter().all(|x| x.is_finite())
+        && o.pixel.iter().all(|x| x.is_finite())
+}
+
+impl OnlineEstimator {
+    /// An estimator that has seen nothing.
+    #[must_use]
+    pub fn new(params: OnlineParams) -> Self {
+        Self {
+            est: MultiBodyEstimator::new(params.rigid, params.joints, params.selection),
+            params,
+            bodies: Vec::new(),
+            features: BTreeMap::new(),
+            frame: 0,
+            last_t: None,
+            next_body: 0,
+        }
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &OnlineParams {
+        &self.params
+    }
+
+    /// Frames processed.
+    #[must_use]
+    pub fn frames(&self) -> usize {
+        self.frame
+    }
+
+    /// The kinematic model (bodies by id, a pair for every two bodies).
+    #[must_use]
+    pub fn model(&self) -> &KinematicModel {
+        self.est.model()
+    }
+
+    /// The filtered state of body `id`.
+    #[must_use]
+    pub fn body_state(&self, id: usize) -> Option<&BodyState> {
+        self.est.body_state(id)
+    }
+
+    /// The bodies, in order of birth.
+    pub fn bodies(&self) -> impl Iterator<Item = BodySummary> + '_ {
+        self.bodies.iter().map(|b| BodySummary {
+            id: b.id,
+            features: b.assigned(),
+            observed: b.observed,
+            pose: self.est.body_state(b.id).map_or(Se3::IDENTITY, |s| s.pose),
+            born_frame: b.born_frame,
+        })
+    }
+
+    /// Pixel samples `(frame, u, v)` of body `id`'s features (frame = index of the step).
+    #[must_use]
+    pub fn pixel_samples(&self, id: usize) -> &[(usize, f64, f64)] {
+        self.bodies
+            .iter()
+            .find(|b| b.id == id)
+            .map_or(&[], |b| &b.pixels)
+    }
+
+    /// The body a feature is assigned to.
+    #[must_use]
+    pub fn feature_body(&self, feature: u64) -> Option<usize> {
+        self.features
+            .get(&feature)
+            .and_then(|f| f.assigned)
+            .map(|a| a.0)
+    }
+
+    /// Where feature `id` is predicted `dt_secs` after the last frame (camera frame): its body's
+    /// constant-velocity prediction applied to its birth position, else its last position. For
+    /// level 1's tracker guesses.
+    #[must_use]
+    pub fn predict_feature(&self, id: u64, dt_secs: f64) -> Option<Vector3<f64>> {
+        let f = self.features.get(&id)?;
+        let Some((body, _)) = f.assigned else {
+            return Some(f.position);
+        };
+        let state = self.est.body_state(body)?;
+        let dt = if dt_secs.is_finite() { dt_secs } else { 0.0 };
+        let motion = Se3::exp(&Twist::new(
+            state.velocity.angular * dt,
+            state.velocity.linear * dt,
+        ));
+        let p = motion * (state.pose * f.birth);
+        p.iter().all(|x| x.is_finite()).then_some(p)
+    }
+
+    /// Processes one frame at time `t` (s) with the features observed in it. Observations with
+    /// non-finite numbers are ignored.
+    ///
+    /// # Errors
+    /// [`OnlineError`] for a bad timestamp; the frame is skipped and nothing changes.
+    pub fn step(
+        &mut self,
+        t: f64,
+        observations: &[PointObservation],
+    ) -> Result<FrameReport, OnlineError> {
+        if !t.is_finite() {
+            return Err(OnlineError::BadTime);
+        }
+        if let Some(previous) = self.last_t {
+            if t < previous {
+                return Err(OnlineError::TimeBackwards { t, previous });
+            }
+        }
+        let dt = self.last_t.map_or(0.0, |p| t - p);
+        let frame = self.frame;
+        let mut used = 0;
+        for o in observations.iter().filter(|o| finite_obs(o)) {
+            used += 1;
+            let f = self.features.entry(o.id).or_insert_with(|| Feature {
+                assigned: None,
+                birth: o.position,
+                misses: 0,
+                first_miss_t: t,
+                left: None,
+                position: o.position,
+                previous: None,
+                cov: o.cov,
+                pixel: o.pixel,
+                seen: frame,
+                first: (frame, o.position),
+            });
+            f.previous = (f.seen + 1 == frame).then_some(f.position);
+            f.position = o.position;
+            f.cov = o.cov;
+            f.pixel = o.pixel;
+            f.seen = frame;
+        }
+        let mut report = FrameReport {
+            observations: used,
+            ..FrameReport::default()
+        };
+        if self.bodies.is_empty() {
+            self.found_environment(frame);
+        } else {
+            report.degraded = self.update_bodies(dt, frame);
+            self.check_assignments(frame, t);
+            self.forget_lost(frame);
+            self.assign_new_features(frame);
+            report.new_bodies = self.discover_bodies(frame, t, dt);
+        }
+        self.sample_pixels(frame);
+        report.bodies = self.bodies.len();
+        self.frame += 1;
+        self.last_t = Some(t);
+        Ok(report)
+    }
+
+    /// Frame 0: every feature seen is on the static environment, body 0.
+    fn found_environment(&mut self, frame: usize) {
+        let seen: Vec<u64> = self
+            .features
+            .iter()
+            .filter(|(_, f)| f.seen == frame)
+            .map(|(id, _)| *id)
+            .collect();
+        if seen.len() < 3 {
+            return;
+        }
+        let births: Vec<Vector3<f64>> = seen.iter().map(|id| self.features[id].position).collect();
+        let cov = self.features[&seen[0]].cov;
+        // A fixed camera's environment is at rest and stays so.
+        let velocity_std = match self.params.environment_accel_psd {
+            Some(_) => [1e-4, 1e-4],
+            None => self.params.birth_velocity_std,
+        };
+        if self.est.add_body(0, &births, cov, velocity_std).is_err() {
+            return;
+        }
+        if let Some([angular, linear]) = self.params.environment_accel_psd {
+            let env = RigidBodyParams {
+                angular_accel_psd: angular,
+                linear_accel_psd: linear,
+                ..self.params.rigid
+            };
+            let _ = self.est.set_body_params(0, env);
+        }
+        let mut body = BodyTrack::new(0, frame);
+        for (slot, id) in seen.iter().enumerate() {
+            if let Some(f) = self.features.get_mut(id) {
+                let _ = self.est.replace_feature(0, slot, f.position, f.cov);
+                f.assigned = Some((0, slot));
+                f.birth = f.position;
+            }
+            body.slots.push(Some(*id));
+        }
+        body.history.push((frame, Se3::IDENTITY, true));
+        self.bodies.push(body);
+        self.next_body = 1;
+    }
+
+    fn update_bodies(&mut self, dt: f64, frame: usize) -> Option<MultiBodyError> {
+        let samples: Vec<Vec<FeatureSample>> = self
+            .bodies
+            .iter()
+            .map(|b| {
+                b.slots
+                    .iter()
+                    .map(|s| {
+                        s.and_then(|id| self.features.get(&id))
+                            .filter(|f| f.seen == frame)
+                            .map(|f| (f.position, f.cov))
+                    })
+                    .collect()
+            })
+            .collect();
+        let obs: Vec<(usize, &[FeatureSample])> = self
+            .bodies
+            .iter()
+            .zip(&samples)
+            .filter(|(_, s)| s.iter().filter(|x| x.is_some()).count() >= 3)
+            .map(|(b, s)| (b.id, s.as_slice()))
+            .collect();
+        let degraded = self.est.step(dt, &obs).err();
+        for (b, s) in self.bodies.iter_mut().zip(&samples) {
+            b.observed = s.iter().filter(|x| x.is_some()).count();
+            let pose = self.est.body_state(b.id).map_or(Se3::IDENTITY, |s| s.pose);
+            if b.history.len() == POSE_HISTORY {
+                b.history.remove(0);
+            }
+            b.history.push((frame, pose, b.observed >= 3));
+        }
+        degraded
+    }
+
+    fn free_slot(&mut self, body: usize, slot: usize) {
+        if let Some(b) = self.bodies.iter_mut().find(|b| b.id == body) {
+            if let Some(s) = b.slots.get_mut(slot) {
+                *s = None;
+                b.free_slots.push(slot);
+            }
+        }
+    }
+
+    /// Step 2: features their body no longer explains leave it.
+    fn check_assignments(&mut self, frame: usize, t: f64) {
+        let mut leaving = Vec::new();
+        for (id, f) in &mut self.features {
+            let Some((body, slot)) = f.assigned else {
+                continue;
+            };
+            if f.seen != frame {
+                continue;
+            }
+            let Some(state) = self.est.body_state(body) else {
+                continue;
+            };
+            let predicted = state.pose * f.birth;
+            if (predicted - f.position).norm() > self.params.unexplained_m {
+                if f.misses == 0 {
+                    f.first_miss_t = t;
+                }
+                f.misses += 1;
+            } else {
+                f.misses = 0;
+            }
+            if f.misses >= self.params.miss_frames {
+                f.left = Some((body, f.birth));
+                f.assigned = None;
+                f.misses = 0;
+                // Its track restarts: another body may explain it from here on.
+                f.first = (frame, f.position);
+                leaving.push((*id, body, slot));
+            }
+        }
+        for (_, body, slot) in leaving {
+            self.free_slot(body, slot);
+        }
+    }
+
+    /// Step 5: forget features unseen for too long.
+    fn forget_lost(&mut self, frame: usize) {
+        let lost_frames = self.params.lost_frames;
+        let mut freed = Vec::new();
+        self.features.retain(|_, f| {
+            let keep = frame.saturating_sub(f.seen) <= lost_frames;
+            if !keep {
+                if let Some((b, s)) = f.assigned {
+                    freed.push((b, s));
+                }
+            }
+            keep
+        });
+        for (b, s) in freed {
+            self.free_slot(b, s);
+        }
+    }
+
+    fn attach(&mut self, id: u64, body: usize) {
+        let Some(state) = self.est.body_state(body).copied() else {
+            return;
+        };
+        let Some(f) = self.features.get(&id) else {
+            return;
+        };
+        // The birth position in the body: back through its displacement, covariance rotated.
+        let inv = state.pose.inverse();
+        let birth = inv * f.position;
+        let r = inv.rotation.matrix();
+        let cov = r * f.cov * r.transpose();
+        self.attach_at(id, body, birth, cov);
+    }
+
+    /// Assigns feature `id` to `body` with the given birth position in it.
+    fn attach_at(&mut self, id: u64, body: usize, birth: Vector3<f64>, cov: Matrix3<f64>) {
+        let Some(track) = self.bodies.iter_mut().find(|b| b.id == body) else {
+            return;
+        };
+        let slot = if let Some(slot) = track.free_slots.pop() {
+            if self.est.replace_feature(body, slot, birth, cov).is_err() {
+                return;
+            }
+            track.slots[slot] = Some(id);
+            slot
+        } else {
+            match self.est.add_feature(body, birth, cov) {
+                Ok(slot) => {
+                    track.slots.push(Some(id));
+                    slot
+                }
+                Err(_) => return,
+            }
+        };
+        if let Some(f) = self.features.get_mut(&id) {
+            f.assigned = Some((body, slot));
+            f.birth = birth;
+            f.misses = 0;
+            f.left = None;
+        }
+    }
+
+    /// Step 4: features tracked long enough go to the body whose motion explains theirs.
+    fn assign_new_features(&mut self, frame: usize) {
+        let gate = 0.5 * self.params.unexplained_m;
+        let mut assign = Vec::new();
+        for (id, f) in &self.features {
+            if f.assigned.is_some() || f.seen != frame {
+                continue;
+            }
+            let (first_frame, first_pos) = f.first;
+            if frame < first_frame + self.params.assign_frames {
+                continue;
+            }
+            let old = f.left.map(|(b, _)| b);
+            let candidates = self.bodies.iter().filter_map(|b| {
+                // A body that coasted through the window has no motion to compare with.
+                if Some(b.id) == old || !b.measured_since(first_frame) {
+                    return None;
+                }
+                let then = b.pose_at(first_frame)?;
+                let now = b.pose_at(frame)?;
+                let predicted = now * (then.inverse() * first_pos);
+                let r = (predicted - f.position).norm();
+                (r < gate).then_some((r, b.id, b.assigned()))
+            });
+            let mut best: Option<(f64, usize, usize)> = None;
+            let mut runner_up: Option<(f64, usize, usize)> = None;
+            for c in candidates {
+                if best.is_none_or(|b| c.0 < b.0) {
+                    runner_up = best;
+                    best = Some(c);
+                } else if runner_up.is_none_or(|r| c.0 < r.0) {
+                    runner_up = Some(c);
+                }
+            }
+            // Two bodies that both explain the feature (say a closed door and the wall) are told
+            // apart only by later motion: meanwhile the feature goes to the larger one.
+            let chosen = match (best, runner_up) {
+                (Some(b), Some(r)) if r.0 <= 1.5 * b.0 + AMBIGUOUS_M => {
+                    if r.2 > b.2 {
+                        r
+                    } else {
+                        b
+                    }
+                }
+                (Some(b), _) => b,
+                (None, _) => continue,
+            };
+            assign.push((*id, chosen.1));
+        }
+        for (id, body) in assign {
+            self.attach(id, body);
+        }
+        // Features that matched nobody for the whole pose history start over.
+        for f in self.features.values_mut() {
+            if f.assigned.is_none() && frame >= f.first.0 + POSE_HISTORY - 1 {
+                f.first = (frame, f.position);
+            }
+        }
+    }
+
+    /// Step 3: RANSAC over the features that left each body.
+    fn discover_bodies(&mut self, frame: usize, t: f64, dt: f64) -> usize {
+        let mut found = 0;
+        let olds: Vec<usize> = self.bodies.iter().map(|b| b.id).collect();
+        for old in olds {
+            let Some(state) = self.est.body_state(old).copied() else {
+                continue;
+            };
+            let group: Vec<u64> = self
+                .features
+                .iter()
+                .filter(|(_, f)| f.seen == frame && f.left.is_some_and(|(b, _)| b == old))
+                .map(|(id, _)| *id)
+                .collect();
+            // Features leaving `old` along with a part that split from it earlier (a door's
+            // far edge leaves before the part near the hinge) join that part.
+            let siblings: Vec<(usize, Se3, Se3)> = self
+                .bodies
+                .iter()
+                .filter_map(|b| {
+                    let (o, at_split) = b.origin?;
+                    let pose = self.est.body_state(b.id)?.pose;
+                    (o == old && b.measured_since(frame)).then_some((b.id, at_split, pose))
+                })
+                .collect();
+            let mut group = group;
+            for (sibling, at_split, pose) in siblings {
+                let back = at_split * state.pose.inverse();
+                let mut joined = Vec::new();
+                for id in &group {
+                    let f = &self.features[id];
+                    let Some((_, birth)) = f.left else { continue };
+                    // Its rest position in the sibling's birth frame, and where that is now.
+                    let rest = back * (state.pose * birth);
+                    if (pose * rest - f.position).norm() < self.params.ransac.threshold_m {
+                        joined.push((*id, rest, f.cov));
+                    }
+                }
+                for (id, rest, cov) in &joined {
+                    self.attach_at(*id, sibling, *rest, *cov);
+                }
+                group.retain(|id| !joined.iter().any(|j| j.0 == *id));
+            }
+            if group.len() < self.params.min_new_body_features {
+                continue;
+            }
+            let rest: Vec<Vector3<f64>> = group
+                .iter()
+                .map(|id| {
+                    let (_, birth) = self.features[id].left.unwrap_or((old, Vector3::zeros()));
+                    state.pose * birth
+                })
+                .collect();
+            let now: Vec<Vector3<f64>> =
+                group.iter().map(|id| self.features[id].position).collect();
+            let mut inliers = vec![false; group.len()];
+            let params = RansacParams {
+                seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x9e37_79b9),
+                ..self.params.ransac
+            };
+            let Ok(fit) = ransac_rigid(&rest, &now, &params, &mut inliers) else {
+                continue;
+            };
+            if fit.inliers < self.params.min_new_body_features {
+                continue;
+            }
+            let moved = rest
+                .iter()
+                .zip(&inliers)
+                .filter(|(_, m)| **m)
+                .map(|(p, _)| (fit.pose * *p - p).norm())
+                .sum::<f64>()
+                / fit.inliers as f64;
+            if moved < self.params.min_motion_m {
+                continue;
+            }
+            // Velocity from the inliers' motion over the last frame.
+            let previous: Vec<Vector3<f64>> = group
+                .iter()
+                .map(|id| {
+                    self.features[id]
+                        .previous
+                        .unwrap_or(Vector3::repeat(f64::NAN))
+                })
+                .collect();
+            let velocity = if dt > 0.0 {
+                fit_rigid(&previous, &now, None, |i| inliers[i])
+                    .ok()
+                    .map_or(Twist::ZERO, |step| {
+                        let xi = step.log();
+                        Twist::new(xi.angular / dt, xi.linear / dt)
+                    })
+            } else {
+                Twist::ZERO
+            };
+            let births: Vec<Vector3<f64>> = rest
+                .iter()
+                .zip(&inliers)
+                .filter(|(_, m)| **m)
+                .map(|(p, _)| *p)
+                .collect();
+            let n = births.len() as f64;
+            let centroid = births.iter().sum::<Vector3<f64>>() / n;
+            let mut body_state = BodyState::at_rest(&centroid, self.params.birth_velocity_std);
+            body_state.pose = fit.pose;
+            body_state.velocity = velocity;
+            // The fit's own uncertainty: RMS residual over the support, as a pose variance.
+            let var = (fit.rms_m * fit.rms_m / n).max(1e-8);
+            for i in 0..6 {
+                body_state.cov[(i, i)] = var;
+            }
+            let since = group
+                .iter()
+                .zip(&inliers)
+                .filter(|(_, m)| **m)
+                .map(|(id, _)| self.features[id].first_miss_t)
+                .fold(t, f64::min);
+            let elapsed = (t - since) + dt * self.params.miss_frames as f64;
+            let id = self.next_body;
+            let cov = self.features[&group[0]].cov;
+            if self
+                .est
+                .add_body_with_state(id, &births, cov, body_state, elapsed)
+                .is_err()
+            {
+                continue;
+            }
+            self.next_body += 1;
+            let mut track = BodyTrack::new(id, frame);
+            let mut slot = 0;
+            for (k, fid) in group.iter().enumerate() {
+                if !inliers[k] {
+                    continue;
+                }
+                if let Some(f) = self.features.get_mut(fid) {
+                    let _ = self.est.replace_feature(id, slot, rest[k], f.cov);
+                    f.assigned = Some((id, slot));
+                    f.birth = rest[k];
+                    f.left = None;
+                    f.misses = 0;
+                }
+                track.slots.push(Some(*fid));
+                slot += 1;
+            }
+            track.history.push((frame, fit.pose, true));
+            track.origin = Some((old, state.pose));
+            track.observed = slot;
+            self.bodies.push(track);
+            found += 1;
+        }
+        found
+    }
+
+    fn sample_pixels(&mut self, frame: usize) {
+        let cap = self.params.pixel_samples_per_body;
+        for b in &mut self.bodies {
+            if b.pixels.len() >= cap {
+                continue;
+            }
+            for id in b.slots.iter().flatten() {
+                let Some(f) = self.features.get(id) else {
+                    continue;
+                };
+                // A few samples per feature spread over time: every 10th frame per feature.
+                if f.seen == frame && (frame as u64 + id).is_multiple_of(10) && b.pixels.len() < cap {
+                    b.pixels.push((frame, f.pixel[0], f.pixel[1]));
+                }
+            }
+        }
+    }
+}
