@@ -9,6 +9,7 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+pub mod depth_features;
 pub mod image;
 #[cfg(feature = "alloc")]
 pub mod online;

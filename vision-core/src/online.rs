@@ -822,7 +822,8 @@ impl OnlineEstimator {
                     continue;
                 };
                 // A few samples per feature spread over time: every 10th frame per feature.
-                if f.seen == frame && (frame as u64 + id).is_multiple_of(10) && b.pixels.len() < cap {
+                if f.seen == frame && (frame as u64 + id).is_multiple_of(10) && b.pixels.len() < cap
+                {
                     b.pixels.push((frame, f.pixel[0], f.pixel[1]));
                 }
             }

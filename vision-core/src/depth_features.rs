@@ -1,0 +1,187 @@
+//! Level 1's last step: a tracked pixel and the depth image give a 3-D feature with a covariance,
+//! or a reason to reject it (paper 004: no depth, a depth discontinuity, a jump in depth).
+
+use kinematics_core::rigid_body::FeatureNoise;
+use nalgebra::{Matrix3, Vector3};
+
+use crate::camera::Pinhole;
+use crate::image::ImageView;
+
+/// Parameters of [`feature_from_depth`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DepthParams {
+    /// 3-D noise model (depth² growth, tracking quality).
+    pub noise: FeatureNoise,
+    /// Half side of the window checked for discontinuities (px; default 2, a 5×5 window).
+    pub window: usize,
+    /// A window whose depths differ by more than `discontinuity_m + discontinuity_per_m2 · z²`
+    /// straddles an edge (defaults 0.02 m and 0.01 /m: a few sensor σ).
+    pub discontinuity_m: f64,
+    /// See [`DepthParams::discontinuity_m`].
+    pub discontinuity_per_m2: f64,
+    /// Depths outside this range are rejected (m; default 0.2–8).
+    pub range_m: [f64; 2],
+}
+
+impl Default for DepthParams {
+    fn default() -> Self {
+        Self {
+            noise: FeatureNoise::default(),
+            window: 2,
+            discontinuity_m: 0.02,
+            discontinuity_per_m2: 0.01,
+            range_m: [0.2, 8.0],
+        }
+    }
+}
+
+/// Why a pixel gave no 3-D feature.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum DepthReject {
+    /// The pixel (with its window) is outside the image, or not finite.
+    OutOfImage,
+    /// No valid depth in the window's centre.
+    NoDepth,
+    /// The window straddles a depth discontinuity (an object's edge).
+    Discontinuity,
+    /// The depth is outside [`DepthParams::range_m`].
+    OutOfRange,
+}
+
+impl core::fmt::Display for DepthReject {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Self::OutOfImage => "outside the image",
+            Self::NoDepth => "no depth",
+            Self::Discontinuity => "on a depth discontinuity",
+            Self::OutOfRange => "depth out of range",
+        })
+    }
+}
+
+/// The 3-D feature (camera frame, m) at sub-pixel `(u, v)` with tracking `quality ∈ (0, 1]`:
+/// depth interpolated bilinearly from the four pixels around `(u, v)`, the window around it
+/// free of discontinuities, covariance from [`FeatureNoise`].
+///
+/// # Errors
+/// [`DepthReject`].
+pub fn feature_from_depth(
+    u: f64,
+    v: f64,
+    quality: f64,
+    depth: &ImageView<'_, f32>,
+    camera: &Pinhole,
+    params: &DepthParams,
+) -> Result<(Vector3<f64>, Matrix3<f64>), DepthReject> {
+    if !(u.is_finite() && v.is_finite()) {
+        return Err(DepthReject::OutOfImage);
+    }
+    let r = params.window.max(1) as f64;
+    let (w, h) = (depth.width() as f64, depth.height() as f64);
+    if u < r || v < r || u > w - 1.0 - r || v > h - 1.0 - r {
+        return Err(DepthReject::OutOfImage);
+    }
+    let (x0, y0) = (u.floor() as usize, v.floor() as usize);
+    let (fx, fy) = (u - x0 as f64, v - y0 as f64);
+    let at = |x: usize, y: usize| {
+        depth
+            .get(x, y)
+            .map(f64::from)
+            .filter(|z| z.is_finite() && *z > 0.0)
+    };
+    let (Some(z00), Some(z10), Some(z01), Some(z11)) = (
+        at(x0, y0),
+        at(x0 + 1, y0),
+        at(x0, y0 + 1),
+        at(x0 + 1, y0 + 1),
+    ) else {
+        return Err(DepthReject::NoDepth);
+    };
+    let z = (z00 * (1.0 - fx) + z10 * fx) * (1.0 - fy) + (z01 * (1.0 - fx) + z11 * fx) * fy;
+    if !(params.range_m[0]..=params.range_m[1]).contains(&z) {
+        return Err(DepthReject::OutOfRange);
+    }
+    let limit = params.discontinuity_m + params.discontinuity_per_m2 * z * z;
+    let k = params.window.max(1);
+    let (cx, cy) = (u.round() as usize, v.round() as usize);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for y in cy - k..=cy + k {
+        for x in cx - k..=cx + k {
+            // A hole next to the feature is an edge too (sensors drop depth at edges).
+            let Some(d) = at(x, y) else {
+                return Err(DepthReject::Discontinuity);
+            };
+            lo = lo.min(d);
+            hi = hi.max(d);
+        }
+    }
+    if hi - lo > limit {
+        return Err(DepthReject::Discontinuity);
+    }
+    let p = camera
+        .unproject(u, v, z)
+        .map_err(|_| DepthReject::OutOfRange)?;
+    Ok((Vector3::from(p), params.noise.covariance(z, quality)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::Image;
+
+    fn cam() -> Pinhole {
+        Pinhole::new(525.0, 525.0, 319.5, 239.5).unwrap()
+    }
+
+    /// A plane at 1 m on the left half, 1.5 m on the right (edge between x = 19 and 20).
+    fn step_depth() -> Image<f32> {
+        let mut img = Image::new(40, 30, 1.0f32).unwrap();
+        for y in 0..30 {
+            for x in 20..40 {
+                img.data_mut()[y * 40 + x] = 1.5;
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn a_flat_patch_gives_the_back_projected_point() {
+        let d = step_depth();
+        let (p, cov) =
+            feature_from_depth(8.25, 10.5, 1.0, &d.view(), &cam(), &DepthParams::default())
+                .unwrap();
+        assert!((p.z - 1.0).abs() < 1e-12);
+        assert!((p.x - (8.25 - 319.5) / 525.0).abs() < 1e-12);
+        let sigma = 0.001 + 0.0029;
+        assert!((cov[(0, 0)] - sigma * sigma).abs() < 1e-12);
+    }
+
+    #[test]
+    fn edges_holes_borders_and_bad_numbers_are_rejected() {
+        let mut d = step_depth();
+        let p = DepthParams::default();
+        let c = cam();
+        let f = |d: &Image<f32>, u, v| feature_from_depth(u, v, 1.0, &d.view(), &c, &p);
+        assert_eq!(f(&d, 18.6, 10.0), Err(DepthReject::Discontinuity));
+        assert_eq!(f(&d, 1.0, 10.0), Err(DepthReject::OutOfImage));
+        assert_eq!(f(&d, 38.5, 10.0), Err(DepthReject::OutOfImage));
+        assert_eq!(f(&d, f64::NAN, 10.0), Err(DepthReject::OutOfImage));
+        d.data_mut()[10 * 40 + 8] = f32::NAN;
+        assert_eq!(f(&d, 8.2, 10.2), Err(DepthReject::NoDepth));
+        assert_eq!(f(&d, 9.6, 10.4), Err(DepthReject::Discontinuity));
+        d.data_mut()[10 * 40 + 8] = 0.0;
+        assert_eq!(f(&d, 8.2, 10.2), Err(DepthReject::NoDepth));
+        let far = Image::new(40, 30, 20.0f32).unwrap();
+        assert_eq!(f(&far, 10.0, 10.0), Err(DepthReject::OutOfRange));
+        // Sub-pixel depth is interpolated: half-way across a gentle slope.
+        let mut slope = Image::new(40, 30, 1.0f32).unwrap();
+        for y in 0..30 {
+            for x in 0..40 {
+                slope.data_mut()[y * 40 + x] = 1.0 + 0.001 * x as f32;
+            }
+        }
+        let (q, _) = f(&slope, 10.5, 10.0).unwrap();
+        assert!((q.z - 1.0105).abs() < 1e-6, "{}", q.z);
+    }
+}
