@@ -82,7 +82,8 @@ pub fn feature_from_depth(
     if u < r || v < r || u > w - 1.0 - r || v > h - 1.0 - r {
         return Err(DepthReject::OutOfImage);
     }
-    let (x0, y0) = (u.floor() as usize, v.floor() as usize);
+    // Both are positive here, so truncation is floor (no libm call in no_std).
+    let (x0, y0) = (u as usize, v as usize);
     let (fx, fy) = (u - x0 as f64, v - y0 as f64);
     let at = |x: usize, y: usize| {
         depth
@@ -104,7 +105,7 @@ pub fn feature_from_depth(
     }
     let limit = params.discontinuity_m + params.discontinuity_per_m2 * z * z;
     let k = params.window.max(1);
-    let (cx, cy) = (u.round() as usize, v.round() as usize);
+    let (cx, cy) = ((u + 0.5) as usize, (v + 0.5) as usize);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for y in cy - k..=cy + k {
         for x in cx - k..=cx + k {
