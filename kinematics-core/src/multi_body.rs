@@ -101,7 +101,8 @@ struct TrackedBody {
 pub struct BodyReport {
     /// Body id.
     pub id: usize,
-    /// Winning process model, `None` when the body was not updated this frame.
+    /// Winning process model; `None` when the body was not updated this frame, `External` with
+    /// no inliers when it was unseen and followed its joint's prediction.
     pub process: Option<ProcessKind>,
     /// Inliers used.
     pub inliers: usize,
@@ -245,13 +246,20 @@ impl MultiBodyEstimator {
                 };
                 let body = &mut self.bodies[bi];
                 body.unseen += 1;
-                if body.stepped {
-                    if let Err(error) = body.filter.coast(dt_secs, external.as_ref()) {
-                        first_error.get_or_insert(MultiBodyError::Body { id, error });
-                    }
-                }
                 body.last_process = None;
                 body.last_inliers = 0;
+                if body.stepped {
+                    match body.filter.coast(dt_secs, external.as_ref()) {
+                        // Followed the joint: the body's motion is still known, from its parent.
+                        Ok(()) if external.is_some() => {
+                            body.last_process = Some(ProcessKind::External);
+                        }
+                        Ok(()) => {}
+                        Err(error) => {
+                            first_error.get_or_insert(MultiBodyError::Body { id, error });
+                        }
+                    }
+                }
                 continue;
             };
             if obs.len() != self.bodies[bi].features.len() {

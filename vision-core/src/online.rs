@@ -35,7 +35,7 @@ use core::fmt;
 
 use kinematics_core::joints::{JointParams, SelectionParams};
 use kinematics_core::kinematic_model::KinematicModel;
-use kinematics_core::multi_body::{FeatureSample, MultiBodyError, MultiBodyEstimator};
+use kinematics_core::multi_body::{BodyReport, FeatureSample, MultiBodyError, MultiBodyEstimator};
 use kinematics_core::rigid_body::{BodyState, RigidBodyParams};
 use kinematics_core::rigid_fit::{fit_rigid, ransac_rigid, RansacParams};
 use kinematics_core::se3::{Se3, Twist};
@@ -174,6 +174,24 @@ const POSE_HISTORY: usize = 32;
 
 /// Residuals within this of each other (plus 50 %) do not tell two bodies apart (m).
 const AMBIGUOUS_M: f64 = 0.002;
+
+/// Residual gates are at least this many standard deviations of the feature's position noise,
+/// so a distant feature's depth noise alone does not make it leave its body.
+const GATE_SIGMAS: f64 = 4.0;
+
+/// The RMS standard deviation of a position covariance.
+fn sigma(cov: &Matrix3<f64>) -> f64 {
+    let v = cov.trace() / 3.0;
+    if v.is_finite() && v > 0.0 {
+        libm_sqrt(v)
+    } else {
+        0.0
+    }
+}
+
+fn libm_sqrt(x: f64) -> f64 {
+    kinematics_core::math::sqrt(x)
+}
 
 #[derive(Debug, Clone)]
 struct Feature {
@@ -481,13 +499,20 @@ impl OnlineEstimator {
             .map(|(b, s)| (b.id, s.as_slice()))
             .collect();
         let degraded = self.est.step(dt, &obs).err();
+        let reports: Vec<BodyReport> = self.est.body_reports().collect();
         for (b, s) in self.bodies.iter_mut().zip(&samples) {
             b.observed = s.iter().filter(|x| x.is_some()).count();
             let pose = self.est.body_state(b.id).map_or(Se3::IDENTITY, |s| s.pose);
             if b.history.len() == POSE_HISTORY {
                 b.history.remove(0);
             }
-            b.history.push((frame, pose, b.observed >= 3));
+            // Its motion is known when it was measured, or followed its joint while unseen (a
+            // door whose front turned away: the features on its inside can then join it).
+            let known = reports
+                .iter()
+                .find(|r| r.id == b.id)
+                .is_some_and(|r| r.process.is_some());
+            b.history.push((frame, pose, known));
         }
         degraded
     }
@@ -515,7 +540,8 @@ impl OnlineEstimator {
                 continue;
             };
             let predicted = state.pose * f.birth;
-            if (predicted - f.position).norm() > self.params.unexplained_m {
+            let limit = self.params.unexplained_m.max(GATE_SIGMAS * sigma(&f.cov));
+            if (predicted - f.position).norm() > limit {
                 if f.misses == 0 {
                     f.first_miss_t = t;
                 }
@@ -600,7 +626,6 @@ impl OnlineEstimator {
 
     /// Step 4: features tracked long enough go to the body whose motion explains theirs.
     fn assign_new_features(&mut self, frame: usize) {
-        let gate = 0.5 * self.params.unexplained_m;
         let mut assign = Vec::new();
         for (id, f) in &self.features {
             if f.assigned.is_some() || f.seen != frame {
@@ -610,7 +635,23 @@ impl OnlineEstimator {
             if frame < first_frame + self.params.assign_frames {
                 continue;
             }
+            // Two noisy positions are compared: the first one and the current one.
+            let gate = (0.5 * self.params.unexplained_m)
+                .max(GATE_SIGMAS * core::f64::consts::SQRT_2 * sigma(&f.cov));
             let old = f.left.map(|(b, _)| b);
+            // A feature that left a body joins another only once it moves relative to the old
+            // one: a stopped drawer and a stopped door explain each other's features equally.
+            if let Some(o) = old.and_then(|o| self.bodies.iter().find(|b| b.id == o)) {
+                let moved = match (o.pose_at(first_frame), o.pose_at(frame)) {
+                    (Some(then), Some(now)) => {
+                        (now * (then.inverse() * first_pos) - f.position).norm() > gate
+                    }
+                    _ => false,
+                };
+                if !moved {
+                    continue;
+                }
+            }
             let candidates = self.bodies.iter().filter_map(|b| {
                 // A body that coasted through the window has no motion to compare with.
                 if Some(b.id) == old || !b.measured_since(first_frame) {

@@ -235,6 +235,7 @@ fn model_from_run(run: &Run) -> Model {
         frames: run.timestamps.len(),
         bodies,
         joints,
+        timing: None,
     }
 }
 
@@ -290,12 +291,12 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
     }
 }
 
-fn fmt_vec(v: [f64; 3]) -> String {
+pub(crate) fn fmt_vec(v: [f64; 3]) -> String {
     format!("[{:+.4}, {:+.4}, {:+.4}]", v[0], v[1], v[2])
 }
 
 /// A joint value with its unit: radians (and degrees) or metres.
-fn fmt_value(kind: JointType, q: f64) -> String {
+pub(crate) fn fmt_value(kind: JointType, q: f64) -> String {
     match kind {
         JointType::Revolute => format!("{q:+.4} rad ({:+.2}°)", q.to_degrees()),
         _ => format!("{q:+.4} m"),
@@ -372,7 +373,7 @@ fn summary(scene: &PairScene, run: &Run, model: &Model, gt: &GroundTruth) -> Str
     s
 }
 
-fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint, gt: &GroundTruth) {
+pub(crate) fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint, gt: &GroundTruth) {
     let truth = gt
         .joints
         .iter()

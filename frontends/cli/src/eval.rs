@@ -480,6 +480,7 @@ mod tests {
                 value_std: 0.0,
                 trajectory,
             }],
+            timing: None,
         }
     }
 

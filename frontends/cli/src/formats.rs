@@ -28,6 +28,22 @@ pub struct Model {
     pub bodies: Vec<ModelBody>,
     /// Every body pair with its selected joint.
     pub joints: Vec<ModelJoint>,
+    /// Per-frame rates of the run that made the model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timing: Option<Timing>,
+}
+
+/// Per-frame rates that `model.json` reports.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Timing {
+    /// Frames processed.
+    pub frames: usize,
+    /// Median time of level 1 and the estimator per frame (ms).
+    pub pipeline_ms_median: f64,
+    /// 95th percentile of the same (ms).
+    pub pipeline_ms_p95: f64,
+    /// Median time to get a frame (render or read) (ms).
+    pub io_ms_median: f64,
 }
 
 /// A body of `model.json`.

@@ -3,6 +3,7 @@
 mod demo;
 mod eval;
 mod formats;
+mod online;
 mod sim;
 
 use std::path::PathBuf;
@@ -23,17 +24,37 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Estimate the joint of a simulated two-body scene and compare it with the ground truth.
+    /// Find the bodies and joints of a simulated articulated scene online and compare them with
+    /// the ground truth.
     #[command(long_about = DEMO_HELP)]
     Demo {
-        /// The scene.
-        #[arg(value_enum, default_value_t = demo::Scene::Revolute)]
-        scene: demo::Scene,
-        /// Seed of the scene's geometry and noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        /// A built-in scene (cabinet, drawer, door, book, umbrella, arm2, laptop, globe,
+        /// cabinet-book, ...) or a scene TOML file.
+        #[arg(default_value = "cabinet", conflicts_with = "points")]
+        scene: String,
+        /// Instead: a two-body 3-D point scene of this joint type, straight into levels 2-3.
+        #[arg(long, value_enum, value_name = "KIND")]
+        points: Option<demo::Scene>,
+        /// Seed of the scene's textures, motion and noise (default: the scene's; 0 for points).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Sensor noise: none, low, default or high (default: the scene's).
+        #[arg(long)]
+        noise: Option<String>,
+        /// Frames (default: the whole scene).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Frame rate (Hz).
+        #[arg(long, default_value_t = 30.0)]
+        rate: f64,
+        /// Level 1: how features are tracked.
+        #[arg(long, value_enum, default_value_t = online::Tracker::Oracle)]
+        tracker: online::Tracker,
+        /// Features kept alive.
+        #[arg(long, default_value_t = 150)]
+        features: usize,
         /// Directory for model.json and groundtruth.json (created if missing).
-        #[arg(long, value_name = "DIR", default_value = "out/demo")]
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
@@ -134,7 +155,40 @@ Exit code 2 with a one-line cause when a file is missing or not valid.";
 
 fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Demo { scene, seed, out } => demo::run(scene, seed, &out),
+        Command::Demo {
+            scene,
+            points,
+            seed,
+            noise,
+            frames,
+            rate,
+            tracker,
+            features,
+            out,
+        } => match points {
+            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out),
+            None => {
+                let noise = noise
+                    .map(|n| {
+                        ipercept_sim::scene::NoiseLevel::from_name(&n).ok_or_else(|| {
+                            anyhow::anyhow!("--noise {n}: expected none, low, default or high")
+                        })
+                    })
+                    .transpose()?;
+                online::run_scene(
+                    &scene,
+                    &online::SceneOptions {
+                        seed,
+                        noise,
+                        frames,
+                        rate,
+                        tracker,
+                        features,
+                    },
+                    &out,
+                )
+            }
+        },
         Command::Eval {
             model,
             groundtruth,

@@ -122,9 +122,13 @@ fn version_and_help() {
 }
 
 #[test]
-fn demo_defaults_to_revolute_in_out_demo_and_is_accurate() {
+fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
     let dir = scratch("demo-revolute");
-    let out = ipercept().arg("demo").current_dir(&dir).output().unwrap();
+    let out = ipercept()
+        .args(["demo", "--points", "revolute", "--out", "out/demo"])
+        .current_dir(&dir)
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(
@@ -144,10 +148,42 @@ fn demo_defaults_to_revolute_in_out_demo_and_is_accurate() {
     let _ = fs::remove_dir_all(&dir);
 }
 
+/// `ipercept demo` with no arguments: the cabinet scene online, into `./ipercept-out`; `eval`
+/// of what it wrote finds the door revolute and the drawer prismatic, through the bodies'
+/// pixel samples, within the 2°.
+#[test]
+fn demo_defaults_to_the_cabinet_and_finds_the_door_and_the_drawer() {
+    let dir = scratch("demo-cabinet");
+    let out = ipercept().arg("demo").current_dir(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(text.contains("scene cabinet"), "{text}");
+    let out_dir = dir.join("ipercept-out");
+    let model = read_json(&out_dir.join("model.json"));
+    assert!(model["timing"]["pipeline_ms_median"].as_f64().unwrap() > 0.0);
+    assert!(!model["bodies"][1]["pixels"].as_array().unwrap().is_empty());
+    let eval = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(out_dir.join("model.json"))
+        .arg("--groundtruth")
+        .arg(out_dir.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(eval.status.success(), "{}", stderr(&eval));
+    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    for (j, kind) in [(0, "revolute"), (1, "prismatic")] {
+        let joint = &m["joints"][j];
+        assert_eq!(joint["estimated_type"], kind, "{m}");
+        assert!(joint["axis_error_deg"].as_f64().unwrap() < 2.0, "{m}");
+    }
+    let _ = fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn demo_prismatic_is_accurate() {
     let dir = scratch("demo-prismatic");
-    let (model, gt) = demo(&dir, &["prismatic", "--seed", "1"]);
+    let (model, gt) = demo(&dir, &["--points", "prismatic", "--seed", "1"]);
     check_single_joint(&model, &gt, "prismatic");
     let _ = fs::remove_dir_all(&dir);
 }
@@ -155,7 +191,7 @@ fn demo_prismatic_is_accurate() {
 #[test]
 fn eval_scores_the_demo_output() {
     let dir = scratch("eval");
-    demo(&dir, &["revolute", "--seed", "2"]);
+    demo(&dir, &["--points", "revolute", "--seed", "2"]);
     let out = ipercept()
         .arg("eval")
         .arg("--model")
@@ -257,7 +293,7 @@ fn demo_with_an_unwritable_out_exits_2() {
     assert_eq!(out.status.code(), Some(EXIT_BAD_INPUT));
     let err = stderr(&out);
     assert!(err.starts_with("error: cannot write "), "{err}");
-    assert!(err.contains("model.json"), "{err}");
+    assert!(err.contains("file/sub"), "{err}");
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     let _ = fs::remove_dir_all(&dir);
 }
@@ -267,7 +303,7 @@ fn demo_with_an_unwritable_out_exits_2() {
 #[test]
 fn eval_of_the_truth_is_exact_and_a_rotated_axis_is_measured() {
     let dir = scratch("eval-truth");
-    let (mut model, gt) = demo(&dir, &["revolute", "--seed", "4"]);
+    let (mut model, gt) = demo(&dir, &["--points", "revolute", "--seed", "4"]);
     let tj = &gt["joints"][0];
     let axis = vec3(&tj["axis"]);
     let joint = &mut model["joints"][0];

@@ -354,7 +354,7 @@ mod tests {
             }
         }
         assert_eq!(gt.frames[270].t, 9.0);
-        assert!((gt.frames[270].joint_values[0] - 70f64.to_radians()).abs() < 1e-12);
+        assert!((gt.frames[270].joint_values[0] - 45f64.to_radians()).abs() < 1e-12);
     }
 
     #[test]

@@ -1048,6 +1048,15 @@ fn scene(
     }
 }
 
+/// Points the camera of `s` from `eye` at `target`, z up.
+fn look_from(s: &mut Scene, eye: [f64; 3], target: [f64; 3]) {
+    s.camera.pose = CameraPose::LookAt(LookAt {
+        eye,
+        target,
+        up: [0.0, 0.0, 1.0],
+    });
+}
+
 /// A scene seen straight down from `height` above `centre` on the table, image y along −y.
 fn top_view(
     name: &str,
@@ -1232,27 +1241,31 @@ fn cabinet_scene(
 }
 
 impl Scene {
-    /// `cabinet`, the default demo scene: the door opens 70° (1–4 s), then the drawer 20 cm
+    /// `cabinet`, the default demo scene: the door opens 45° (1–4 s), then the drawer 20 cm
     /// (5–8 s); 9 s. Body 1 is the door, body 2 the drawer; 18 primitives.
     #[must_use]
     pub fn cabinet() -> Self {
-        cabinet_scene(
+        let mut s = cabinet_scene(
             "cabinet",
             9.0,
             Some(vec![
                 [0.0, 0.0],
                 [1.0, 0.0],
-                [4.0, deg(70.0)],
-                [9.0, deg(70.0)],
+                [4.0, deg(45.0)],
+                [9.0, deg(45.0)],
             ]),
             Some(vec![[0.0, 0.0], [5.0, 0.0], [8.0, 0.2], [9.0, 0.2]]),
-        )
+        );
+        // In front, a little to the right and no higher than the door's bottom edge: the open
+        // door hides neither the drawer nor its own front.
+        look_from(&mut s, [0.25, -1.05, 0.34], [0.0, 0.12, 0.4]);
+        s
     }
 
     /// `drawer`: the cabinet's drawer opens 20 cm (0.5–3 s) and closes (3–5.5 s); 6 s.
     #[must_use]
     pub fn drawer() -> Self {
-        cabinet_scene(
+        let mut s = cabinet_scene(
             "drawer",
             6.0,
             None,
@@ -1263,13 +1276,16 @@ impl Scene {
                 [5.5, 0.0],
                 [6.0, 0.0],
             ]),
-        )
+        );
+        // Closer and lower: the drawer fills more of the view.
+        look_from(&mut s, [0.3, -0.85, 0.55], [0.0, 0.1, 0.2]);
+        s
     }
 
     /// `door`: the cabinet door opens 80° (0.5–6.5 s); 7 s.
     #[must_use]
     pub fn door() -> Self {
-        cabinet_scene(
+        let mut s = cabinet_scene(
             "door",
             7.0,
             Some(vec![
@@ -1279,7 +1295,10 @@ impl Scene {
                 [7.0, deg(80.0)],
             ]),
             None,
-        )
+        );
+        // From the hinge side, so the door's front stays in view as it swings open.
+        look_from(&mut s, [-0.55, -1.15, 0.85], [0.0, 0.1, 0.45]);
+        s
     }
 
     /// `book`: a book on a table; its cover opens 60° about the spine (1–6 s), stays, and closes
@@ -1694,7 +1713,7 @@ impl Scene {
         )
     }
 
-    /// `cabinet-book`: the cabinet door opens 95° (0.5–3.5 s), revealing a book on the shelf
+    /// `cabinet-book`: the cabinet door opens 75° (0.5–3.5 s), revealing a book on the shelf
     /// whose cover then opens 30° (4.5–7.5 s); 9 s. Body 1 is the door, body 2 the cover.
     #[must_use]
     pub fn cabinet_book() -> Self {
@@ -1704,16 +1723,13 @@ impl Scene {
             Some(vec![
                 [0.0, 0.0],
                 [0.5, 0.0],
-                [3.5, deg(95.0)],
-                [9.0, deg(95.0)],
+                [3.5, deg(75.0)],
+                [9.0, deg(75.0)],
             ]),
             None,
         );
-        s.camera.pose = CameraPose::LookAt(LookAt {
-            eye: [0.22, -0.42, 0.78],
-            target: [0.1, 0.18, 0.4],
-            up: [0.0, 0.0, 1.0],
-        });
+        // From the right, looking into the compartment past the opening door.
+        look_from(&mut s, [0.35, -0.8, 0.8], [0.05, 0.15, 0.42]);
         // The shelf's top is at z = 0.35; the book lies on the right of the compartment.
         s.bodies[0].shapes.push(cuboid(
             [0.3, 0.34, 0.03],
@@ -2321,7 +2337,7 @@ mod tests {
     fn builtin_scenes_have_the_specified_motions() {
         let c = Scene::cabinet();
         assert!(c.primitive_count() >= 16);
-        assert!((c.bodies[1].joint_value(9.0) - 70f64.to_radians()).abs() < 1e-12);
+        assert!((c.bodies[1].joint_value(9.0) - 45f64.to_radians()).abs() < 1e-12);
         assert!((c.bodies[2].joint_value(9.0) - 0.2).abs() < 1e-12);
         assert_eq!(c.bodies[2].joint_value(4.5), 0.0);
         let d = Scene::drawer();

@@ -1,0 +1,400 @@
+//! `ipercept demo SCENE`: a simulated articulated scene rendered frame by frame, level 1 (features
+//! with depth) and the online estimator of `vision_core::online`, written as `model.json` and
+//! `groundtruth.json` and summarised against the ground truth.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::IsTerminal as _;
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{anyhow, bail, Context};
+use ipercept_sim::groundtruth::{frame_time, GroundTruth};
+use ipercept_sim::oracle::{OracleParams, OracleTracker};
+use ipercept_sim::render::{RenderedFrame, Renderer, NO_BODY};
+use ipercept_sim::scene::{NoiseLevel, Scene};
+use kinematics_core::joints::{JointEstimate, JointKind};
+use kinematics_core::rigid_body::FeatureNoise;
+use nalgebra::Vector3;
+use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
+
+use crate::demo::{fmt_value, fmt_vec, summarise_errors};
+use crate::eval::{axis_sign, evaluate_with, BodyMatch};
+use crate::formats::{
+    write_json_atomic, Model, ModelBody, ModelJoint, Probabilities, Timing, MODEL_FORMAT,
+};
+
+/// How level 1 gets its features.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Tracker {
+    /// True surface points with tracker and depth-sensor noise (isolates levels 2–3).
+    Oracle,
+}
+
+/// Options of [`run_scene`].
+#[derive(Debug, Clone)]
+pub struct SceneOptions {
+    /// Seed (default: the scene's).
+    pub seed: Option<u64>,
+    /// Sensor noise (default: the scene's).
+    pub noise: Option<NoiseLevel>,
+    /// Frames (default: the whole scene).
+    pub frames: Option<usize>,
+    /// Frame rate (Hz).
+    pub rate: f64,
+    /// Level 1.
+    pub tracker: Tracker,
+    /// Features kept alive.
+    pub features: usize,
+}
+
+/// Level 1: features with 3-D positions for one frame.
+trait Level1 {
+    fn observe(&mut self, t: f64, frame: &RenderedFrame) -> Vec<PointObservation>;
+}
+
+struct OracleLevel1 {
+    oracle: OracleTracker,
+    noise: FeatureNoise,
+}
+
+impl Level1 for OracleLevel1 {
+    fn observe(&mut self, t: f64, _frame: &RenderedFrame) -> Vec<PointObservation> {
+        self.oracle
+            .frame(t)
+            .iter()
+            .map(|p| PointObservation {
+                id: p.id,
+                position: p.position,
+                cov: self.noise.covariance(p.position.z, 1.0),
+                pixel: [p.u, p.v],
+            })
+            .collect()
+    }
+}
+
+/// The frame a pair appeared in and its estimates of every joint type from then on.
+type PairHistory = (usize, Vec<[JointEstimate; 4]>);
+
+/// Every pair's estimates of every joint type, frame by frame, for the trajectories.
+#[derive(Default)]
+struct Recorder {
+    timestamps: Vec<f64>,
+    /// `(parent, child)` → `(first frame, estimates per frame)`.
+    pairs: BTreeMap<(usize, usize), PairHistory>,
+}
+
+impl Recorder {
+    fn record(&mut self, t: f64, est: &OnlineEstimator) {
+        let k = self.timestamps.len();
+        self.timestamps.push(t);
+        for j in est.model().joints() {
+            let Some(pair) = est.model().pair(j.parent, j.child) else {
+                continue;
+            };
+            let e = self
+                .pairs
+                .entry((j.parent, j.child))
+                .or_insert_with(|| (k, Vec::new()));
+            e.1.push(JointKind::ALL.map(|kind| pair.estimate(kind)));
+        }
+    }
+}
+
+fn arr(v: &Vector3<f64>) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
+    let bodies = est
+        .bodies()
+        .map(|b| ModelBody {
+            id: b.id,
+            is_static: b.id == 0,
+            features: b.features,
+            pixels: est.pixel_samples(b.id).to_vec(),
+        })
+        .collect();
+    let joints = est
+        .model()
+        .joints()
+        .filter_map(|j| {
+            let pair = est.model().pair(j.parent, j.child)?;
+            let kind = pair.most_likely();
+            let e = pair.estimate(kind);
+            let trajectory = rec
+                .pairs
+                .get(&(j.parent, j.child))
+                .map(|(first, per_frame)| {
+                    rec.timestamps[*first..]
+                        .iter()
+                        .zip(per_frame)
+                        .map(|(t, per_kind)| {
+                            let f = &per_kind[kind.index()];
+                            let sign = match (f.axis, e.axis) {
+                                (Some(a), Some(b)) => axis_sign(arr(&a), arr(&b)),
+                                _ => 1.0,
+                            };
+                            (*t, sign * f.value + 0.0)
+                        })
+                        .collect()
+                })
+                .unwrap_or_default();
+            Some(ModelJoint {
+                parent: j.parent,
+                child: j.child,
+                kind: kind.into(),
+                axis: e.axis.map(|a| arr(&a)),
+                point: e.point.map(|p| arr(&p)),
+                axis_std_deg: e.axis_std_deg(),
+                point_std_m: e.point_std_m(),
+                probabilities: Probabilities::from_core(pair.probabilities()),
+                value: e.value,
+                value_std: e.value_std,
+                trajectory,
+            })
+        })
+        .collect();
+    Model {
+        format: MODEL_FORMAT.to_owned(),
+        frames: rec.timestamps.len(),
+        bodies,
+        joints,
+        timing: Some(timing),
+    }
+}
+
+fn percentile(values: &mut [f64], q: f64) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let i = ((values.len() - 1) as f64 * q).round() as usize;
+    values[i.min(values.len() - 1)]
+}
+
+fn load_scene(arg: &str) -> anyhow::Result<Scene> {
+    if let Some(s) = Scene::builtin(arg) {
+        return Ok(s);
+    }
+    let path = Path::new(arg);
+    if !path.exists() {
+        bail!(
+            "{arg}: no such scene file, and not a built-in scene ({})",
+            ipercept_sim::scene::BUILTIN_NAMES.join(", ")
+        );
+    }
+    Scene::from_toml_file(path).with_context(|| format!("{arg}: invalid scene"))
+}
+
+/// Renders `scene_arg`, runs level 1 and the online estimator frame by frame, writes
+/// `OUT/model.json` and `OUT/groundtruth.json` and prints the bodies and joints with their
+/// errors against the ground truth.
+///
+/// # Errors
+/// An unknown scene, bad options, or an output that cannot be written.
+pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Result<()> {
+    let mut scene = load_scene(scene_arg)?;
+    if let Some(seed) = opts.seed {
+        scene.seed = seed;
+    }
+    if let Some(noise) = opts.noise {
+        scene.noise = noise;
+    }
+    if !(opts.rate.is_finite() && opts.rate > 0.0) {
+        bail!(
+            "--rate {}: must be a positive number of frames per second",
+            opts.rate
+        );
+    }
+    let frames = opts
+        .frames
+        .unwrap_or_else(|| (scene.duration_secs * opts.rate).floor() as usize + 1);
+    if frames < 2 {
+        bail!("--frames {frames}: at least 2 frames are needed");
+    }
+    let mut renderer =
+        Renderer::new(scene.clone()).with_context(|| format!("{scene_arg}: invalid scene"))?;
+    // The demo writes the true masks (for `eval`'s body matching), not the images.
+    let mut gt = GroundTruth::from_scene(&scene, opts.rate, frames);
+    for f in &mut gt.frames {
+        f.rgb = None;
+        f.depth = None;
+    }
+    let mask_dir = out.join("mask");
+    std::fs::create_dir_all(&mask_dir)
+        .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
+    let mut level1: Box<dyn Level1> = match opts.tracker {
+        Tracker::Oracle => Box::new(OracleLevel1 {
+            oracle: OracleTracker::new(
+                scene.clone(),
+                OracleParams {
+                    features: opts.features,
+                    seed: scene.seed,
+                    ..OracleParams::default()
+                },
+            )?,
+            noise: FeatureNoise::default(),
+        }),
+    };
+    let mut est = OnlineEstimator::new(OnlineParams::default());
+    let mut rec = Recorder::default();
+    let mut frame = renderer.new_frame();
+    let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
+    // Votes of each estimated body's pixel samples for the true body under them.
+    let mut votes: BTreeMap<usize, BTreeMap<usize, usize>> = BTreeMap::new();
+    let mut sampled: BTreeMap<usize, usize> = BTreeMap::new();
+    let tty = std::io::stderr().is_terminal();
+    for k in 0..frames {
+        let t = frame_time(k, opts.rate);
+        let start = Instant::now();
+        renderer.render_into(&mut frame, t);
+        io_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let mask = vision_core::image::ImageView::new(
+            frame.width as usize,
+            frame.height as usize,
+            frame.width as usize,
+            &frame.mask,
+        )
+        .map_err(|e| anyhow!("mask of frame {k}: {e}"))?;
+        ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask)?;
+        let start = Instant::now();
+        let obs = level1.observe(t, &frame);
+        // Frame times increase by construction, so a step cannot fail.
+        let _ = est.step(t, &obs);
+        pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        rec.record(t, &est);
+        let w = frame.width as usize;
+        for b in est.bodies() {
+            let samples = est.pixel_samples(b.id);
+            let done = sampled.entry(b.id).or_default();
+            for &(_, u, v) in &samples[*done..] {
+                let (x, y) = (u.round(), v.round());
+                if x >= 0.0 && y >= 0.0 && (x as usize) < w {
+                    let i = y as usize * w + x as usize;
+                    if let Some(&m) = frame.mask.get(i) {
+                        if m != NO_BODY {
+                            *votes
+                                .entry(b.id)
+                                .or_default()
+                                .entry(usize::from(m))
+                                .or_default() += 1;
+                        }
+                    }
+                }
+            }
+            *done = samples.len();
+        }
+        if tty && (k % 10 == 0 || k + 1 == frames) {
+            eprint!("\rframe {}/{frames}", k + 1);
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let timing = Timing {
+        frames,
+        pipeline_ms_median: percentile(&mut pipeline_ms.clone(), 0.5),
+        pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
+        io_ms_median: percentile(&mut io_ms, 0.5),
+    };
+    let model = model_from(&est, &rec, timing);
+    let mut matches = BodyMatch::default();
+    for (b, v) in &votes {
+        let total = v.values().sum();
+        if let Some((&id, &n)) = v.iter().rev().max_by_key(|(_, n)| **n) {
+            matches.map.insert(*b, (id, n, total));
+        }
+    }
+    let model_path = out.join("model.json");
+    write_json_atomic(&model_path, &model)?;
+    let gt_path = out.join("groundtruth.json");
+    write_json_atomic(&gt_path, &gt)?;
+    print!("{}", summary(&scene, opts, &model, &gt, &matches));
+    println!("wrote {} and {}", model_path.display(), gt_path.display());
+    Ok(())
+}
+
+fn summary(
+    scene: &Scene,
+    opts: &SceneOptions,
+    model: &Model,
+    gt: &GroundTruth,
+    matches: &BodyMatch,
+) -> String {
+    let metrics = evaluate_with(model, gt, matches, None);
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "scene {} (seed {}, noise {:?}): {} frames at {} Hz, {} features ({:?} tracker)",
+        scene.name, scene.seed, scene.noise, model.frames, opts.rate, opts.features, opts.tracker
+    );
+    if let Some(t) = model.timing {
+        let _ = writeln!(
+            s,
+            "pipeline {:.2} ms/frame median ({:.2} ms p95), rendering {:.2} ms/frame",
+            t.pipeline_ms_median, t.pipeline_ms_p95, t.io_ms_median
+        );
+    }
+    for b in &model.bodies {
+        let truth = matches
+            .map
+            .get(&b.id)
+            .map_or(String::from("unmatched"), |m| {
+                let name = gt
+                    .bodies
+                    .iter()
+                    .find(|g| g.id == m.0)
+                    .map_or("?", |g| &g.name);
+                format!(
+                    "true body {} ({name}, {:.0} % of its samples)",
+                    m.0,
+                    100.0 * m.1 as f64 / m.2.max(1) as f64
+                )
+            });
+        let _ = writeln!(s, "body {}: {} features, {truth}", b.id, b.features);
+    }
+    for j in &model.joints {
+        let p = &j.probabilities;
+        let _ = writeln!(
+            s,
+            "joint {} -> {}: {}  (p revolute {:.3}, prismatic {:.3}, rigid {:.3}, disconnected {:.3})",
+            j.parent, j.child, j.kind, p.revolute, p.prismatic, p.rigid, p.disconnected
+        );
+        if let Some(a) = j.axis {
+            let std = j
+                .axis_std_deg
+                .map_or(String::new(), |d| format!("  ± {d:.3}°"));
+            let _ = writeln!(s, "  axis   {}{std}", fmt_vec(a));
+        }
+        if let Some(pt) = j.point {
+            let std = j
+                .point_std_m
+                .map_or(String::new(), |d| format!("  ± {:.2} mm", d * 1000.0));
+            let _ = writeln!(s, "  point  {} m{std}", fmt_vec(pt));
+        }
+        if j.kind.has_axis() {
+            let _ = writeln!(
+                s,
+                "  value  {}  ± {:.4}",
+                fmt_value(j.kind, j.value),
+                j.value_std
+            );
+        }
+    }
+    for m in &metrics.joints {
+        let est = model.joints.iter().find(|j| {
+            let (p, c) = (matches.truth_of(j.parent), matches.truth_of(j.child));
+            (p, c) == (m.parent, m.child) || (c, p) == (m.parent, m.child)
+        });
+        let _ = writeln!(
+            s,
+            "true joint {} -> {} ({}): estimated {}",
+            m.parent, m.child, m.true_type, m.estimated_type
+        );
+        if let Some(j) = est {
+            summarise_errors(&mut s, m, j, gt);
+        }
+    }
+    s
+}
