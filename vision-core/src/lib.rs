@@ -9,5 +9,11 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+pub mod corners;
+#[cfg(feature = "alloc")]
+pub mod features;
 pub mod image;
+pub mod klt;
+mod math;
+pub mod pyramid;
 pub mod source;

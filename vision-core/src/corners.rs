@@ -1,0 +1,458 @@
+//! Shi–Tomasi corners with OpenCV `goodFeaturesToTrack` semantics.
+//!
+//! Score: the smaller eigenvalue of the 3×3 box sum of `[Ix², IxIy; IxIy, Iy²]`, with 3×3 Sobel
+//! gradients and reflect-101 borders (OpenCV's `cornerMinEigenVal`, block size 3, aperture 3).
+//! A pixel is a corner when its score exceeds `quality_level` times the best score (inside the
+//! mask), it is a maximum of its 3×3 neighbourhood, it is not on the outermost pixel ring, and the
+//! mask (when given) is non-zero there. Corners are taken strongest first; a corner closer than
+//! `min_distance_px` to one already taken is skipped; at most `out.len()` are returned.
+//!
+//! Gradients, products and box sums are exact integers; only the eigenvalue is `f32` (exact up
+//! to its rounding, since box sums stay below 2²⁴).
+//!
+//! # Example
+//! ```
+//! use vision_core::corners::{CornerDetector, CornerParams};
+//! use vision_core::image::ImageView;
+//! // One bright square on black: four corners.
+//! let (w, h) = (40, 40);
+//! let img: Vec<u8> = (0..w * h)
+//!     .map(|i| if (10..30).contains(&(i % w)) && (10..30).contains(&(i / w)) { 200 } else { 0 })
+//!     .collect();
+//! let mut det = CornerDetector::new(CornerParams::default());
+//! let mut out = [[0.0f32; 2]; 10];
+//! let n = det.detect(ImageView::new(w, h, w, &img).unwrap(), None, &mut out).unwrap();
+//! assert_eq!(n, 4);
+//! ```
+
+use core::fmt;
+
+use crate::image::ImageError;
+#[cfg(feature = "alloc")]
+use crate::image::ImageView;
+#[cfg(feature = "alloc")]
+use crate::math::sqrtf;
+#[cfg(feature = "alloc")]
+use alloc::vec::Vec;
+
+/// Parameters of the detector.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CornerParams {
+    /// Minimum score relative to the best score, in `(0, 1]` (default 0.01, a common choice with
+    /// OpenCV; OMIP uses 0.005).
+    pub quality_level: f32,
+    /// Minimum Euclidean distance between returned corners, px (default 10; values below 1 turn
+    /// the check off, as OpenCV).
+    pub min_distance_px: f32,
+}
+
+impl Default for CornerParams {
+    fn default() -> Self {
+        Self {
+            quality_level: 0.01,
+            min_distance_px: 10.0,
+        }
+    }
+}
+
+/// Why corners could not be detected.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum CornerError {
+    /// A parameter is out of range.
+    BadParams {
+        /// The field.
+        field: &'static str,
+    },
+    /// The mask's size differs from the image's.
+    MaskSize {
+        /// Image `(width, height)`.
+        image: (usize, usize),
+        /// Mask `(width, height)`.
+        mask: (usize, usize),
+    },
+    /// The image is too large to index with `u32`.
+    TooLarge,
+    /// An image error.
+    Image(ImageError),
+}
+
+impl fmt::Display for CornerError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BadParams { field } => write!(f, "corner parameter `{field}` is out of range"),
+            Self::MaskSize { image, mask } => write!(
+                f,
+                "corner mask is {}x{} but the image is {}x{}",
+                mask.0, mask.1, image.0, image.1
+            ),
+            Self::TooLarge => write!(f, "image too large for the corner detector"),
+            Self::Image(e) => write!(f, "corners: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for CornerError {}
+
+impl CornerParams {
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`CornerError::BadParams`].
+    pub fn validate(&self) -> Result<(), CornerError> {
+        if !(self.quality_level > 0.0 && self.quality_level <= 1.0) {
+            return Err(CornerError::BadParams {
+                field: "quality_level",
+            });
+        }
+        if !(self.min_distance_px.is_finite() && self.min_distance_px >= 0.0) {
+            return Err(CornerError::BadParams {
+                field: "min_distance_px",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Candidates sorted per round: a multiple of the requested count, so that most calls sort only
+/// a small part of all local maxima.
+#[cfg(feature = "alloc")]
+const SORT_BATCH_PER_CORNER: usize = 4;
+/// Lower bound of a sorting round.
+#[cfg(feature = "alloc")]
+const SORT_BATCH_MIN: usize = 1024;
+/// End of a per-cell list of accepted corners.
+#[cfg(feature = "alloc")]
+const NIL: u32 = u32::MAX;
+
+/// Reusable Shi–Tomasi detector: owns the score image and scratch rows; once it has seen an image
+/// size, detecting again at that size allocates nothing.
+#[cfg(feature = "alloc")]
+#[derive(Debug, Clone, Default)]
+pub struct CornerDetector {
+    params: CornerParams,
+    width: usize,
+    dx: Vec<i16>,
+    dy: Vec<i16>,
+    prod: [Vec<i32>; 3],
+    hbox: [[Vec<i32>; 3]; 3],
+    eig: Vec<f32>,
+    candidates: Vec<u64>,
+    cell_head: Vec<u32>,
+    cell_next: Vec<u32>,
+}
+
+/// Reflect-101 row/column index for `i ∈ [-1, n]`.
+#[cfg(feature = "alloc")]
+#[inline]
+fn reflect1(i: isize, n: usize) -> usize {
+    if n <= 1 {
+        0
+    } else if i < 0 {
+        1
+    } else if i as usize >= n {
+        n - 2
+    } else {
+        i as usize
+    }
+}
+
+#[cfg(feature = "alloc")]
+impl CornerDetector {
+    /// A detector (scratch is sized at the first image).
+    #[must_use]
+    pub fn new(params: CornerParams) -> Self {
+        Self {
+            params,
+            ..Self::default()
+        }
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &CornerParams {
+        &self.params
+    }
+
+    /// Replaces the parameters.
+    pub fn set_params(&mut self, params: CornerParams) {
+        self.params = params;
+    }
+
+    /// The min-eigenvalue score image of the last [`detect`](Self::detect) (row-major).
+    #[must_use]
+    pub fn scores(&self) -> &[f32] {
+        &self.eig
+    }
+
+    fn resize(&mut self, w: usize, h: usize) {
+        self.width = w;
+        self.dx.resize(w, 0);
+        self.dy.resize(w, 0);
+        for p in &mut self.prod {
+            p.resize(w + 2, 0);
+        }
+        for slot in &mut self.hbox {
+            for c in slot {
+                c.resize(w, 0);
+            }
+        }
+        self.eig.resize(w * h, 0.0);
+        if self.candidates.capacity() < w * h {
+            self.candidates.reserve(w * h - self.candidates.len());
+        }
+    }
+
+    /// Sobel gradients, products and horizontal box sums of row `y` into ring slot `y % 3`.
+    fn box_row(&mut self, img: &ImageView<'_, u8>, y: usize) {
+        let (w, h) = (img.width(), img.height());
+        let up = img.row(reflect1(y as isize - 1, h)).unwrap_or(&[]);
+        let mid = img.row(y).unwrap_or(&[]);
+        let down = img.row(reflect1(y as isize + 1, h)).unwrap_or(&[]);
+        if up.len() < w || mid.len() < w || down.len() < w {
+            return;
+        }
+        let (dx, dy) = (&mut self.dx[..w], &mut self.dy[..w]);
+        if w >= 3 {
+            let n = w - 2;
+            let (ul, ur, ml, mr, dl, dr) = (
+                &up[..n],
+                &up[2..n + 2],
+                &mid[..n],
+                &mid[2..n + 2],
+                &down[..n],
+                &down[2..n + 2],
+            );
+            let (uc, dc) = (&up[1..n + 1], &down[1..n + 1]);
+            let (ox, oy) = (&mut dx[1..n + 1], &mut dy[1..n + 1]);
+            for k in 0..n {
+                let gx = i16::from(ur[k]) - i16::from(ul[k])
+                    + 2 * (i16::from(mr[k]) - i16::from(ml[k]))
+                    + i16::from(dr[k])
+                    - i16::from(dl[k]);
+                let gy = i16::from(dl[k]) - i16::from(ul[k])
+                    + 2 * (i16::from(dc[k]) - i16::from(uc[k]))
+                    + i16::from(dr[k])
+                    - i16::from(ur[k]);
+                ox[k] = gx;
+                oy[k] = gy;
+            }
+        }
+        for x in [0, w - 1] {
+            let l = reflect1(x as isize - 1, w);
+            let r = reflect1(x as isize + 1, w);
+            let p = |row: &[u8], i: usize| i16::from(row[i]);
+            dx[x] = p(up, r) - p(up, l) + 2 * (p(mid, r) - p(mid, l)) + p(down, r) - p(down, l);
+            dy[x] = p(down, l) - p(up, l) + 2 * (p(down, x) - p(up, x)) + p(down, r) - p(up, r);
+        }
+        // Products with one reflected pixel on each side.
+        let [pxx, pxy, pyy] = &mut self.prod;
+        let (pxx, pxy, pyy) = (&mut pxx[1..w + 1], &mut pxy[1..w + 1], &mut pyy[1..w + 1]);
+        for k in 0..w {
+            let (a, b) = (i32::from(dx[k]), i32::from(dy[k]));
+            pxx[k] = a * a;
+            pxy[k] = a * b;
+            pyy[k] = b * b;
+        }
+        let [pxx, pxy, pyy] = &mut self.prod;
+        let l = reflect1(-1, w) + 1;
+        let r = reflect1(w as isize, w) + 1;
+        for p in [&mut *pxx, &mut *pxy, &mut *pyy] {
+            p[0] = p[l];
+            p[w + 1] = p[r];
+        }
+        let slot = &mut self.hbox[y % 3];
+        for (c, p) in slot.iter_mut().zip([&*pxx, &*pxy, &*pyy]) {
+            let (a, b, cc) = (&p[..w], &p[1..w + 1], &p[2..w + 2]);
+            let c = &mut c[..w];
+            for k in 0..w {
+                c[k] = a[k] + b[k] + cc[k];
+            }
+        }
+    }
+
+    /// Min-eigenvalue row `y` from box rows `y - 1, y, y + 1` (reflected).
+    fn eig_row(&mut self, y: usize, h: usize) {
+        let w = self.width;
+        let (s0, s1, s2) = (
+            reflect1(y as isize - 1, h) % 3,
+            y % 3,
+            reflect1(y as isize + 1, h) % 3,
+        );
+        let out = &mut self.eig[y * w..y * w + w];
+        let [a0, b0, c0] = &self.hbox[s0];
+        let [a1, b1, c1] = &self.hbox[s1];
+        let [a2, b2, c2] = &self.hbox[s2];
+        let (a0, a1, a2) = (&a0[..w], &a1[..w], &a2[..w]);
+        let (b0, b1, b2) = (&b0[..w], &b1[..w], &b2[..w]);
+        let (c0, c1, c2) = (&c0[..w], &c1[..w], &c2[..w]);
+        for k in 0..w {
+            let a = (a0[k] + a1[k] + a2[k]) as f32 * 0.5;
+            let b = (b0[k] + b1[k] + b2[k]) as f32;
+            let c = (c0[k] + c1[k] + c2[k]) as f32 * 0.5;
+            out[k] = (a + c) - sqrtf((a - c) * (a - c) + b * b);
+        }
+    }
+
+    /// Detects up to `out.len()` corners of `img` (outside `mask == 0` when a mask is given),
+    /// strongest first; returns how many were written.
+    ///
+    /// # Errors
+    /// [`CornerError::BadParams`], [`CornerError::MaskSize`], [`CornerError::TooLarge`].
+    pub fn detect(
+        &mut self,
+        img: ImageView<'_, u8>,
+        mask: Option<ImageView<'_, u8>>,
+        out: &mut [[f32; 2]],
+    ) -> Result<usize, CornerError> {
+        self.params.validate()?;
+        let (w, h) = (img.width(), img.height());
+        if let Some(m) = &mask {
+            if m.width() != w || m.height() != h {
+                return Err(CornerError::MaskSize {
+                    image: (w, h),
+                    mask: (m.width(), m.height()),
+                });
+            }
+        }
+        if w.checked_mul(h).is_none_or(|n| n >= u32::MAX as usize) {
+            return Err(CornerError::TooLarge);
+        }
+        if w < 3 || h < 3 || out.is_empty() {
+            return Ok(0);
+        }
+        self.resize(w, h);
+        self.box_row(&img, 0);
+        self.box_row(&img, 1);
+        self.eig_row(0, h);
+        for y in 1..h {
+            if y + 1 < h {
+                self.box_row(&img, y + 1);
+            }
+            self.eig_row(y, h);
+        }
+        // Best score inside the mask.
+        let mut max = 0.0f32;
+        for y in 0..h {
+            let row = &self.eig[y * w..y * w + w];
+            match mask.as_ref().and_then(|m| m.row(y)) {
+                Some(mrow) => {
+                    for (&v, &m) in row.iter().zip(mrow) {
+                        if m != 0 && v > max {
+                            max = v;
+                        }
+                    }
+                }
+                None => {
+                    for &v in row {
+                        max = max.max(v);
+                    }
+                }
+            }
+        }
+        let thresh = max * self.params.quality_level;
+        if max <= 0.0 {
+            return Ok(0);
+        }
+        // Local maxima above the threshold, keyed by score (positive f32 bits sort as integers)
+        // and index, so that sorting keys sorts by score.
+        self.candidates.clear();
+        for y in 1..h - 1 {
+            let (r0, r1, r2) = (
+                &self.eig[(y - 1) * w..y * w],
+                &self.eig[y * w..(y + 1) * w],
+                &self.eig[(y + 1) * w..(y + 2) * w],
+            );
+            let mrow = mask.as_ref().and_then(|m| m.row(y));
+            for x in 1..w - 1 {
+                let v = r1[x];
+                // Scores come from integers and are never NaN.
+                if v <= thresh {
+                    continue;
+                }
+                if v < r1[x - 1]
+                    || v < r1[x + 1]
+                    || v < r0[x - 1]
+                    || v < r0[x]
+                    || v < r0[x + 1]
+                    || v < r2[x - 1]
+                    || v < r2[x]
+                    || v < r2[x + 1]
+                {
+                    continue;
+                }
+                if let Some(m) = mrow {
+                    if m[x] == 0 {
+                        continue;
+                    }
+                }
+                let idx = (y * w + x) as u32;
+                // Ties: the lower index first (the inverted index sorts descending with the score).
+                self.candidates
+                    .push((u64::from(v.to_bits()) << 32) | u64::from(!idx));
+            }
+        }
+        Ok(self.select(w, h, out))
+    }
+
+    /// Takes candidates strongest first, enforcing the minimum distance.
+    fn select(&mut self, w: usize, h: usize, out: &mut [[f32; 2]]) -> usize {
+        let min_d = self.params.min_distance_px;
+        let use_grid = min_d >= 1.0;
+        let cell = if use_grid { (min_d + 0.5) as usize } else { 1 }.max(1);
+        let (gw, gh) = (w.div_ceil(cell), h.div_ceil(cell));
+        if use_grid {
+            self.cell_head.clear();
+            self.cell_head.resize(gw * gh, NIL);
+            self.cell_next.clear();
+            self.cell_next.resize(out.len(), NIL);
+        }
+        let min_d2 = min_d * min_d;
+        let batch = (out.len() * SORT_BATCH_PER_CORNER).max(SORT_BATCH_MIN);
+        let mut n = 0;
+        let mut start = 0;
+        while start < self.candidates.len() && n < out.len() {
+            let rest = &mut self.candidates[start..];
+            let take = batch.min(rest.len());
+            if take < rest.len() {
+                rest.select_nth_unstable_by(take - 1, |a, b| b.cmp(a));
+            }
+            rest[..take].sort_unstable_by(|a, b| b.cmp(a));
+            for &key in &rest[..take] {
+                let idx = !(key as u32) as usize;
+                let (x, y) = (idx % w, idx / w);
+                if use_grid {
+                    let (cx, cy) = (x / cell, y / cell);
+                    let mut good = true;
+                    'cells: for yy in cy.saturating_sub(1)..(cy + 2).min(gh) {
+                        for xx in cx.saturating_sub(1)..(cx + 2).min(gw) {
+                            let mut j = self.cell_head[yy * gw + xx];
+                            while j != NIL {
+                                let [px, py] = out[j as usize];
+                                let (ddx, ddy) = (px - x as f32, py - y as f32);
+                                if ddx * ddx + ddy * ddy < min_d2 {
+                                    good = false;
+                                    break 'cells;
+                                }
+                                j = self.cell_next[j as usize];
+                            }
+                        }
+                    }
+                    if !good {
+                        continue;
+                    }
+                    let c = cy * gw + cx;
+                    self.cell_next[n] = self.cell_head[c];
+                    self.cell_head[c] = n as u32;
+                }
+                out[n] = [x as f32, y as f32];
+                n += 1;
+                if n == out.len() {
+                    break;
+                }
+            }
+            start += take;
+        }
+        n
+    }
+}

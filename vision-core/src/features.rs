@@ -1,0 +1,239 @@
+//! A set of tracked features with stable ids that keeps itself at a target size.
+//!
+//! Each frame: [`FeatureSet::track`] moves every feature with the KLT tracker (optionally from
+//! predicted positions) and drops the lost ones; [`FeatureSet::replenish`] detects Shi–Tomasi
+//! corners where features are missing — only where the caller's mask allows and at least the
+//! corner minimum distance away from every surviving feature — and gives them new ids. Ids are
+//! never reused. After the first frames of a size nothing is allocated.
+//!
+//! # Example
+//! ```
+//! use vision_core::corners::CornerParams;
+//! use vision_core::features::FeatureSet;
+//! use vision_core::image::ImageView;
+//! use vision_core::klt::{KltParams, KltTracker};
+//! let (w, h) = (120, 100);
+//! let f = |x: f32, y: f32| (128.0 + 60.0 * (x * 0.3).sin() * (y * 0.23).cos()) as u8;
+//! let a: Vec<u8> = (0..w * h).map(|i| f((i % w) as f32, (i / w) as f32)).collect();
+//! let view = ImageView::new(w, h, w, &a).unwrap();
+//! let mut tracker = KltTracker::new(KltParams::default()).unwrap();
+//! let mut set = FeatureSet::new(20, CornerParams::default());
+//! tracker.push_frame(view).unwrap();
+//! set.replenish(view, None).unwrap();
+//! let ids: Vec<u64> = set.features().iter().map(|f| f.id).collect();
+//! tracker.push_frame(view).unwrap();
+//! set.track(&tracker, None).unwrap();
+//! set.replenish(view, None).unwrap();
+//! // Same image: every feature survives with its id.
+//! assert!(ids.iter().all(|id| set.features().iter().any(|f| f.id == *id)));
+//! ```
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use crate::corners::{CornerDetector, CornerError, CornerParams};
+use crate::image::ImageView;
+use crate::klt::{KltError, KltTracker, Track};
+
+/// One live feature.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Feature {
+    /// Stable id (never reused within a set).
+    pub id: u64,
+    /// Position in the latest frame, px.
+    pub pos: [f32; 2],
+    /// Frames it has been tracked through (0 when just detected).
+    pub age: u32,
+    /// KLT error score of the last tracking step (0 when just detected).
+    pub error: f32,
+}
+
+/// Why the feature set could not be updated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum FeatureError {
+    /// Tracking failed.
+    Klt(KltError),
+    /// Detection failed.
+    Corners(CornerError),
+    /// The guesses do not match the features.
+    GuessCount {
+        /// Live features.
+        features: usize,
+        /// Guesses given.
+        guesses: usize,
+    },
+}
+
+impl fmt::Display for FeatureError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Klt(e) => write!(f, "feature tracking: {e}"),
+            Self::Corners(e) => write!(f, "feature detection: {e}"),
+            Self::GuessCount { features, guesses } => {
+                write!(f, "{guesses} guesses for {features} features")
+            }
+        }
+    }
+}
+
+impl core::error::Error for FeatureError {}
+
+impl From<KltError> for FeatureError {
+    fn from(e: KltError) -> Self {
+        Self::Klt(e)
+    }
+}
+
+impl From<CornerError> for FeatureError {
+    fn from(e: CornerError) -> Self {
+        Self::Corners(e)
+    }
+}
+
+/// Keeps up to `target` features alive; see the module docs.
+#[derive(Debug, Clone)]
+pub struct FeatureSet {
+    target: usize,
+    features: Vec<Feature>,
+    next_id: u64,
+    detector: CornerDetector,
+    mask: Vec<u8>,
+    points: Vec<[f32; 2]>,
+    tracks: Vec<Track>,
+    new_corners: Vec<[f32; 2]>,
+}
+
+impl FeatureSet {
+    /// An empty set that aims at `target` features, detecting with `corner_params`.
+    #[must_use]
+    pub fn new(target: usize, corner_params: CornerParams) -> Self {
+        Self {
+            target,
+            features: Vec::with_capacity(target),
+            next_id: 0,
+            detector: CornerDetector::new(corner_params),
+            mask: Vec::new(),
+            points: Vec::with_capacity(target),
+            tracks: Vec::with_capacity(target),
+            new_corners: Vec::with_capacity(target),
+        }
+    }
+
+    /// The live features.
+    #[must_use]
+    pub fn features(&self) -> &[Feature] {
+        &self.features
+    }
+
+    /// Target size.
+    #[must_use]
+    pub fn target(&self) -> usize {
+        self.target
+    }
+
+    /// Tracks every feature from the tracker's previous frame into its current one and drops the
+    /// lost ones (the order of the survivors is kept). `guesses[i]` predicts `features()[i]`.
+    ///
+    /// # Errors
+    /// [`FeatureError::GuessCount`]; [`FeatureError::Klt`] (the set is then unchanged).
+    pub fn track(
+        &mut self,
+        tracker: &KltTracker,
+        guesses: Option<&[[f32; 2]]>,
+    ) -> Result<(), FeatureError> {
+        if let Some(g) = guesses {
+            if g.len() != self.features.len() {
+                return Err(FeatureError::GuessCount {
+                    features: self.features.len(),
+                    guesses: g.len(),
+                });
+            }
+        }
+        self.points.clear();
+        self.points.extend(self.features.iter().map(|f| f.pos));
+        self.tracks.clear();
+        self.tracks.resize(self.features.len(), Track::default());
+        tracker.track(&self.points, guesses, &mut self.tracks)?;
+        let mut i = 0;
+        let tracks = &self.tracks;
+        self.features.retain_mut(|f| {
+            let t = tracks[i];
+            i += 1;
+            if t.is_tracked() {
+                f.pos = t.pos;
+                f.age = f.age.saturating_add(1);
+                f.error = t.error;
+                true
+            } else {
+                false
+            }
+        });
+        Ok(())
+    }
+
+    /// Detects corners in `image` to bring the set back to its target: only where `mask` (same
+    /// size, non-zero = allowed) allows and at least the corner minimum distance from every live
+    /// feature. Returns how many were added.
+    ///
+    /// # Errors
+    /// [`FeatureError::Corners`] (for example a mask of the wrong size).
+    pub fn replenish(
+        &mut self,
+        image: ImageView<'_, u8>,
+        mask: Option<ImageView<'_, u8>>,
+    ) -> Result<usize, FeatureError> {
+        let missing = self.target.saturating_sub(self.features.len());
+        if missing == 0 {
+            return Ok(0);
+        }
+        let (w, h) = (image.width(), image.height());
+        self.mask.clear();
+        self.mask.resize(w * h, 1);
+        if let Some(m) = &mask {
+            if m.width() != w || m.height() != h {
+                return Err(CornerError::MaskSize {
+                    image: (w, h),
+                    mask: (m.width(), m.height()),
+                }
+                .into());
+            }
+            for (y, row) in m.rows().enumerate() {
+                for (d, &s) in self.mask[y * w..y * w + w].iter_mut().zip(row) {
+                    *d = u8::from(s != 0);
+                }
+            }
+        }
+        // Clear a disc of the minimum distance around each live feature.
+        let r = self.detector.params().min_distance_px.max(0.0);
+        let r2 = r * r;
+        let ri = r as isize + 1;
+        for f in &self.features {
+            let (cx, cy) = (f.pos[0] as isize, f.pos[1] as isize);
+            for y in (cy - ri).max(0)..(cy + ri + 1).min(h as isize) {
+                for x in (cx - ri).max(0)..(cx + ri + 1).min(w as isize) {
+                    let (dx, dy) = (x as f32 - f.pos[0], y as f32 - f.pos[1]);
+                    if dx * dx + dy * dy < r2 {
+                        self.mask[y as usize * w + x as usize] = 0;
+                    }
+                }
+            }
+        }
+        self.new_corners.clear();
+        self.new_corners.resize(missing, [0.0; 2]);
+        let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
+        let n = self
+            .detector
+            .detect(image, Some(mask_view), &mut self.new_corners)?;
+        for &pos in &self.new_corners[..n] {
+            self.features.push(Feature {
+                id: self.next_id,
+                pos,
+                age: 0,
+                error: 0.0,
+            });
+            self.next_id += 1;
+        }
+        Ok(n)
+    }
+}

@@ -1,0 +1,841 @@
+//! Pyramidal Lucas–Kanade point tracking (OpenCV `calcOpticalFlowPyrLK` semantics).
+//!
+//! For each point of the previous frame the tracker finds the position in the next frame whose
+//! `win_size × win_size` window matches best, coarse to fine over the pyramid levels, starting
+//! from a per-point initial guess (the estimator's prediction) or from the point itself.
+//!
+//! Numerics follow OpenCV so that its parameters mean the same here: fixed-point bilinear weights
+//! with [`W_BITS`] fractional bits, Scharr gradients (`[-3 0 3; -10 0 10; -3 0 3]`) of the
+//! interpolated template, `i32` accumulation per row, the 2×2 normal equations in OpenCV's scale
+//! (`2⁻²⁰`, Scharr units), the minimum-eigenvalue test `λ_min / win² < min_eig_threshold`, the
+//! stopping rules (step shorter than `epsilon_px`, oscillation) and the mean absolute residual
+//! (intensity units) as the error score. Intensities are interpolated with 7 fractional bits
+//! (OpenCV: 5), and after the last level one more step is taken without rounding, which makes
+//! integer shifts come out exact to ~1e-4 px instead of ~1e-3.
+//!
+//! Unlike OpenCV the gradients are not computed over whole pyramid levels: they are taken from
+//! the interpolated template window of each point (the same numbers, because bilinear
+//! interpolation commutes with convolution), so no per-level derivative image is needed. Window
+//! rows are padded to a multiple of 8 pixels with zero gradients, so that the inner loops have a
+//! compile-time length and vectorise without remainders.
+//!
+//! [`track_points_affine`] refines a full affine warp per point (inverse compositional), for
+//! surfaces whose image shrinks or shears between frames (a steeply viewed door turning).
+//!
+//! # Example
+//! ```
+//! use vision_core::image::ImageView;
+//! use vision_core::klt::{KltParams, KltTracker, Track};
+//! // A smooth blob pattern, shifted by (2, 1) pixels.
+//! let (w, h) = (96, 80);
+//! let f = |x: f32, y: f32| (128.0 + 60.0 * (x * 0.21).sin() * (y * 0.17).cos()) as u8;
+//! let a: Vec<u8> = (0..w * h).map(|i| f((i % w) as f32, (i / w) as f32)).collect();
+//! let b: Vec<u8> = (0..w * h).map(|i| f((i % w) as f32 - 2.0, (i / w) as f32 - 1.0)).collect();
+//! let mut tracker = KltTracker::new(KltParams::default()).unwrap();
+//! tracker.push_frame(ImageView::new(w, h, w, &a).unwrap()).unwrap();
+//! tracker.push_frame(ImageView::new(w, h, w, &b).unwrap()).unwrap();
+//! let mut out = [Track::default(); 1];
+//! tracker.track(&[[40.0, 40.0]], None, &mut out).unwrap();
+//! assert!(out[0].is_tracked());
+//! assert!((out[0].pos[0] - 42.0).abs() < 0.01 && (out[0].pos[1] - 41.0).abs() < 0.01);
+//! ```
+
+use core::fmt;
+
+use crate::math::{absf, floorf, sqrtf};
+use crate::pyramid::{PaddedView, PyramidError};
+
+#[cfg(feature = "alloc")]
+use crate::image::ImageView;
+#[cfg(feature = "alloc")]
+use crate::pyramid::{Pyramid, MAX_LEVEL};
+
+/// Fractional bits of the bilinear weights (OpenCV's `W_BITS`).
+pub const W_BITS: u32 = 14;
+/// Fractional bits of interpolated intensities. OpenCV uses 5; with 5 a sub-pixel offset below
+/// about `1 / (32 |∇I|)` rounds away and integer shifts come out up to ~1e-3 px off, so 7 (the most
+/// that keeps `255 · 2^I_BITS` in `i16`).
+const I_BITS: u32 = 7;
+/// Template gradients are Scharr responses divided by `2^(GRAD_SHIFT - I_BITS)` = 4, so that the
+/// per-row `i32` sums of residual × gradient cannot overflow (`2^15 · 2^10 · 32 < 2^31`).
+const GRAD_SHIFT: u32 = I_BITS + 2;
+/// Factor from our normal matrix to OpenCV's (Scharr units): `(2^(GRAD_SHIFT - I_BITS))²`.
+const NORMAL_TO_OPENCV: f32 = (1u32 << (2 * (GRAD_SHIFT - I_BITS))) as f32;
+/// `2⁻²⁰`: scale of the normal equations (OpenCV's `FLT_SCALE`), which fixes what
+/// `min_eig_threshold` means.
+const FLT_SCALE: f32 = 1.0 / (1u32 << 20) as f32;
+/// Largest supported window side.
+pub const MAX_WIN: usize = 31;
+/// Rows of the template are padded to a multiple of this many pixels.
+const ROW_ALIGN: usize = 8;
+/// Largest padded row.
+const MAX_PW: usize = 32;
+/// A step that undoes the previous one to within this (px, per axis) means oscillation: take half
+/// of it and stop (as OpenCV).
+const OSCILLATION_PX: f32 = 0.01;
+/// Determinants below this are singular (OpenCV uses `FLT_EPSILON`).
+const MIN_DET: f32 = f32::EPSILON;
+
+/// Parameters of the tracker; the defaults are OpenCV's.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct KltParams {
+    /// Side of the square window in pixels, `3..=MAX_WIN` (default 21).
+    pub win_size: usize,
+    /// Index of the coarsest pyramid level (default 3, i.e. four levels); clamped so that no
+    /// level is smaller than the window.
+    pub max_level: usize,
+    /// Iterations per level at most (default 30).
+    pub max_iter: u32,
+    /// Stop iterating at a level when the update is shorter than this, px (default 0.01).
+    pub epsilon_px: f32,
+    /// A point is lost when the smallest eigenvalue of its normal matrix divided by the window
+    /// area is below this (default 1e-4, OpenCV's `minEigThreshold`).
+    pub min_eig_threshold: f32,
+    /// Forward–backward check: when set, each tracked point is tracked back and lost if it does
+    /// not land within this many pixels of where it started (default off).
+    pub fb_max_px: Option<f32>,
+}
+
+impl Default for KltParams {
+    fn default() -> Self {
+        Self {
+            win_size: 21,
+            max_level: 3,
+            max_iter: 30,
+            epsilon_px: 0.01,
+            min_eig_threshold: 1e-4,
+            fb_max_px: None,
+        }
+    }
+}
+
+impl KltParams {
+    /// Padded row length of the window.
+    #[inline]
+    fn padded_width(&self) -> usize {
+        self.win_size.div_ceil(ROW_ALIGN) * ROW_ALIGN
+    }
+
+    /// Border a pyramid needs so that any point inside the image can be tracked.
+    #[must_use]
+    pub fn pyramid_border(&self) -> usize {
+        self.padded_width() + 3
+    }
+
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`KltError::BadParams`] naming the first invalid field.
+    pub fn validate(&self) -> Result<(), KltError> {
+        if !(3..=MAX_WIN).contains(&self.win_size) {
+            return Err(KltError::BadParams { field: "win_size" });
+        }
+        if !(self.epsilon_px.is_finite() && self.epsilon_px >= 0.0) {
+            return Err(KltError::BadParams {
+                field: "epsilon_px",
+            });
+        }
+        if !(self.min_eig_threshold.is_finite() && self.min_eig_threshold >= 0.0) {
+            return Err(KltError::BadParams {
+                field: "min_eig_threshold",
+            });
+        }
+        if let Some(fb) = self.fb_max_px {
+            if !(fb.is_finite() && fb >= 0.0) {
+                return Err(KltError::BadParams { field: "fb_max_px" });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why tracking could not run at all (per-point failures are a [`TrackStatus`] instead).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum KltError {
+    /// A parameter is out of range.
+    BadParams {
+        /// The field.
+        field: &'static str,
+    },
+    /// Output, guess and point slices differ in length.
+    LengthMismatch {
+        /// Number of points.
+        points: usize,
+        /// Length of the other slice.
+        other: usize,
+    },
+    /// The two pyramids have no level or differ in size.
+    PyramidMismatch,
+    /// `track` was called before two frames were pushed.
+    NoPreviousFrame,
+    /// The pyramid of a frame could not be built.
+    Pyramid(PyramidError),
+}
+
+impl fmt::Display for KltError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::BadParams { field } => write!(f, "KLT parameter `{field}` is out of range"),
+            Self::LengthMismatch { points, other } => write!(
+                f,
+                "KLT got {points} points but a slice of length {other} for guesses or output"
+            ),
+            Self::PyramidMismatch => write!(f, "KLT pyramids are empty or differ in size"),
+            Self::NoPreviousFrame => write!(f, "KLT needs two frames before tracking"),
+            Self::Pyramid(e) => write!(f, "KLT: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for KltError {}
+
+impl From<PyramidError> for KltError {
+    fn from(e: PyramidError) -> Self {
+        Self::Pyramid(e)
+    }
+}
+
+/// Outcome of tracking one point.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum TrackStatus {
+    /// Tracked.
+    #[default]
+    Tracked,
+    /// The window left the image (or its padded border), or the result lies outside the image.
+    OutOfImage,
+    /// Too little texture: the normal matrix is (nearly) singular at full resolution.
+    LowTexture,
+    /// The point or its initial guess is not finite.
+    NotFinite,
+    /// The forward–backward check failed.
+    ForwardBackward,
+}
+
+/// One tracked point.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Track {
+    /// Position in the next frame (px). Finite even when lost (then the last estimate, or the
+    /// starting point when that was not finite; `[0, 0]` when neither is).
+    pub pos: [f32; 2],
+    /// Whether and why not the point was tracked.
+    pub status: TrackStatus,
+    /// Mean absolute intensity difference over the window at the result (0–255; 0 when lost
+    /// before it could be computed).
+    pub error: f32,
+}
+
+impl Track {
+    /// Whether the point was tracked.
+    #[inline]
+    #[must_use]
+    pub fn is_tracked(&self) -> bool {
+        self.status == TrackStatus::Tracked
+    }
+}
+
+/// Per-point scratch: the interpolated template, its gradients and the padded patch.
+struct Template {
+    patch: [i16; (MAX_PW + 2) * (MAX_WIN + 2)],
+    t: [i16; MAX_PW * MAX_WIN],
+    gx: [i16; MAX_PW * MAX_WIN],
+    gy: [i16; MAX_PW * MAX_WIN],
+    /// Scaled normal matrix `[A11, A12, A22]` of the last level prepared, when it passed the
+    /// eigenvalue test.
+    normal: Option<[f32; 3]>,
+}
+
+impl Template {
+    fn new() -> Self {
+        Self {
+            patch: [0; (MAX_PW + 2) * (MAX_WIN + 2)],
+            t: [0; MAX_PW * MAX_WIN],
+            gx: [0; MAX_PW * MAX_WIN],
+            gy: [0; MAX_PW * MAX_WIN],
+            normal: None,
+        }
+    }
+}
+
+/// Fixed-point bilinear weights `[w00, w01, w10, w11]` (summing to `2^W_BITS`) of fractions `a`, `b`.
+#[inline]
+fn bilinear_weights(a: f32, b: f32) -> [i16; 4] {
+    let one = (1u32 << W_BITS) as f32;
+    let w00 = ((1.0 - a) * (1.0 - b) * one + 0.5) as i32;
+    let w01 = (a * (1.0 - b) * one + 0.5) as i32;
+    let w10 = ((1.0 - a) * b * one + 0.5) as i32;
+    let w11 = (1i32 << W_BITS) - w00 - w01 - w10;
+    [w00 as i16, w01 as i16, w10 as i16, w11 as i16]
+}
+
+/// Integer corner and fractional part of a window's top-left corner `p - half`.
+#[inline]
+fn split(p: f32) -> (isize, f32) {
+    let f = floorf(p);
+    (f as isize, p - f)
+}
+
+/// Interpolates `rows` rows of `PW + 2` pixels starting at `base` into `out` (Q5).
+#[inline(always)]
+fn interpolate_patch<const PW: usize>(
+    data: &[u8],
+    base: usize,
+    stride: usize,
+    rows: usize,
+    w: [i16; 4],
+    out: &mut [i16],
+) {
+    let [w00, w01, w10, w11] = w.map(i32::from);
+    let shift = W_BITS - I_BITS;
+    let round = 1i32 << (shift - 1);
+    let n = PW + 2;
+    for r in 0..rows {
+        let o = base + r * stride;
+        let (Some(row0), Some(row1), Some(dst)) = (
+            data.get(o..o + n + 1),
+            data.get(o + stride..o + stride + n + 1),
+            out.get_mut(r * n..r * n + n),
+        ) else {
+            return;
+        };
+        let (a0, a1, b0, b1) = (&row0[..n], &row0[1..n + 1], &row1[..n], &row1[1..n + 1]);
+        for k in 0..n {
+            let v = i32::from(a0[k]) * w00
+                + i32::from(a1[k]) * w01
+                + i32::from(b0[k]) * w10
+                + i32::from(b1[k]) * w11;
+            dst[k] = ((v + round) >> shift) as i16;
+        }
+    }
+}
+
+/// Template, Scharr gradients and the normal matrix `[A11, A12, A22]` (unscaled) from the patch.
+#[inline(always)]
+fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64; 3] {
+    let n = PW + 2;
+    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
+    for r in 0..win {
+        let (Some(p0), Some(p1), Some(p2)) = (
+            tpl.patch.get(r * n..r * n + n),
+            tpl.patch.get((r + 1) * n..(r + 1) * n + n),
+            tpl.patch.get((r + 2) * n..(r + 2) * n + n),
+        ) else {
+            break;
+        };
+        let (Some(t), Some(gx), Some(gy)) = (
+            tpl.t.get_mut(r * PW..r * PW + PW),
+            tpl.gx.get_mut(r * PW..r * PW + PW),
+            tpl.gy.get_mut(r * PW..r * PW + PW),
+        ) else {
+            break;
+        };
+        let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
+        for k in 0..PW {
+            let l0 = i32::from(p0[k]);
+            let c0 = i32::from(p0[k + 1]);
+            let r0 = i32::from(p0[k + 2]);
+            let l1 = i32::from(p1[k]);
+            let r1 = i32::from(p1[k + 2]);
+            let l2 = i32::from(p2[k]);
+            let c2 = i32::from(p2[k + 2 - 1]);
+            let r2 = i32::from(p2[k + 2]);
+            let dx = 3 * (r0 - l0) + 10 * (r1 - l1) + 3 * (r2 - l2);
+            let dy = 3 * (l2 - l0) + 10 * (c2 - c0) + 3 * (r2 - r0);
+            // Columns past the window carry zero gradient, so they never contribute.
+            let inside = i32::from(k < win);
+            let half = 1i32 << (GRAD_SHIFT - 1);
+            let dx = ((dx + half) >> GRAD_SHIFT) * inside;
+            let dy = ((dy + half) >> GRAD_SHIFT) * inside;
+            t[k] = p1[k + 1];
+            gx[k] = dx as i16;
+            gy[k] = dy as i16;
+            s11 += dx * dx;
+            s12 += dx * dy;
+            s22 += dy * dy;
+        }
+        a11 += i64::from(s11);
+        a12 += i64::from(s12);
+        a22 += i64::from(s22);
+    }
+    [a11, a12, a22]
+}
+
+/// `Σ (J(x + d) − T) ∇T` over the window: the right-hand side of one Gauss–Newton step.
+#[inline(always)]
+fn residual_dot<const PW: usize>(
+    data: &[u8],
+    base: usize,
+    stride: usize,
+    tpl: &Template,
+    win: usize,
+    w: [i16; 4],
+) -> [i64; 2] {
+    let [w00, w01, w10, w11] = w.map(i32::from);
+    let shift = W_BITS - I_BITS;
+    let round = 1i32 << (shift - 1);
+    let (mut bx, mut by) = (0i64, 0i64);
+    for r in 0..win {
+        let o = base + r * stride;
+        let (Some(row0), Some(row1)) = (
+            data.get(o..o + PW + 1),
+            data.get(o + stride..o + stride + PW + 1),
+        ) else {
+            break;
+        };
+        let (Some(t), Some(gx), Some(gy)) = (
+            tpl.t.get(r * PW..r * PW + PW),
+            tpl.gx.get(r * PW..r * PW + PW),
+            tpl.gy.get(r * PW..r * PW + PW),
+        ) else {
+            break;
+        };
+        let (a0, a1, b0, b1) = (&row0[..PW], &row0[1..PW + 1], &row1[..PW], &row1[1..PW + 1]);
+        let (mut sx, mut sy) = (0i32, 0i32);
+        for k in 0..PW {
+            let v = i32::from(a0[k]) * w00
+                + i32::from(a1[k]) * w01
+                + i32::from(b0[k]) * w10
+                + i32::from(b1[k]) * w11;
+            let v = (v + round) >> shift;
+            // Both terms lie in 0..=255·2^I_BITS, so the difference fits i16 exactly.
+            let d = i32::from((v - i32::from(t[k])) as i16);
+            sx += d * i32::from(gx[k]);
+            sy += d * i32::from(gy[k]);
+        }
+        bx += i64::from(sx);
+        by += i64::from(sy);
+    }
+    [bx, by]
+}
+
+/// [`residual_dot`] without rounding the interpolated intensities (`i64` sums), scaled to the
+/// same units, plus the sum of absolute residuals over the unpadded window (`I_BITS` units).
+/// Used once per point for the final step, where the rounding would leave a dead zone of about
+/// `2^-I_BITS / |∇I|` px.
+#[inline(always)]
+fn residual_dot_exact<const PW: usize>(
+    data: &[u8],
+    base: usize,
+    stride: usize,
+    tpl: &Template,
+    win: usize,
+    w: [i16; 4],
+) -> [i64; 3] {
+    let [w00, w01, w10, w11] = w.map(i32::from);
+    let shift = W_BITS - I_BITS;
+    let (mut bx, mut by, mut l1) = (0i64, 0i64, 0i64);
+    for r in 0..win {
+        let o = base + r * stride;
+        let (Some(row0), Some(row1)) = (
+            data.get(o..o + PW + 1),
+            data.get(o + stride..o + stride + PW + 1),
+        ) else {
+            break;
+        };
+        let (Some(t), Some(gx), Some(gy)) = (
+            tpl.t.get(r * PW..r * PW + PW),
+            tpl.gx.get(r * PW..r * PW + PW),
+            tpl.gy.get(r * PW..r * PW + PW),
+        ) else {
+            break;
+        };
+        for k in 0..PW {
+            let v = i32::from(row0[k]) * w00
+                + i32::from(row0[k + 1]) * w01
+                + i32::from(row1[k]) * w10
+                + i32::from(row1[k + 1]) * w11;
+            // |d| < 2^22: residual with W_BITS fractional bits.
+            let d = v - (i32::from(t[k]) << shift);
+            bx += i64::from(d) * i64::from(gx[k]);
+            by += i64::from(d) * i64::from(gy[k]);
+            if k < win {
+                l1 += i64::from(d.abs());
+            }
+        }
+    }
+    [bx >> shift, by >> shift, l1 >> shift]
+}
+
+/// Base index of the window whose top-left pixel is `(x, y)` when the `cols × rows` block
+/// starting there lies inside the padded level.
+#[inline]
+fn block_base(
+    level: &PaddedView<'_>,
+    x: isize,
+    y: isize,
+    cols: usize,
+    rows: usize,
+) -> Option<usize> {
+    let base = level.index(x, y)?;
+    level.index(x + cols as isize - 1, y + rows as isize - 1)?;
+    Some(base)
+}
+
+/// What a level's refinement ended with.
+enum LevelOutcome {
+    Done,
+    Lost(TrackStatus),
+}
+
+fn prepare_template(
+    tpl: &mut Template,
+    level: &PaddedView<'_>,
+    corner: [f32; 2],
+    win: usize,
+    pw: usize,
+) -> Option<[i64; 3]> {
+    let (ix, ax) = split(corner[0]);
+    let (iy, ay) = split(corner[1]);
+    // Patch of (pw + 2) × (win + 2) pixels from (ix - 1, iy - 1), plus one for bilinear.
+    let base = block_base(level, ix - 1, iy - 1, pw + 3, win + 3)?;
+    let w = bilinear_weights(ax, ay);
+    let data = level.data();
+    let stride = level.stride();
+    Some(match pw {
+        8 => {
+            interpolate_patch::<8>(data, base, stride, win + 2, w, &mut tpl.patch);
+            template_from_patch::<8>(tpl, win)
+        }
+        16 => {
+            interpolate_patch::<16>(data, base, stride, win + 2, w, &mut tpl.patch);
+            template_from_patch::<16>(tpl, win)
+        }
+        24 => {
+            interpolate_patch::<24>(data, base, stride, win + 2, w, &mut tpl.patch);
+            template_from_patch::<24>(tpl, win)
+        }
+        _ => {
+            interpolate_patch::<32>(data, base, stride, win + 2, w, &mut tpl.patch);
+            template_from_patch::<32>(tpl, win)
+        }
+    })
+}
+
+#[inline]
+fn residual_at(
+    tpl: &Template,
+    level: &PaddedView<'_>,
+    corner: [f32; 2],
+    win: usize,
+    pw: usize,
+) -> Option<[i64; 2]> {
+    let (ix, ax) = split(corner[0]);
+    let (iy, ay) = split(corner[1]);
+    let base = block_base(level, ix, iy, pw + 1, win + 1)?;
+    let w = bilinear_weights(ax, ay);
+    let (data, stride) = (level.data(), level.stride());
+    Some(match pw {
+        8 => residual_dot::<8>(data, base, stride, tpl, win, w),
+        16 => residual_dot::<16>(data, base, stride, tpl, win, w),
+        24 => residual_dot::<24>(data, base, stride, tpl, win, w),
+        _ => residual_dot::<32>(data, base, stride, tpl, win, w),
+    })
+}
+
+/// Refines `next_pt` (level coordinates) at one level.
+#[allow(clippy::too_many_arguments)]
+fn refine_level(
+    tpl: &mut Template,
+    prev: &PaddedView<'_>,
+    next: &PaddedView<'_>,
+    params: &KltParams,
+    prev_pt: [f32; 2],
+    next_pt: &mut [f32; 2],
+    is_finest: bool,
+) -> LevelOutcome {
+    let win = params.win_size;
+    let pw = params.padded_width();
+    let half = (win as f32 - 1.0) * 0.5;
+    tpl.normal = None;
+    let Some([a11, a12, a22]) =
+        prepare_template(tpl, prev, [prev_pt[0] - half, prev_pt[1] - half], win, pw)
+    else {
+        return if is_finest {
+            LevelOutcome::Lost(TrackStatus::OutOfImage)
+        } else {
+            LevelOutcome::Done
+        };
+    };
+    let scale = FLT_SCALE * NORMAL_TO_OPENCV;
+    let (a11, a12, a22) = (a11 as f32 * scale, a12 as f32 * scale, a22 as f32 * scale);
+    let det = a11 * a22 - a12 * a12;
+    let min_eig = (a22 + a11 - sqrtf((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12))
+        / (2.0 * (win * win) as f32);
+    if !(min_eig >= params.min_eig_threshold && det >= MIN_DET) {
+        return if is_finest {
+            LevelOutcome::Lost(TrackStatus::LowTexture)
+        } else {
+            LevelOutcome::Done
+        };
+    }
+    tpl.normal = Some([a11, a12, a22]);
+    let inv_det = 1.0 / det;
+    let eps2 = params.epsilon_px * params.epsilon_px;
+    let mut prev_delta = [0.0f32; 2];
+    for j in 0..params.max_iter {
+        let Some([bx, by]) =
+            residual_at(tpl, next, [next_pt[0] - half, next_pt[1] - half], win, pw)
+        else {
+            return if is_finest {
+                LevelOutcome::Lost(TrackStatus::OutOfImage)
+            } else {
+                LevelOutcome::Done
+            };
+        };
+        let (b1, b2) = (bx as f32 * FLT_SCALE, by as f32 * FLT_SCALE);
+        let delta = [
+            (a12 * b2 - a22 * b1) * inv_det,
+            (a12 * b1 - a11 * b2) * inv_det,
+        ];
+        next_pt[0] += delta[0];
+        next_pt[1] += delta[1];
+        if delta[0] * delta[0] + delta[1] * delta[1] <= eps2 {
+            break;
+        }
+        if j > 0
+            && absf(delta[0] + prev_delta[0]) < OSCILLATION_PX
+            && absf(delta[1] + prev_delta[1]) < OSCILLATION_PX
+        {
+            next_pt[0] -= delta[0] * 0.5;
+            next_pt[1] -= delta[1] * 0.5;
+            break;
+        }
+        prev_delta = delta;
+    }
+    LevelOutcome::Done
+}
+
+#[inline]
+fn finite2(p: [f32; 2]) -> bool {
+    p[0].is_finite() && p[1].is_finite()
+}
+
+/// Tracks one point from `prev` to `next` (full-resolution coordinates).
+fn track_one(
+    tpl: &mut Template,
+    prev: &[PaddedView<'_>],
+    next: &[PaddedView<'_>],
+    params: &KltParams,
+    p0: [f32; 2],
+    guess: [f32; 2],
+) -> Track {
+    let lost = |pos: [f32; 2], status| Track {
+        pos: if finite2(pos) { pos } else { [0.0; 2] },
+        status,
+        error: 0.0,
+    };
+    if !finite2(p0) || !finite2(guess) {
+        return lost(
+            if finite2(guess) { guess } else { p0 },
+            TrackStatus::NotFinite,
+        );
+    }
+    let levels = prev.len().min(next.len());
+    if levels == 0 {
+        return lost(guess, TrackStatus::OutOfImage);
+    }
+    let top = levels - 1;
+    let top_scale = 1.0 / (1u32 << top) as f32;
+    let mut next_pt = [guess[0] * top_scale, guess[1] * top_scale];
+    for level in (0..levels).rev() {
+        let scale = 1.0 / (1u32 << level) as f32;
+        let prev_pt = [p0[0] * scale, p0[1] * scale];
+        if level != top {
+            next_pt = [next_pt[0] * 2.0, next_pt[1] * 2.0];
+        }
+        if let LevelOutcome::Lost(status) = refine_level(
+            tpl,
+            &prev[level],
+            &next[level],
+            params,
+            prev_pt,
+            &mut next_pt,
+            level == 0,
+        ) {
+            let full = [next_pt[0] * scale, next_pt[1] * scale];
+            return lost(full, status);
+        }
+        if !finite2(next_pt) {
+            return lost(guess, TrackStatus::NotFinite);
+        }
+    }
+    let finest = &next[0];
+    let (img_w, img_h) = (finest.width() as f32, finest.height() as f32);
+    // One more Gauss–Newton step at full resolution, with the error score taken on the way.
+    // The step-length stopping rule leaves up to about c/(1 - c)·ε of error (c ≈ 0.1 is the
+    // contraction of bilinear LK); this step removes most of it, for the price of one iteration.
+    let win = params.win_size;
+    let pw = params.padded_width();
+    let half = (win as f32 - 1.0) * 0.5;
+    let (ix, ax) = split(next_pt[0] - half);
+    let (iy, ay) = split(next_pt[1] - half);
+    let Some(base) = block_base(finest, ix, iy, pw + 1, win + 1) else {
+        return lost(next_pt, TrackStatus::OutOfImage);
+    };
+    let (data, stride, w) = (finest.data(), finest.stride(), bilinear_weights(ax, ay));
+    let [bx, by, l1] = match pw {
+        8 => residual_dot_exact::<8>(data, base, stride, tpl, win, w),
+        16 => residual_dot_exact::<16>(data, base, stride, tpl, win, w),
+        24 => residual_dot_exact::<24>(data, base, stride, tpl, win, w),
+        _ => residual_dot_exact::<32>(data, base, stride, tpl, win, w),
+    };
+    let error = l1 as f32 / ((1u32 << I_BITS) as f32 * (win * win) as f32);
+    if let Some([a11, a12, a22]) = tpl.normal {
+        let det = a11 * a22 - a12 * a12;
+        let (b1, b2) = (bx as f32 * FLT_SCALE, by as f32 * FLT_SCALE);
+        let delta = [(a12 * b2 - a22 * b1) / det, (a12 * b1 - a11 * b2) / det];
+        if finite2(delta) {
+            next_pt[0] += delta[0];
+            next_pt[1] += delta[1];
+        }
+    }
+    if !(next_pt[0] >= 0.0 && next_pt[1] >= 0.0 && next_pt[0] < img_w && next_pt[1] < img_h) {
+        return lost(next_pt, TrackStatus::OutOfImage);
+    }
+    Track {
+        pos: next_pt,
+        status: TrackStatus::Tracked,
+        error,
+    }
+}
+
+fn check_levels(prev: &[PaddedView<'_>], next: &[PaddedView<'_>]) -> Result<(), KltError> {
+    match (prev.first(), next.first()) {
+        (Some(a), Some(b)) if a.width() == b.width() && a.height() == b.height() => Ok(()),
+        _ => Err(KltError::PyramidMismatch),
+    }
+}
+
+/// Tracks `points` of the frame whose pyramid is `prev` into the frame whose pyramid is `next`.
+///
+/// `guesses[i]`, when given, is where point `i` is expected in the next frame (full resolution);
+/// otherwise the search starts at the point itself. At most `params.max_level + 1` levels of the
+/// pyramids are used. Writes one [`Track`] per point into `out`; allocates nothing.
+///
+/// # Errors
+/// [`KltError::BadParams`], [`KltError::LengthMismatch`], [`KltError::PyramidMismatch`].
+pub fn track_points(
+    prev: &[PaddedView<'_>],
+    next: &[PaddedView<'_>],
+    params: &KltParams,
+    points: &[[f32; 2]],
+    guesses: Option<&[[f32; 2]]>,
+    out: &mut [Track],
+) -> Result<(), KltError> {
+    params.validate()?;
+    check_lengths(points.len(), guesses.map(<[_]>::len), out.len())?;
+    check_levels(prev, next)?;
+    let levels = prev.len().min(next.len()).min(params.max_level + 1);
+    let (prev, next) = (&prev[..levels], &next[..levels]);
+    let mut tpl = Template::new();
+    for (i, (&p0, o)) in points.iter().zip(out.iter_mut()).enumerate() {
+        let guess = guesses.and_then(|g| g.get(i).copied()).unwrap_or(p0);
+        let mut t = track_one(&mut tpl, prev, next, params, p0, guess);
+        if let (Some(fb), true) = (params.fb_max_px, t.is_tracked()) {
+            let back = track_one(&mut tpl, next, prev, params, t.pos, p0);
+            let (dx, dy) = (back.pos[0] - p0[0], back.pos[1] - p0[1]);
+            let d2 = dx * dx + dy * dy;
+            if !back.is_tracked() || d2.is_nan() || d2 > fb * fb {
+                t.status = TrackStatus::ForwardBackward;
+            }
+        }
+        *o = t;
+    }
+    Ok(())
+}
+
+fn check_lengths(points: usize, guesses: Option<usize>, out: usize) -> Result<(), KltError> {
+    if out != points {
+        return Err(KltError::LengthMismatch { points, other: out });
+    }
+    if let Some(g) = guesses {
+        if g != points {
+            return Err(KltError::LengthMismatch { points, other: g });
+        }
+    }
+    Ok(())
+}
+
+/// A reusable tracker: owns the pyramids of the previous and the current frame.
+///
+/// [`push_frame`](Self::push_frame) builds the new frame's pyramid into the buffer of the frame
+/// before last, so that after the first two frames of a size nothing is allocated.
+#[cfg(feature = "alloc")]
+#[derive(Debug, Clone)]
+pub struct KltTracker {
+    params: KltParams,
+    prev: Pyramid,
+    next: Pyramid,
+    frames: usize,
+}
+
+#[cfg(feature = "alloc")]
+impl KltTracker {
+    /// A tracker with no frame yet.
+    ///
+    /// # Errors
+    /// [`KltError::BadParams`].
+    pub fn new(params: KltParams) -> Result<Self, KltError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            prev: Pyramid::new(),
+            next: Pyramid::new(),
+            frames: 0,
+        })
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &KltParams {
+        &self.params
+    }
+
+    /// Makes the current frame the previous one and builds the pyramid of `image`.
+    ///
+    /// # Errors
+    /// [`KltError::Pyramid`] for an empty image (the tracker then needs two new frames).
+    pub fn push_frame(&mut self, image: ImageView<'_, u8>) -> Result<(), KltError> {
+        core::mem::swap(&mut self.prev, &mut self.next);
+        match self.next.build(
+            image,
+            self.params.max_level.min(MAX_LEVEL),
+            self.params.pyramid_border(),
+            self.params.win_size,
+        ) {
+            Ok(_) => {
+                self.frames = (self.frames + 1).min(2);
+                Ok(())
+            }
+            Err(e) => {
+                self.frames = 0;
+                Err(e.into())
+            }
+        }
+    }
+
+    /// Pyramid of the current (latest) frame.
+    #[must_use]
+    pub fn current_pyramid(&self) -> &Pyramid {
+        &self.next
+    }
+
+    /// Tracks `points` of the previous frame into the current one; see [`track_points`].
+    ///
+    /// # Errors
+    /// [`KltError::NoPreviousFrame`] before two frames, and those of [`track_points`].
+    pub fn track(
+        &self,
+        points: &[[f32; 2]],
+        guesses: Option<&[[f32; 2]]>,
+        out: &mut [Track],
+    ) -> Result<(), KltError> {
+        if self.frames < 2 {
+            return Err(KltError::NoPreviousFrame);
+        }
+        let (pv, pn) = self.prev.views();
+        let (nv, nn) = self.next.views();
+        track_points(&pv[..pn], &nv[..nn], &self.params, points, guesses, out)
+    }
+}

@@ -1,0 +1,36 @@
+//! The float functions of vision-core: `libm` without `std`, the inherent methods with `std`.
+
+/// `√x` (`f32`).
+#[inline]
+#[must_use]
+pub fn sqrtf(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.sqrt()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+/// `⌊x⌋` (`f32`).
+#[inline]
+#[must_use]
+pub fn floorf(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.floor()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::floorf(x)
+    }
+}
+
+/// `|x|` (`f32`).
+#[inline]
+#[must_use]
+pub fn absf(x: f32) -> f32 {
+    f32::from_bits(x.to_bits() & 0x7fff_ffff)
+}

@@ -1,0 +1,174 @@
+//! KLT accuracy against ground truth on textured images warped by known transforms.
+// Test helpers outside #[test] functions unwrap too: a failure is a failing test.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::{median_p95, texture, to_u8, warp_image, Warp};
+use vision_core::corners::{CornerDetector, CornerParams};
+use vision_core::image::ImageView;
+use vision_core::klt::{KltParams, KltTracker, Track, TrackStatus};
+
+const W: usize = 640;
+const H: usize = 480;
+/// Issue 4 targets on subpixel rigid warps.
+const MEDIAN_MAX_PX: f64 = 0.06;
+const P95_MAX_PX: f64 = 0.15;
+const TRACKED_MIN: f64 = 0.99;
+/// Integer shifts must be recovered to this (px).
+const INTEGER_SHIFT_TOL_PX: f64 = 1e-3;
+/// Points whose true position is closer than this to the border are not counted: their window
+/// leaves the image, where the warped image is made up.
+const MARGIN_PX: f64 = 12.0;
+
+fn detect(img: &[u8], n: usize) -> Vec<[f32; 2]> {
+    let mut det = CornerDetector::new(CornerParams {
+        quality_level: 0.01,
+        min_distance_px: 8.0,
+    });
+    let mut out = vec![[0.0f32; 2]; n];
+    let k = det
+        .detect(ImageView::new(W, H, W, img).unwrap(), None, &mut out)
+        .unwrap();
+    out.truncate(k);
+    out
+}
+
+fn track(a: &[u8], b: &[u8], pts: &[[f32; 2]], params: KltParams) -> Vec<Track> {
+    let mut t = KltTracker::new(params).unwrap();
+    t.push_frame(ImageView::new(W, H, W, a).unwrap()).unwrap();
+    t.push_frame(ImageView::new(W, H, W, b).unwrap()).unwrap();
+    let mut out = vec![Track::default(); pts.len()];
+    t.track(pts, None, &mut out).unwrap();
+    out
+}
+
+/// (median, p95, tracked fraction, counted points) of tracking A → warp(A).
+fn rigid_case(seed: u64, deg: f64, shift: [f64; 2], params: KltParams) -> (f64, f64, f64, usize) {
+    let a = texture(W, H, seed);
+    let warp = Warp::rigid(deg, shift, W as f64 / 2.0, H as f64 / 2.0);
+    let b = warp_image(&a, W, H, &warp);
+    let (a8, b8) = (to_u8(&a), to_u8(&b));
+    let pts = detect(&a8, 500);
+    assert!(pts.len() >= 400, "only {} corners", pts.len());
+    let tracks = track(&a8, &b8, &pts, params);
+    let mut errs = Vec::new();
+    let (mut counted, mut tracked) = (0usize, 0usize);
+    for (p, t) in pts.iter().zip(&tracks) {
+        let gt = warp.apply([f64::from(p[0]), f64::from(p[1])]);
+        let inside = gt[0] >= MARGIN_PX
+            && gt[1] >= MARGIN_PX
+            && gt[0] < W as f64 - MARGIN_PX
+            && gt[1] < H as f64 - MARGIN_PX;
+        if !inside {
+            continue;
+        }
+        counted += 1;
+        if t.is_tracked() {
+            tracked += 1;
+            errs.push(
+                ((f64::from(t.pos[0]) - gt[0]).powi(2) + (f64::from(t.pos[1]) - gt[1]).powi(2))
+                    .sqrt(),
+            );
+        }
+    }
+    let (med, p95) = median_p95(&mut errs);
+    (med, p95, tracked as f64 / counted as f64, counted)
+}
+
+#[test]
+fn subpixel_rigid_warps_meet_the_issue_targets() {
+    let cases = [
+        (1u64, 1.0, [2.3, 1.7]),
+        (2, -1.0, [-1.6, 2.9]),
+        (3, 0.5, [4.4, -3.2]),
+        (4, 0.75, [0.7, 0.4]),
+    ];
+    for (seed, deg, shift) in cases {
+        let (med, p95, frac, n) = rigid_case(seed, deg, shift, KltParams::default());
+        eprintln!("seed {seed} rot {deg}° shift {shift:?}: median {med:.4} px, p95 {p95:.4} px, tracked {:.2} % of {n}", frac * 100.0);
+        assert!(med <= MEDIAN_MAX_PX, "median {med}");
+        assert!(p95 <= P95_MAX_PX, "p95 {p95}");
+        assert!(frac >= TRACKED_MIN, "tracked {frac}");
+    }
+}
+
+#[test]
+fn integer_shifts_are_exact() {
+    let a = to_u8(&texture(W, H, 7));
+    for (sx, sy) in [(3isize, -2isize), (-7, 5), (0, 1), (12, 9)] {
+        let mut b = vec![0u8; W * H];
+        for y in 0..H as isize {
+            for x in 0..W as isize {
+                let (x0, y0) = (
+                    (x - sx).clamp(0, W as isize - 1),
+                    (y - sy).clamp(0, H as isize - 1),
+                );
+                b[(y * W as isize + x) as usize] = a[(y0 * W as isize + x0) as usize];
+            }
+        }
+        let pts = detect(&a, 300);
+        let tracks = track(&a, &b, &pts, KltParams::default());
+        let mut n = 0;
+        for (p, t) in pts.iter().zip(&tracks) {
+            let gt = [f64::from(p[0]) + sx as f64, f64::from(p[1]) + sy as f64];
+            let margin = 2.0 * MARGIN_PX + sx.abs().max(sy.abs()) as f64;
+            if gt[0] < margin
+                || gt[1] < margin
+                || gt[0] > W as f64 - margin
+                || gt[1] > H as f64 - margin
+            {
+                continue;
+            }
+            n += 1;
+            assert_eq!(t.status, TrackStatus::Tracked, "{p:?}");
+            let e = (f64::from(t.pos[0]) - gt[0])
+                .abs()
+                .max((f64::from(t.pos[1]) - gt[1]).abs());
+            assert!(
+                e <= INTEGER_SHIFT_TOL_PX,
+                "shift ({sx},{sy}) point {p:?}: error {e}"
+            );
+        }
+        assert!(n > 100);
+    }
+}
+
+#[test]
+fn forward_backward_check_keeps_good_tracks_and_rejects_occlusions() {
+    let a = texture(W, H, 11);
+    let warp = Warp::rigid(0.5, [1.3, -0.8], W as f64 / 2.0, H as f64 / 2.0);
+    let mut b = warp_image(&a, W, H, &warp);
+    // Paste unrelated texture over the right half of B: features there cannot be found.
+    let other = texture(W, H, 99);
+    for y in 0..H {
+        for x in W / 2..W {
+            b[y * W + x] = other[y * W + x];
+        }
+    }
+    let (a8, b8) = (to_u8(&a), to_u8(&b));
+    let pts = detect(&a8, 400);
+    let params = KltParams {
+        fb_max_px: Some(0.5),
+        ..KltParams::default()
+    };
+    let tracks = track(&a8, &b8, &pts, params);
+    let (mut left_ok, mut left, mut right_ok, mut right) = (0, 0, 0, 0);
+    for (p, t) in pts.iter().zip(&tracks) {
+        let gt = warp.apply([f64::from(p[0]), f64::from(p[1])]);
+        if gt[0] < W as f64 / 2.0 - 2.0 * MARGIN_PX
+            && gt[0] > MARGIN_PX
+            && gt[1] > MARGIN_PX
+            && gt[1] < H as f64 - MARGIN_PX
+        {
+            left += 1;
+            left_ok += usize::from(t.is_tracked());
+        } else if gt[0] > W as f64 / 2.0 + 2.0 * MARGIN_PX {
+            right += 1;
+            right_ok += usize::from(t.is_tracked());
+        }
+    }
+    eprintln!("fb: left {left_ok}/{left} kept, right {right_ok}/{right} kept");
+    assert!(left_ok as f64 >= 0.99 * left as f64);
+    assert!((right_ok as f64) < 0.2 * right as f64);
+}
