@@ -42,7 +42,7 @@
 
 use core::fmt;
 
-use crate::math::{absf, floorf, sqrtf};
+use crate::math::{absf, sqrtf};
 use crate::pyramid::{PaddedView, PyramidError};
 
 #[cfg(feature = "alloc")]
@@ -52,18 +52,20 @@ use crate::pyramid::{Pyramid, MAX_LEVEL};
 
 /// Fractional bits of the bilinear weights (OpenCV's `W_BITS`).
 pub const W_BITS: u32 = 14;
-/// Fractional bits of interpolated intensities. OpenCV uses 5; with 5 a sub-pixel offset below
-/// about `1 / (32 |∇I|)` rounds away and integer shifts come out up to ~1e-3 px off, so 7 (the most
-/// that keeps `255 · 2^I_BITS` in `i16`).
-const I_BITS: u32 = 7;
-/// Template gradients are Scharr responses divided by `2^(GRAD_SHIFT - I_BITS)` = 4, so that the
-/// per-row `i32` sums of residual × gradient cannot overflow (`2^15 · 2^10 · 32 < 2^31`).
-const GRAD_SHIFT: u32 = I_BITS + 2;
-/// Factor from our normal matrix to OpenCV's (Scharr units): `(2^(GRAD_SHIFT - I_BITS))²`.
-const NORMAL_TO_OPENCV: f32 = (1u32 << (2 * (GRAD_SHIFT - I_BITS))) as f32;
+/// Fractional bits of interpolated intensities (OpenCV: 5). 6 is the most that keeps the
+/// 16-bit interpolation of [`lerp2`] in range.
+const I_BITS: u32 = 6;
 /// `2⁻²⁰`: scale of the normal equations (OpenCV's `FLT_SCALE`), which fixes what
 /// `min_eig_threshold` means.
 const FLT_SCALE: f32 = 1.0 / (1u32 << 20) as f32;
+/// Template gradients are Scharr responses (intensity units) divided by this, so that the
+/// per-row `i32` sums of residual × gradient cannot overflow (`2^14 · 2^11 · 32 < 2^31`).
+const GRAD_DIV: i16 = 2;
+/// Factor from our normal matrix to OpenCV's (Scharr units): `GRAD_DIV²`.
+const NORMAL_TO_OPENCV: f32 = (GRAD_DIV * GRAD_DIV) as f32;
+/// Factor from our right-hand side (`I_BITS` residuals × gradients) to OpenCV's (5-bit residuals
+/// × Scharr): `2^5 · GRAD_DIV / 2^I_BITS`.
+const RHS_TO_OPENCV: f32 = (32 * GRAD_DIV as i32) as f32 / (1u32 << I_BITS) as f32;
 /// Largest supported window side.
 pub const MAX_WIN: usize = 31;
 /// Rows of the template are padded to a multiple of this many pixels.
@@ -269,27 +271,62 @@ fn bilinear_weights(a: f32, b: f32) -> [i16; 4] {
     [w00 as i16, w01 as i16, w10 as i16, w11 as i16]
 }
 
-/// Integer corner and fractional part of a window's top-left corner `p - half`.
+/// Integer corner and fractional part of a window's top-left corner `p - half` (`p` finite).
 #[inline]
 fn split(p: f32) -> (isize, f32) {
-    let f = floorf(p);
-    (f as isize, p - f)
+    // Truncation then a correction: `floor` without a libm call on baseline x86-64.
+    let t = p as isize;
+    let f = if (t as f32) > p { t - 1 } else { t };
+    (f, p - f as f32)
 }
 
-/// Interpolates `rows` rows of `PW + 2` pixels starting at `base` into `out` (Q5).
+/// A fraction in `[0, 1)` as Q15 (`0..=32767`).
+#[inline]
+fn frac_q15(a: f32) -> i16 {
+    ((a * 32768.0 + 0.5) as i32).clamp(0, i32::from(i16::MAX)) as i16
+}
+
+/// `(a · b) >> 16`: the high half of a 16-bit product (one SIMD instruction per 8 lanes).
+#[inline(always)]
+fn mulhi(a: i16, b: i16) -> i16 {
+    ((i32::from(a) * i32::from(b)) >> 16) as i16
+}
+
+/// Bilinear interpolation in 16-bit lanes: pixels `a0 a1` (row 0) and `b0 b1` (row 1), Q15
+/// fractions; the result has `I_BITS` fractional bits. First along x, `h = a0 + (a1 − a0)·fx`,
+/// then along y; each product is the high half of an `i16` product, so every step is one SIMD
+/// instruction on 8 pixels. Rounding is toward −∞ by less than 2 LSB (2⁻⁵ intensity).
+#[inline(always)]
+fn lerp2(a0: u8, a1: u8, b0: u8, b1: u8, fx: i16, fy: i16) -> i16 {
+    let (a0, a1, b0, b1) = (i16::from(a0), i16::from(a1), i16::from(b0), i16::from(b1));
+    // (a1 − a0) << (I_BITS + 1) stays within ±255·128, and the high half of its product with a
+    // Q15 fraction is (a1 − a0)·fx in I_BITS units.
+    let h0 = (a0 << I_BITS) + mulhi((a1 - a0) << (I_BITS + 1), fx);
+    let h1 = (b0 << I_BITS) + mulhi((b1 - b0) << (I_BITS + 1), fx);
+    h0 + mulhi((h1 - h0) << 1, fy)
+}
+
+/// The fractions as arrays, hidden from the optimiser: multiplied with a broadcast scalar LLVM
+/// forgets that the factor fits 16 bits and emulates 32-bit products (SSE2 has none), while
+/// elementwise products of two `i16` arrays become one `pmulhw` per 8 pixels.
+#[inline(always)]
+fn splats<const N: usize>(fx: i16, fy: i16) -> ([i16; N], [i16; N]) {
+    core::hint::black_box(([fx; N], [fy; N]))
+}
+
+/// Interpolates `rows` rows of `PW + 2` pixels starting at `base` into `out` (`I_BITS` units).
 #[inline(always)]
 fn interpolate_patch<const PW: usize>(
     data: &[u8],
     base: usize,
     stride: usize,
     rows: usize,
-    w: [i16; 4],
+    fx: i16,
+    fy: i16,
     out: &mut [i16],
 ) {
-    let [w00, w01, w10, w11] = w.map(i32::from);
-    let shift = W_BITS - I_BITS;
-    let round = 1i32 << (shift - 1);
     let n = PW + 2;
+    let (fxs, fys) = splats::<{ MAX_PW + 2 }>(fx, fy);
     for r in 0..rows {
         let o = base + r * stride;
         let (Some(row0), Some(row1), Some(dst)) = (
@@ -301,20 +338,28 @@ fn interpolate_patch<const PW: usize>(
         };
         let (a0, a1, b0, b1) = (&row0[..n], &row0[1..n + 1], &row1[..n], &row1[1..n + 1]);
         for k in 0..n {
-            let v = i32::from(a0[k]) * w00
-                + i32::from(a1[k]) * w01
-                + i32::from(b0[k]) * w10
-                + i32::from(b1[k]) * w11;
-            dst[k] = ((v + round) >> shift) as i16;
+            dst[k] = lerp2(a0[k], a1[k], b0[k], b1[k], fxs[k], fys[k]);
         }
     }
 }
 
+/// `(x + 4) >> 3`: a Q6 difference to Q3, rounded.
+#[inline(always)]
+fn q3(x: i16) -> i16 {
+    (x + 4) >> 3
+}
+
 /// Template, Scharr gradients and the normal matrix `[A11, A12, A22]` (unscaled) from the patch.
+///
+/// Gradients are computed in 16-bit lanes: differences of the `I_BITS` = 6 patch are rounded to
+/// 3 fractional bits, so that the Scharr sum (≤ 16 · 255 · 8) fits `i16`, then divided by
+/// `2^(3 + log2 GRAD_DIV)` to units of Scharr / [`GRAD_DIV`].
 #[inline(always)]
 fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64; 3] {
     let n = PW + 2;
     let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
+    let shift = 3 + GRAD_DIV.trailing_zeros();
+    let half = 1i16 << (shift - 1);
     for r in 0..win {
         let (Some(p0), Some(p1), Some(p2)) = (
             tpl.patch.get(r * n..r * n + n),
@@ -330,26 +375,22 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
         ) else {
             break;
         };
+        let (p0l, p0c, p0r) = (&p0[..PW], &p0[1..PW + 1], &p0[2..PW + 2]);
+        let (p1l, p1c, p1r) = (&p1[..PW], &p1[1..PW + 1], &p1[2..PW + 2]);
+        let (p2l, p2c, p2r) = (&p2[..PW], &p2[1..PW + 1], &p2[2..PW + 2]);
+        for k in 0..PW {
+            let sx = 3 * q3(p0r[k] - p0l[k]) + 10 * q3(p1r[k] - p1l[k]) + 3 * q3(p2r[k] - p2l[k]);
+            let sy = 3 * q3(p2l[k] - p0l[k]) + 10 * q3(p2c[k] - p0c[k]) + 3 * q3(p2r[k] - p0r[k]);
+            gx[k] = (sx + half) >> shift;
+            gy[k] = (sy + half) >> shift;
+            t[k] = p1c[k];
+        }
+        // Columns past the window carry zero gradient, so they never contribute.
+        gx[win.min(PW)..].fill(0);
+        gy[win.min(PW)..].fill(0);
         let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
         for k in 0..PW {
-            let l0 = i32::from(p0[k]);
-            let c0 = i32::from(p0[k + 1]);
-            let r0 = i32::from(p0[k + 2]);
-            let l1 = i32::from(p1[k]);
-            let r1 = i32::from(p1[k + 2]);
-            let l2 = i32::from(p2[k]);
-            let c2 = i32::from(p2[k + 2 - 1]);
-            let r2 = i32::from(p2[k + 2]);
-            let dx = 3 * (r0 - l0) + 10 * (r1 - l1) + 3 * (r2 - l2);
-            let dy = 3 * (l2 - l0) + 10 * (c2 - c0) + 3 * (r2 - r0);
-            // Columns past the window carry zero gradient, so they never contribute.
-            let inside = i32::from(k < win);
-            let half = 1i32 << (GRAD_SHIFT - 1);
-            let dx = ((dx + half) >> GRAD_SHIFT) * inside;
-            let dy = ((dy + half) >> GRAD_SHIFT) * inside;
-            t[k] = p1[k + 1];
-            gx[k] = dx as i16;
-            gy[k] = dy as i16;
+            let (dx, dy) = (i32::from(gx[k]), i32::from(gy[k]));
             s11 += dx * dx;
             s12 += dx * dy;
             s22 += dy * dy;
@@ -361,6 +402,23 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
     [a11, a12, a22]
 }
 
+/// `[Σ d·gx, Σ d·gy]`.
+///
+/// Kept out of line with a run-time length: inlined into the caller with a constant length, LLVM
+/// unrolls it fully and then fails to vectorise (scalar multiplies); as a loop it becomes SSE2's
+/// `pmaddwd` (8 products of `i16` pairs added pairwise into 4 `i32`).
+#[inline(never)]
+fn dot2(d: &[i16], gx: &[i16], gy: &[i16]) -> [i32; 2] {
+    let n = d.len().min(gx.len()).min(gy.len());
+    let (d, gx, gy) = (&d[..n], &gx[..n], &gy[..n]);
+    let (mut sx, mut sy) = (0i32, 0i32);
+    for k in 0..n {
+        sx += i32::from(d[k]) * i32::from(gx[k]);
+        sy += i32::from(d[k]) * i32::from(gy[k]);
+    }
+    [sx, sy]
+}
+
 /// `Σ (J(x + d) − T) ∇T` over the window: the right-hand side of one Gauss–Newton step.
 #[inline(always)]
 fn residual_dot<const PW: usize>(
@@ -369,12 +427,11 @@ fn residual_dot<const PW: usize>(
     stride: usize,
     tpl: &Template,
     win: usize,
-    w: [i16; 4],
+    fx: i16,
+    fy: i16,
 ) -> [i64; 2] {
-    let [w00, w01, w10, w11] = w.map(i32::from);
-    let shift = W_BITS - I_BITS;
-    let round = 1i32 << (shift - 1);
     let (mut bx, mut by) = (0i64, 0i64);
+    let (fxs, fys) = splats::<MAX_PW>(fx, fy);
     for r in 0..win {
         let o = base + r * stride;
         let (Some(row0), Some(row1)) = (
@@ -391,18 +448,14 @@ fn residual_dot<const PW: usize>(
             break;
         };
         let (a0, a1, b0, b1) = (&row0[..PW], &row0[1..PW + 1], &row1[..PW], &row1[1..PW + 1]);
-        let (mut sx, mut sy) = (0i32, 0i32);
+        // Two loops, so that each vectorises at its natural width: the residuals in 16-bit
+        // lanes, then the dot products (multiply-add of 16-bit pairs into 32 bits).
+        let mut d = [0i16; PW];
         for k in 0..PW {
-            let v = i32::from(a0[k]) * w00
-                + i32::from(a1[k]) * w01
-                + i32::from(b0[k]) * w10
-                + i32::from(b1[k]) * w11;
-            let v = (v + round) >> shift;
-            // Both terms lie in 0..=255·2^I_BITS, so the difference fits i16 exactly.
-            let d = i32::from((v - i32::from(t[k])) as i16);
-            sx += d * i32::from(gx[k]);
-            sy += d * i32::from(gy[k]);
+            // Both terms lie in −1..=255·2^I_BITS, so the difference fits i16.
+            d[k] = lerp2(a0[k], a1[k], b0[k], b1[k], fxs[k], fys[k]) - t[k];
         }
+        let [sx, sy] = dot2(&d, gx, gy);
         bx += i64::from(sx);
         by += i64::from(sy);
     }
@@ -489,24 +542,25 @@ fn prepare_template(
     let (iy, ay) = split(corner[1]);
     // Patch of (pw + 2) × (win + 2) pixels from (ix - 1, iy - 1), plus one for bilinear.
     let base = block_base(level, ix - 1, iy - 1, pw + 3, win + 3)?;
-    let w = bilinear_weights(ax, ay);
+    let (fx, fy) = (frac_q15(ax), frac_q15(ay));
     let data = level.data();
     let stride = level.stride();
+    let rows = win + 2;
     Some(match pw {
         8 => {
-            interpolate_patch::<8>(data, base, stride, win + 2, w, &mut tpl.patch);
+            interpolate_patch::<8>(data, base, stride, rows, fx, fy, &mut tpl.patch);
             template_from_patch::<8>(tpl, win)
         }
         16 => {
-            interpolate_patch::<16>(data, base, stride, win + 2, w, &mut tpl.patch);
+            interpolate_patch::<16>(data, base, stride, rows, fx, fy, &mut tpl.patch);
             template_from_patch::<16>(tpl, win)
         }
         24 => {
-            interpolate_patch::<24>(data, base, stride, win + 2, w, &mut tpl.patch);
+            interpolate_patch::<24>(data, base, stride, rows, fx, fy, &mut tpl.patch);
             template_from_patch::<24>(tpl, win)
         }
         _ => {
-            interpolate_patch::<32>(data, base, stride, win + 2, w, &mut tpl.patch);
+            interpolate_patch::<32>(data, base, stride, rows, fx, fy, &mut tpl.patch);
             template_from_patch::<32>(tpl, win)
         }
     })
@@ -523,13 +577,13 @@ fn residual_at(
     let (ix, ax) = split(corner[0]);
     let (iy, ay) = split(corner[1]);
     let base = block_base(level, ix, iy, pw + 1, win + 1)?;
-    let w = bilinear_weights(ax, ay);
+    let (fx, fy) = (frac_q15(ax), frac_q15(ay));
     let (data, stride) = (level.data(), level.stride());
     Some(match pw {
-        8 => residual_dot::<8>(data, base, stride, tpl, win, w),
-        16 => residual_dot::<16>(data, base, stride, tpl, win, w),
-        24 => residual_dot::<24>(data, base, stride, tpl, win, w),
-        _ => residual_dot::<32>(data, base, stride, tpl, win, w),
+        8 => residual_dot::<8>(data, base, stride, tpl, win, fx, fy),
+        16 => residual_dot::<16>(data, base, stride, tpl, win, fx, fy),
+        24 => residual_dot::<24>(data, base, stride, tpl, win, fx, fy),
+        _ => residual_dot::<32>(data, base, stride, tpl, win, fx, fy),
     })
 }
 
@@ -583,7 +637,10 @@ fn refine_level(
                 LevelOutcome::Done
             };
         };
-        let (b1, b2) = (bx as f32 * FLT_SCALE, by as f32 * FLT_SCALE);
+        let (b1, b2) = (
+            bx as f32 * (FLT_SCALE * RHS_TO_OPENCV),
+            by as f32 * (FLT_SCALE * RHS_TO_OPENCV),
+        );
         let delta = [
             (a12 * b2 - a22 * b1) * inv_det,
             (a12 * b1 - a11 * b2) * inv_det,
@@ -683,7 +740,10 @@ fn track_one(
     let error = l1 as f32 / ((1u32 << I_BITS) as f32 * (win * win) as f32);
     if let Some([a11, a12, a22]) = tpl.normal {
         let det = a11 * a22 - a12 * a12;
-        let (b1, b2) = (bx as f32 * FLT_SCALE, by as f32 * FLT_SCALE);
+        let (b1, b2) = (
+            bx as f32 * (FLT_SCALE * RHS_TO_OPENCV),
+            by as f32 * (FLT_SCALE * RHS_TO_OPENCV),
+        );
         let delta = [(a12 * b2 - a22 * b1) / det, (a12 * b1 - a11 * b2) / det];
         if finite2(delta) {
             next_pt[0] += delta[0];

@@ -14,20 +14,6 @@ pub fn sqrtf(x: f32) -> f32 {
     }
 }
 
-/// `⌊x⌋` (`f32`).
-#[inline]
-#[must_use]
-pub fn floorf(x: f32) -> f32 {
-    #[cfg(feature = "std")]
-    {
-        x.floor()
-    }
-    #[cfg(not(feature = "std"))]
-    {
-        libm::floorf(x)
-    }
-}
-
 /// `|x|` (`f32`).
 #[inline]
 #[must_use]

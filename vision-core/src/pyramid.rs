@@ -75,6 +75,8 @@ pub fn pyr_down(src: ImageView<'_, u8>, mut dst: ImageViewMut<'_, u8>) -> Result
         return Ok(());
     }
     let mut vbuf = [0u16; 2 * PYR_TILE + 4];
+    let mut even = [0u16; PYR_TILE + 2];
+    let mut odd = [0u16; PYR_TILE + 1];
     for dy in 0..dh {
         let mut rows: [&[u8]; 5] = [&[]; 5];
         for (k, r) in rows.iter_mut().enumerate() {
@@ -90,34 +92,53 @@ pub fn pyr_down(src: ImageView<'_, u8>, mut dst: ImageViewMut<'_, u8>) -> Result
             let c0 = 2 * x0 as isize - 2;
             let n = 2 * (x1 - x0) + 3;
             let vb = &mut vbuf[..n];
-            if c0 >= 0 && c0 as usize + n <= w {
-                let c0 = c0 as usize;
+            // Columns inside the image in one vectorised pass; the (at most two per side)
+            // reflected ones outside it one by one.
+            let lo = (-c0).clamp(0, n as isize) as usize;
+            let hi = (w as isize - c0).clamp(lo as isize, n as isize) as usize;
+            if hi > lo {
+                let s0 = (c0 + lo as isize) as usize;
+                let m = hi - lo;
                 let (r0, r1, r2, r3, r4) = (
-                    &rows[0][c0..c0 + n],
-                    &rows[1][c0..c0 + n],
-                    &rows[2][c0..c0 + n],
-                    &rows[3][c0..c0 + n],
-                    &rows[4][c0..c0 + n],
+                    &rows[0][s0..s0 + m],
+                    &rows[1][s0..s0 + m],
+                    &rows[2][s0..s0 + m],
+                    &rows[3][s0..s0 + m],
+                    &rows[4][s0..s0 + m],
                 );
-                for i in 0..n {
-                    vb[i] = u16::from(r0[i])
+                let vbm = &mut vb[lo..hi];
+                for i in 0..m {
+                    vbm[i] = u16::from(r0[i])
                         + u16::from(r4[i])
                         + 4 * (u16::from(r1[i]) + u16::from(r3[i]))
                         + 6 * u16::from(r2[i]);
                 }
-            } else {
-                for (i, v) in vb.iter_mut().enumerate() {
-                    let c = reflect101(c0 + i as isize, w);
-                    let px = |k: usize| u16::from(rows[k].get(c).copied().unwrap_or(0));
-                    *v = px(0) + px(4) + 4 * (px(1) + px(3)) + 6 * px(2);
-                }
             }
-            for (o, v) in out[x0..x1].iter_mut().zip(vb.windows(5).step_by(2)) {
-                let s = u32::from(v[0])
-                    + u32::from(v[4])
-                    + 4 * (u32::from(v[1]) + u32::from(v[3]))
-                    + 6 * u32::from(v[2]);
-                *o = ((s + 128) >> 8) as u8;
+            for i in (0..lo).chain(hi..n) {
+                let c = reflect101(c0 + i as isize, w);
+                let px = |k: usize| u16::from(rows[k].get(c).copied().unwrap_or(0));
+                vb[i] = px(0) + px(4) + 4 * (px(1) + px(3)) + 6 * px(2);
+            }
+            // Even and odd columns apart, so that the horizontal pass reads contiguous lanes:
+            // out[i] = e[i] + 4 o[i] + 6 e[i+1] + 4 o[i+1] + e[i+2] (sums ≤ 65408 fit u16).
+            let m = x1 - x0;
+            let (ev, od) = (&mut even[..m + 2], &mut odd[..m + 1]);
+            for (j, e) in ev.iter_mut().enumerate() {
+                *e = vb[2 * j];
+            }
+            for (j, o) in od.iter_mut().enumerate() {
+                *o = vb[2 * j + 1];
+            }
+            let (e0, e1, e2, o0, o1) = (
+                &ev[..m],
+                &ev[1..m + 1],
+                &ev[2..m + 2],
+                &od[..m],
+                &od[1..m + 1],
+            );
+            for (i, o) in out[x0..x1].iter_mut().enumerate() {
+                let s = e0[i] + e2[i] + 4 * (o0[i] + o1[i]) + 6 * e1[i] + 128;
+                *o = (s >> 8) as u8;
             }
             x0 = x1;
         }

@@ -1,5 +1,6 @@
 //! `ipercept`: interactive perception of articulated objects from the command line.
 
+mod bench;
 mod demo;
 mod eval;
 mod formats;
@@ -46,10 +47,45 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         groundtruth: PathBuf,
     },
+    /// Time the hot paths on your own data (compare with `benches/peers/`).
+    Bench {
+        #[command(subcommand)]
+        action: BenchAction,
+    },
     /// Simulated articulated RGB-D scenes.
     Sim {
         #[command(subcommand)]
         action: SimAction,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchAction {
+    /// Shi–Tomasi corners in A, KLT from A to B; prints
+    /// {"features":N,"corners_ms":median,"klt_ms":median,"points":[[x0,y0,x1,y1,status],...]}
+    /// (KLT time includes building both pyramids; status 1 = tracked).
+    Klt {
+        /// The frame pair: two 8-bit PNG files (colour is converted to gray).
+        #[arg(long, num_args = 2, value_names = ["A", "B"], required = true)]
+        frames: Vec<PathBuf>,
+        /// Maximum number of corners.
+        #[arg(long, default_value_t = 500)]
+        features: usize,
+        /// Timed repetitions (medians are printed).
+        #[arg(long, default_value_t = 20)]
+        repeat: usize,
+        /// Corner quality level relative to the best corner.
+        #[arg(long, default_value_t = 0.01)]
+        quality: f32,
+        /// Minimum distance between corners (px).
+        #[arg(long, default_value_t = 10.0)]
+        min_distance: f32,
+        /// KLT window side (px).
+        #[arg(long, default_value_t = 21)]
+        win: usize,
+        /// Coarsest pyramid level (3 = four levels, as OpenCV's maxLevel).
+        #[arg(long, default_value_t = 3)]
+        max_level: usize,
     },
 }
 
@@ -129,6 +165,26 @@ fn run(command: Command) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string_pretty(&metrics)?);
             Ok(())
         }
+        Command::Bench {
+            action:
+                BenchAction::Klt {
+                    frames,
+                    features,
+                    repeat,
+                    quality,
+                    min_distance,
+                    win,
+                    max_level,
+                },
+        } => bench::klt(&bench::KltBenchArgs {
+            frames,
+            features,
+            repeat,
+            quality,
+            min_distance,
+            win,
+            max_level,
+        }),
         Command::Sim {
             action:
                 SimAction::Render {
