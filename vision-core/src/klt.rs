@@ -19,7 +19,7 @@
 //! rows are padded to a multiple of 8 pixels with zero gradients, so that the inner loops have a
 //! compile-time length and vectorise without remainders.
 //!
-//! [`track_points_affine`] refines a full affine warp per point (inverse compositional), for
+//! `track_points_affine` (to come) refines a full affine warp per point (inverse compositional), for
 //! surfaces whose image shrinks or shears between frames (a steeply viewed door turning).
 //!
 //! # Example
@@ -53,7 +53,7 @@ use crate::pyramid::{Pyramid, MAX_LEVEL};
 /// Fractional bits of the bilinear weights (OpenCV's `W_BITS`).
 pub const W_BITS: u32 = 14;
 /// Fractional bits of interpolated intensities (OpenCV: 5). 6 is the most that keeps the
-/// 16-bit interpolation of [`lerp2`] in range.
+/// 16-bit interpolation of [`lerp_h`] and [`lerp_v`] in range.
 const I_BITS: u32 = 6;
 /// `2⁻²⁰`: scale of the normal equations (OpenCV's `FLT_SCALE`), which fixes what
 /// `min_eig_threshold` means.
@@ -243,6 +243,10 @@ struct Template {
     t: [i16; MAX_PW * MAX_WIN],
     gx: [i16; MAX_PW * MAX_WIN],
     gy: [i16; MAX_PW * MAX_WIN],
+    /// Horizontal differences of the patch rows (Q3), the separable half of Scharr x.
+    hdiff: [i16; MAX_PW * (MAX_WIN + 2)],
+    /// Vertical differences of the patch columns (Q3), the separable half of Scharr y.
+    vdiff: [i16; (MAX_PW + 2) * MAX_WIN],
     /// Scaled normal matrix `[A11, A12, A22]` of the last level prepared, when it passed the
     /// eigenvalue test.
     normal: Option<[f32; 3]>,
@@ -255,6 +259,8 @@ impl Template {
             t: [0; MAX_PW * MAX_WIN],
             gx: [0; MAX_PW * MAX_WIN],
             gy: [0; MAX_PW * MAX_WIN],
+            hdiff: [0; MAX_PW * (MAX_WIN + 2)],
+            vdiff: [0; (MAX_PW + 2) * MAX_WIN],
             normal: None,
         }
     }
@@ -292,19 +298,11 @@ fn mulhi(a: i16, b: i16) -> i16 {
     ((i32::from(a) * i32::from(b)) >> 16) as i16
 }
 
-/// Bilinear interpolation in 16-bit lanes: pixels `a0 a1` (row 0) and `b0 b1` (row 1), Q15
-/// fractions; the result has `I_BITS` fractional bits. First along x, `h = a0 + (a1 − a0)·fx`,
-/// then along y; each product is the high half of an `i16` product, so every step is one SIMD
-/// instruction on 8 pixels. Rounding is toward −∞ by less than 2 LSB (2⁻⁵ intensity).
-#[inline(always)]
-fn lerp2(a0: u8, a1: u8, b0: u8, b1: u8, fx: i16, fy: i16) -> i16 {
-    let (a0, a1, b0, b1) = (i16::from(a0), i16::from(a1), i16::from(b0), i16::from(b1));
-    // (a1 − a0) << (I_BITS + 1) stays within ±255·128, and the high half of its product with a
-    // Q15 fraction is (a1 − a0)·fx in I_BITS units.
-    let h0 = (a0 << I_BITS) + mulhi((a1 - a0) << (I_BITS + 1), fx);
-    let h1 = (b0 << I_BITS) + mulhi((b1 - b0) << (I_BITS + 1), fx);
-    h0 + mulhi((h1 - h0) << 1, fy)
-}
+// Bilinear interpolation in 16-bit lanes, in two halves: along x, `h = a0 + (a1 − a0)·fx`
+// ([`lerp_h`]), then along y between two such rows ([`lerp_v`]); fractions are Q15 and results
+// have `I_BITS` fractional bits. Each product is the high half of an `i16` product, so every
+// step is one SSE2 instruction on 8 pixels. Rounding is toward −∞ by less than 2 LSB (2⁻⁵
+// intensity); the final exact step of [`track_one`] removes its effect on the result.
 
 /// The fractions as arrays, hidden from the optimiser: multiplied with a broadcast scalar LLVM
 /// forgets that the factor fits 16 bits and emulates 32-bit products (SSE2 has none), while
@@ -312,6 +310,19 @@ fn lerp2(a0: u8, a1: u8, b0: u8, b1: u8, fx: i16, fy: i16) -> i16 {
 #[inline(always)]
 fn splats<const N: usize>(fx: i16, fy: i16) -> ([i16; N], [i16; N]) {
     core::hint::black_box(([fx; N], [fy; N]))
+}
+
+/// The horizontal half of the 16-bit bilinear interpolation.
+#[inline(always)]
+fn lerp_h(a0: u8, a1: u8, fx: i16) -> i16 {
+    let (a0, a1) = (i16::from(a0), i16::from(a1));
+    (a0 << I_BITS) + mulhi((a1 - a0) << (I_BITS + 1), fx)
+}
+
+/// The vertical half of the 16-bit bilinear interpolation.
+#[inline(always)]
+fn lerp_v(h0: i16, h1: i16, fy: i16) -> i16 {
+    h0 + mulhi((h1 - h0) << 1, fy)
 }
 
 /// Interpolates `rows` rows of `PW + 2` pixels starting at `base` into `out` (`I_BITS` units).
@@ -327,19 +338,30 @@ fn interpolate_patch<const PW: usize>(
 ) {
     let n = PW + 2;
     let (fxs, fys) = splats::<{ MAX_PW + 2 }>(fx, fy);
+    // Each source row is interpolated along x once and used for two output rows.
+    let mut h0 = [0i16; MAX_PW + 2];
+    let Some(row) = data.get(base..base + n + 1) else {
+        return;
+    };
+    let (a0, a1) = (&row[..n], &row[1..n + 1]);
+    for k in 0..n {
+        h0[k] = lerp_h(a0[k], a1[k], fxs[k]);
+    }
     for r in 0..rows {
-        let o = base + r * stride;
-        let (Some(row0), Some(row1), Some(dst)) = (
-            data.get(o..o + n + 1),
-            data.get(o + stride..o + stride + n + 1),
-            out.get_mut(r * n..r * n + n),
-        ) else {
+        let o = base + (r + 1) * stride;
+        let (Some(row1), Some(dst)) = (data.get(o..o + n + 1), out.get_mut(r * n..r * n + n))
+        else {
             return;
         };
-        let (a0, a1, b0, b1) = (&row0[..n], &row0[1..n + 1], &row1[..n], &row1[1..n + 1]);
+        let (b0, b1) = (&row1[..n], &row1[1..n + 1]);
+        let mut h1 = [0i16; MAX_PW + 2];
         for k in 0..n {
-            dst[k] = lerp2(a0[k], a1[k], b0[k], b1[k], fxs[k], fys[k]);
+            h1[k] = lerp_h(b0[k], b1[k], fxs[k]);
         }
+        for k in 0..n {
+            dst[k] = lerp_v(h0[k], h1[k], fys[k]);
+        }
+        h0 = h1;
     }
 }
 
@@ -351,20 +373,51 @@ fn q3(x: i16) -> i16 {
 
 /// Template, Scharr gradients and the normal matrix `[A11, A12, A22]` (unscaled) from the patch.
 ///
-/// Gradients are computed in 16-bit lanes: differences of the `I_BITS` = 6 patch are rounded to
-/// 3 fractional bits, so that the Scharr sum (≤ 16 · 255 · 8) fits `i16`, then divided by
-/// `2^(3 + log2 GRAD_DIV)` to units of Scharr / [`GRAD_DIV`].
+/// Gradients are computed in 16-bit lanes and separably (a difference, then `[3 10 3]`):
+/// differences of the `I_BITS` = 6 patch are rounded to 3 fractional bits, so that the Scharr
+/// sum (≤ 16 · 255 · 8) fits `i16`, then divided by `2^(3 + log2 GRAD_DIV)` to units of
+/// Scharr / [`GRAD_DIV`].
 #[inline(always)]
 fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64; 3] {
     let n = PW + 2;
-    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
     let shift = 3 + GRAD_DIV.trailing_zeros();
     let half = 1i16 << (shift - 1);
-    for r in 0..win {
-        let (Some(p0), Some(p1), Some(p2)) = (
+    // Horizontal differences of every patch row.
+    for r in 0..win + 2 {
+        let (Some(p), Some(h)) = (
             tpl.patch.get(r * n..r * n + n),
-            tpl.patch.get((r + 1) * n..(r + 1) * n + n),
+            tpl.hdiff.get_mut(r * PW..r * PW + PW),
+        ) else {
+            break;
+        };
+        let (pl, pr) = (&p[..PW], &p[2..PW + 2]);
+        for k in 0..PW {
+            h[k] = q3(pr[k] - pl[k]);
+        }
+    }
+    // Vertical differences of every window row, in a pass of their own: read back right after
+    // being written at a 2- or 4-byte offset, they would stall on store forwarding.
+    for r in 0..win {
+        let (Some(p0), Some(p2), Some(v)) = (
+            tpl.patch.get(r * n..r * n + n),
             tpl.patch.get((r + 2) * n..(r + 2) * n + n),
+            tpl.vdiff.get_mut(r * n..r * n + n),
+        ) else {
+            break;
+        };
+        for k in 0..n {
+            v[k] = q3(p2[k] - p0[k]);
+        }
+    }
+    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
+    for r in 0..win {
+        let Some(p1) = tpl.patch.get((r + 1) * n..(r + 1) * n + n) else {
+            break;
+        };
+        let (Some(h0), Some(h1), Some(h2)) = (
+            tpl.hdiff.get(r * PW..r * PW + PW),
+            tpl.hdiff.get((r + 1) * PW..(r + 1) * PW + PW),
+            tpl.hdiff.get((r + 2) * PW..(r + 2) * PW + PW),
         ) else {
             break;
         };
@@ -375,25 +428,28 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
         ) else {
             break;
         };
-        let (p0l, p0c, p0r) = (&p0[..PW], &p0[1..PW + 1], &p0[2..PW + 2]);
-        let (p1l, p1c, p1r) = (&p1[..PW], &p1[1..PW + 1], &p1[2..PW + 2]);
-        let (p2l, p2c, p2r) = (&p2[..PW], &p2[1..PW + 1], &p2[2..PW + 2]);
+        let Some(vd) = tpl.vdiff.get(r * n..r * n + n) else {
+            break;
+        };
+        let (v0, v1, v2) = (&vd[..PW], &vd[1..PW + 1], &vd[2..PW + 2]);
+        let (h0, h1, h2) = (&h0[..PW], &h1[..PW], &h2[..PW]);
+        let pc = &p1[1..PW + 1];
         for k in 0..PW {
-            let sx = 3 * q3(p0r[k] - p0l[k]) + 10 * q3(p1r[k] - p1l[k]) + 3 * q3(p2r[k] - p2l[k]);
-            let sy = 3 * q3(p2l[k] - p0l[k]) + 10 * q3(p2c[k] - p0c[k]) + 3 * q3(p2r[k] - p0r[k]);
+            let sx = 3 * (h0[k] + h2[k]) + 10 * h1[k];
+            let sy = 3 * (v0[k] + v2[k]) + 10 * v1[k];
             gx[k] = (sx + half) >> shift;
             gy[k] = (sy + half) >> shift;
-            t[k] = p1c[k];
+            t[k] = pc[k];
         }
         // Columns past the window carry zero gradient, so they never contribute.
         gx[win.min(PW)..].fill(0);
         gy[win.min(PW)..].fill(0);
         let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
         for k in 0..PW {
-            let (dx, dy) = (i32::from(gx[k]), i32::from(gy[k]));
-            s11 += dx * dx;
-            s12 += dx * dy;
-            s22 += dy * dy;
+            let (x, y) = (i32::from(gx[k]), i32::from(gy[k]));
+            s11 += x * x;
+            s12 += x * y;
+            s22 += y * y;
         }
         a11 += i64::from(s11);
         a12 += i64::from(s12);
@@ -432,12 +488,18 @@ fn residual_dot<const PW: usize>(
 ) -> [i64; 2] {
     let (mut bx, mut by) = (0i64, 0i64);
     let (fxs, fys) = splats::<MAX_PW>(fx, fy);
+    // Each source row is interpolated along x once and used for two window rows.
+    let mut h0 = [0i16; PW];
+    let Some(row) = data.get(base..base + PW + 1) else {
+        return [0; 2];
+    };
+    let (a0, a1) = (&row[..PW], &row[1..PW + 1]);
+    for k in 0..PW {
+        h0[k] = lerp_h(a0[k], a1[k], fxs[k]);
+    }
     for r in 0..win {
-        let o = base + r * stride;
-        let (Some(row0), Some(row1)) = (
-            data.get(o..o + PW + 1),
-            data.get(o + stride..o + stride + PW + 1),
-        ) else {
+        let o = base + (r + 1) * stride;
+        let Some(row1) = data.get(o..o + PW + 1) else {
             break;
         };
         let (Some(t), Some(gx), Some(gy)) = (
@@ -447,14 +509,17 @@ fn residual_dot<const PW: usize>(
         ) else {
             break;
         };
-        let (a0, a1, b0, b1) = (&row0[..PW], &row0[1..PW + 1], &row1[..PW], &row1[1..PW + 1]);
-        // Two loops, so that each vectorises at its natural width: the residuals in 16-bit
-        // lanes, then the dot products (multiply-add of 16-bit pairs into 32 bits).
+        let (b0, b1) = (&row1[..PW], &row1[1..PW + 1]);
+        let mut h1 = [0i16; PW];
+        for k in 0..PW {
+            h1[k] = lerp_h(b0[k], b1[k], fxs[k]);
+        }
         let mut d = [0i16; PW];
         for k in 0..PW {
             // Both terms lie in −1..=255·2^I_BITS, so the difference fits i16.
-            d[k] = lerp2(a0[k], a1[k], b0[k], b1[k], fxs[k], fys[k]) - t[k];
+            d[k] = lerp_v(h0[k], h1[k], fys[k]) - t[k];
         }
+        h0 = h1;
         let [sx, sy] = dot2(&d, gx, gy);
         bx += i64::from(sx);
         by += i64::from(sy);
