@@ -277,9 +277,13 @@ fn bilinear_weights(a: f32, b: f32) -> [i16; 4] {
     [w00 as i16, w01 as i16, w10 as i16, w11 as i16]
 }
 
-/// Integer corner and fractional part of a window's top-left corner `p - half` (`p` finite).
+/// Coordinates beyond this (px) are outside any image; clamping keeps integer maths in range.
+const COORD_LIMIT: f32 = 1.0e9;
+
+/// Integer corner and fractional part of a window's top-left corner `p - half`.
 #[inline]
 fn split(p: f32) -> (isize, f32) {
+    let p = p.clamp(-COORD_LIMIT, COORD_LIMIT);
     // Truncation then a correction: `floor` without a libm call on baseline x86-64.
     let t = p as isize;
     let f = if (t as f32) > p { t - 1 } else { t };

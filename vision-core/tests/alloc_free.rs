@@ -1,0 +1,79 @@
+//! Steady state allocates nothing: after the first frames, tracking, detection and the feature
+//! set run without a single heap allocation (a counting global allocator proves it).
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use stats_alloc::{Region, StatsAlloc, INSTRUMENTED_SYSTEM};
+use std::alloc::System;
+
+use vision_core::corners::{CornerDetector, CornerParams};
+use vision_core::features::FeatureSet;
+use vision_core::image::ImageView;
+use vision_core::klt::{KltParams, KltTracker, Track};
+
+#[global_allocator]
+static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
+
+fn main() {
+    tracking_detection_and_feature_set_allocate_nothing_per_frame();
+    println!("alloc_free: ok");
+}
+
+fn tracking_detection_and_feature_set_allocate_nothing_per_frame() {
+    let (w, h) = (320, 240);
+    let base = common::texture(w, h, 21);
+    // A slowly drifting, rotating sequence so that features move, get lost and are replenished.
+    let frames: Vec<Vec<u8>> = (0..8)
+        .map(|i| {
+            let warp = common::Warp::rigid(
+                0.4 * i as f64,
+                [1.7 * i as f64, -0.9 * i as f64],
+                160.0,
+                120.0,
+            );
+            common::to_u8(&common::warp_image(&base, w, h, &warp))
+        })
+        .collect();
+    let params = KltParams {
+        fb_max_px: Some(1.0),
+        ..KltParams::default()
+    };
+    let mut tracker = KltTracker::new(params).unwrap();
+    let mut set = FeatureSet::new(300, CornerParams::default());
+    let mut detector = CornerDetector::new(CornerParams {
+        min_distance_px: 5.0,
+        ..CornerParams::default()
+    });
+    let mut corners = vec![[0.0f32; 2]; 500];
+    let mut tracks = vec![Track::default(); 500];
+    let mut guesses = vec![[0.0f32; 2]; 300];
+    let mut per_frame = Vec::with_capacity(frames.len());
+    for (i, f) in frames.iter().enumerate() {
+        let view = ImageView::new(w, h, w, f).unwrap();
+        let region = Region::new(GLOBAL);
+        tracker.push_frame(view).unwrap();
+        if i > 0 {
+            let n = set.features().len();
+            for (g, f) in guesses.iter_mut().zip(set.features()) {
+                *g = [f.pos[0] + 1.7, f.pos[1] - 0.9];
+            }
+            set.track(&tracker, Some(&guesses[..n])).unwrap();
+            let k = detector.detect(view, None, &mut corners).unwrap();
+            tracker
+                .track(&corners[..k], None, &mut tracks[..k])
+                .unwrap();
+        }
+        set.replenish(view, None).unwrap();
+        let stats = region.change();
+        per_frame.push(stats.allocations + stats.reallocations);
+    }
+    // Frames 0 and 1 size the buffers (two pyramids, detector scratch); after that: nothing.
+    assert!(per_frame[0] > 0, "the counter counts: {per_frame:?}");
+    assert!(
+        per_frame[2..].iter().all(|&n| n == 0),
+        "allocations per frame: {per_frame:?}"
+    );
+    assert!(set.features().len() > 200);
+    println!("allocations per frame: {per_frame:?}");
+}
