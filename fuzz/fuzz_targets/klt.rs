@@ -7,6 +7,7 @@
 //! - a tracked point lies inside the image, and its start and guess were finite; a point or guess
 //!   that is not finite gives `NotFinite`;
 //! - tracking is deterministic (same input, bit-identical output);
+//! - the affine variant obeys the same rules, and its linear part is finite;
 //! - corners: at most the requested count, inside the image minus its outer ring, allowed by the
 //!   mask, and pairwise at least `min_distance_px` apart.
 
@@ -16,7 +17,7 @@ use ipercept_fuzz::Bytes;
 use libfuzzer_sys::fuzz_target;
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::image::ImageView;
-use vision_core::klt::{KltParams, KltTracker, Track, TrackStatus};
+use vision_core::klt::{AffineTrack, KltParams, KltTracker, Track, TrackStatus};
 
 const MAX_W: usize = 80;
 const MAX_H: usize = 64;
@@ -145,7 +146,33 @@ fn check_klt(
     tracker
         .track(pts, guesses, &mut again)
         .expect("track again");
-    for (i, (t, u)) in out.iter().zip(&again).enumerate() {
+    let mut affine = vec![AffineTrack::default(); pts.len()];
+    let affine_guesses: Option<Vec<([f32; 2], [[f32; 2]; 2])>> =
+        guesses.map(|g| g.iter().map(|&p| (p, [[1.0, 0.0], [0.0, 1.0]])).collect());
+    tracker
+        .track_affine(pts, affine_guesses.as_deref(), &mut affine)
+        .expect("track affine");
+    for (i, a) in affine.iter().enumerate() {
+        assert!(
+            a.linear.iter().flatten().all(|v| v.is_finite()),
+            "linear part at {i}: {a:?}: {ctx}"
+        );
+    }
+    let affine_tracks: Vec<Track> = affine.iter().map(|a| a.track).collect();
+    check_tracks(&out, &again, w, h, pts, guesses, ctx);
+    check_tracks(&affine_tracks, &affine_tracks, w, h, pts, guesses, ctx);
+}
+
+fn check_tracks(
+    out: &[Track],
+    again: &[Track],
+    w: usize,
+    h: usize,
+    pts: &[[f32; 2]],
+    guesses: Option<&[[f32; 2]]>,
+    ctx: &str,
+) {
+    for (i, (t, u)) in out.iter().zip(again).enumerate() {
         assert!(
             t.pos[0].to_bits() == u.pos[0].to_bits()
                 && t.pos[1].to_bits() == u.pos[1].to_bits()

@@ -19,7 +19,7 @@
 //! rows are padded to a multiple of 8 pixels with zero gradients, so that the inner loops have a
 //! compile-time length and vectorise without remainders.
 //!
-//! `track_points_affine` (to come) refines a full affine warp per point (inverse compositional), for
+//! [`track_points_affine`] refines a full affine warp per point (inverse compositional), for
 //! surfaces whose image shrinks or shears between frames (a steeply viewed door turning).
 //!
 //! # Example
@@ -213,6 +213,9 @@ pub enum TrackStatus {
     NotFinite,
     /// The forward–backward check failed.
     ForwardBackward,
+    /// The affine warp degenerated (its linear part shrank, grew or flipped beyond
+    /// [`AFFINE_MAX_SCALE`]).
+    Diverged,
 }
 
 /// One tracked point.
@@ -874,6 +877,280 @@ pub fn track_points(
     Ok(())
 }
 
+/// Largest change of scale (either way) the affine tracker accepts between two frames; beyond it
+/// the warp has degenerated.
+pub const AFFINE_MAX_SCALE: f32 = 2.0;
+/// The affine update stops when the linear part changes by less than this (per entry) and the
+/// translation by less than `epsilon_px`.
+const AFFINE_EPS_LINEAR: f32 = 1e-4;
+
+/// Linear part of a local warp `x_next = pos + A (x_prev − p)`, row-major `[[a11, a12], [a21, a22]]`.
+pub type Linear2 = [[f32; 2]; 2];
+
+/// The identity linear part.
+pub const IDENTITY2: Linear2 = [[1.0, 0.0], [0.0, 1.0]];
+
+/// A point tracked with an affine window.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AffineTrack {
+    /// Position and score, as for [`track_points`].
+    pub track: Track,
+    /// Linear part of the window's warp from the previous to the next frame.
+    pub linear: Linear2,
+}
+
+impl Default for AffineTrack {
+    fn default() -> Self {
+        Self {
+            track: Track::default(),
+            linear: IDENTITY2,
+        }
+    }
+}
+
+/// Solves the symmetric positive definite `h x = b` (6×6) by Cholesky; `None` when not PD.
+// Index loops: the textbook form of the factorisation reads better than iterator chains.
+#[allow(clippy::needless_range_loop)]
+fn solve6(h: &[[f32; 6]; 6], b: &[f32; 6]) -> Option<[f32; 6]> {
+    let mut l = [[0.0f32; 6]; 6];
+    for i in 0..6 {
+        for j in 0..=i {
+            let mut sum = h[i][j];
+            for k in 0..j {
+                sum -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if sum.is_nan() || sum <= 0.0 {
+                    return None;
+                }
+                l[i][i] = sqrtf(sum);
+            } else {
+                l[i][j] = sum / l[j][j];
+            }
+        }
+    }
+    let mut y = [0.0f32; 6];
+    for i in 0..6 {
+        let mut sum = b[i];
+        for k in 0..i {
+            sum -= l[i][k] * y[k];
+        }
+        y[i] = sum / l[i][i];
+    }
+    let mut x = [0.0f32; 6];
+    for i in (0..6).rev() {
+        let mut sum = y[i];
+        for k in i + 1..6 {
+            sum -= l[k][i] * x[k];
+        }
+        x[i] = sum / l[i][i];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Bilinear sample (intensity units) of a padded level at `(x, y)`, `None` outside.
+#[inline]
+fn sample(level: &PaddedView<'_>, x: f32, y: f32) -> Option<f32> {
+    let (ix, ax) = split(x);
+    let (iy, ay) = split(y);
+    let i = block_base(level, ix, iy, 2, 2)?;
+    let d = level.data();
+    let s = level.stride();
+    let (p00, p01, p10, p11) = (
+        f32::from(*d.get(i)?),
+        f32::from(*d.get(i + 1)?),
+        f32::from(*d.get(i + s)?),
+        f32::from(*d.get(i + s + 1)?),
+    );
+    let top = p00 + (p01 - p00) * ax;
+    let bottom = p10 + (p11 - p10) * ax;
+    Some(top + (bottom - top) * ay)
+}
+
+// Index loops over the 6×6 matrix read like the maths.
+#[allow(clippy::needless_range_loop)]
+/// Inverse-compositional affine refinement at full resolution, from the translation-only result.
+///
+/// Warp `W(u) = c + A u` of window offsets `u` (relative to the previous point); steepest-descent
+/// images `[gx·ux, gx·uy, gy·ux, gy·uy, gx, gy]` of the template, a 6×6 Gauss–Newton matrix
+/// formed once, and the update `W ← W ∘ ΔW⁻¹`.
+fn refine_affine(
+    tpl: &Template,
+    next: &PaddedView<'_>,
+    params: &KltParams,
+    c: &mut [f32; 2],
+    a: &mut Linear2,
+) -> Result<f32, TrackStatus> {
+    let win = params.win_size;
+    let pw = params.padded_width();
+    let half = (win as f32 - 1.0) * 0.5;
+    // Template and gradients in intensity units.
+    let t_scale = 1.0 / (1u32 << I_BITS) as f32;
+    let g_scale = f32::from(GRAD_DIV) / 32.0;
+    let mut h = [[0.0f32; 6]; 6];
+    for r in 0..win {
+        for k in 0..win {
+            let i = r * pw + k;
+            let (gx, gy) = (
+                f32::from(tpl.gx[i]) * g_scale,
+                f32::from(tpl.gy[i]) * g_scale,
+            );
+            let (ux, uy) = (k as f32 - half, r as f32 - half);
+            let sd = [gx * ux, gx * uy, gy * ux, gy * uy, gx, gy];
+            for (p, hp) in h.iter_mut().enumerate() {
+                for (q, hpq) in hp.iter_mut().enumerate().take(p + 1) {
+                    *hpq += sd[p] * sd[q];
+                }
+            }
+        }
+    }
+    for p in 0..6 {
+        for q in p + 1..6 {
+            let lower = h[q][p];
+            h[p][q] = lower;
+        }
+    }
+    let eps2 = params.epsilon_px * params.epsilon_px;
+    let mut error = 0.0;
+    for _ in 0..params.max_iter.max(1) {
+        let mut b = [0.0f32; 6];
+        let mut l1 = 0.0f32;
+        for r in 0..win {
+            let uy = r as f32 - half;
+            for k in 0..win {
+                let ux = k as f32 - half;
+                let x = c[0] + a[0][0] * ux + a[0][1] * uy;
+                let y = c[1] + a[1][0] * ux + a[1][1] * uy;
+                let Some(j) = sample(next, x, y) else {
+                    return Err(TrackStatus::OutOfImage);
+                };
+                let i = r * pw + k;
+                let e = j - f32::from(tpl.t[i]) * t_scale;
+                let (gx, gy) = (
+                    f32::from(tpl.gx[i]) * g_scale,
+                    f32::from(tpl.gy[i]) * g_scale,
+                );
+                let sd = [gx * ux, gx * uy, gy * ux, gy * uy, gx, gy];
+                for (bp, sp) in b.iter_mut().zip(sd) {
+                    *bp += sp * e;
+                }
+                l1 += absf(e);
+            }
+        }
+        error = l1 / (win * win) as f32;
+        let Some(d) = solve6(&h, &b) else {
+            return Err(TrackStatus::LowTexture);
+        };
+        // ΔW(u) = Δt + (I + ΔA) u; W ← W ∘ ΔW⁻¹: A ← A (I + ΔA)⁻¹, c ← c − A Δt.
+        let m = [[1.0 + d[0], d[1]], [d[2], 1.0 + d[3]]];
+        let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+        if det.is_nan() || absf(det) <= f32::EPSILON {
+            return Err(TrackStatus::Diverged);
+        }
+        let inv = [
+            [m[1][1] / det, -m[0][1] / det],
+            [-m[1][0] / det, m[0][0] / det],
+        ];
+        let na = [
+            [
+                a[0][0] * inv[0][0] + a[0][1] * inv[1][0],
+                a[0][0] * inv[0][1] + a[0][1] * inv[1][1],
+            ],
+            [
+                a[1][0] * inv[0][0] + a[1][1] * inv[1][0],
+                a[1][0] * inv[0][1] + a[1][1] * inv[1][1],
+            ],
+        ];
+        let dc = [
+            na[0][0] * d[4] + na[0][1] * d[5],
+            na[1][0] * d[4] + na[1][1] * d[5],
+        ];
+        *a = na;
+        c[0] -= dc[0];
+        c[1] -= dc[1];
+        let det_a = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+        let sane = det_a > 1.0 / (AFFINE_MAX_SCALE * AFFINE_MAX_SCALE)
+            && det_a < AFFINE_MAX_SCALE * AFFINE_MAX_SCALE
+            && finite2(*c);
+        if !sane {
+            return Err(TrackStatus::Diverged);
+        }
+        let small_linear = d[..4].iter().all(|v| absf(*v) < AFFINE_EPS_LINEAR);
+        if dc[0] * dc[0] + dc[1] * dc[1] <= eps2 && small_linear {
+            break;
+        }
+    }
+    Ok(error)
+}
+
+/// Tracks `points` like [`track_points`], then refines an affine window per point at full
+/// resolution (inverse compositional), for surfaces whose image shrinks, grows or shears
+/// between frames — a steeply viewed door squeezes ~7 % per frame, and a translation-only window
+/// then errs by pixels. `guesses[i]`, when given, is the predicted position and linear part of
+/// point `i` (e.g. from the body's 3-D motion); coarse levels use translation only. Costs about
+/// ten times [`track_points`] per point; allocates nothing.
+///
+/// # Errors
+/// As [`track_points`].
+pub fn track_points_affine(
+    prev: &[PaddedView<'_>],
+    next: &[PaddedView<'_>],
+    params: &KltParams,
+    points: &[[f32; 2]],
+    guesses: Option<&[([f32; 2], Linear2)]>,
+    out: &mut [AffineTrack],
+) -> Result<(), KltError> {
+    params.validate()?;
+    check_lengths(points.len(), guesses.map(<[_]>::len), out.len())?;
+    check_levels(prev, next)?;
+    let levels = prev.len().min(next.len()).min(params.max_level + 1);
+    let (prev, next) = (&prev[..levels], &next[..levels]);
+    let mut tpl = Template::new();
+    for (i, (&p0, o)) in points.iter().zip(out.iter_mut()).enumerate() {
+        let (guess, linear) = guesses
+            .and_then(|g| g.get(i).copied())
+            .unwrap_or((p0, IDENTITY2));
+        let mut a = linear;
+        if !a.iter().flatten().all(|v| v.is_finite()) {
+            *o = AffineTrack {
+                track: Track {
+                    pos: if finite2(p0) { p0 } else { [0.0; 2] },
+                    status: TrackStatus::NotFinite,
+                    error: 0.0,
+                },
+                linear: IDENTITY2,
+            };
+            continue;
+        }
+        let mut t = track_one(&mut tpl, prev, next, params, p0, guess);
+        if t.is_tracked() {
+            // `tpl` holds the full-resolution template of `p0` after `track_one`.
+            let mut c = t.pos;
+            match refine_affine(&tpl, &next[0], params, &mut c, &mut a) {
+                Ok(error) => {
+                    let (w, h) = (next[0].width() as f32, next[0].height() as f32);
+                    if c[0] >= 0.0 && c[1] >= 0.0 && c[0] < w && c[1] < h {
+                        t.pos = c;
+                        t.error = error;
+                    } else {
+                        t.status = TrackStatus::OutOfImage;
+                    }
+                }
+                Err(status) => t.status = status,
+            }
+        }
+        *o = AffineTrack {
+            track: t,
+            linear: if a.iter().flatten().all(|v| v.is_finite()) {
+                a
+            } else {
+                IDENTITY2
+            },
+        };
+    }
+    Ok(())
+}
+
 fn check_lengths(points: usize, guesses: Option<usize>, out: usize) -> Result<(), KltError> {
     if out != points {
         return Err(KltError::LengthMismatch { points, other: out });
@@ -966,5 +1243,24 @@ impl KltTracker {
         let (pv, pn) = self.prev.views();
         let (nv, nn) = self.next.views();
         track_points(&pv[..pn], &nv[..nn], &self.params, points, guesses, out)
+    }
+
+    /// Tracks `points` of the previous frame into the current one with affine windows; see
+    /// [`track_points_affine`].
+    ///
+    /// # Errors
+    /// [`KltError::NoPreviousFrame`] before two frames, and those of [`track_points`].
+    pub fn track_affine(
+        &self,
+        points: &[[f32; 2]],
+        guesses: Option<&[([f32; 2], Linear2)]>,
+        out: &mut [AffineTrack],
+    ) -> Result<(), KltError> {
+        if self.frames < 2 {
+            return Err(KltError::NoPreviousFrame);
+        }
+        let (pv, pn) = self.prev.views();
+        let (nv, nn) = self.next.views();
+        track_points_affine(&pv[..pn], &nv[..nn], &self.params, points, guesses, out)
     }
 }

@@ -172,3 +172,68 @@ fn forward_backward_check_keeps_good_tracks_and_rejects_occlusions() {
     assert!(left_ok as f64 >= 0.99 * left as f64);
     assert!((right_ok as f64) < 0.2 * right as f64);
 }
+
+/// A door seen at a steep angle squeezes by ~7 % per frame: translation-only windows err by
+/// much more than affine ones there (issue 4); the affine tracker also recovers the squeeze.
+#[test]
+fn affine_windows_follow_a_squeezing_surface() {
+    let a = texture(W, H, 13);
+    let (cx, cy) = (W as f64 / 2.0, H as f64 / 2.0);
+    // 7 % squeeze along x about the centre, a slight shear and a sub-pixel shift.
+    let lin = [[0.93, 0.0], [0.02, 1.0]];
+    let warp = Warp {
+        a: lin,
+        t: [
+            cx - (lin[0][0] * cx + lin[0][1] * cy) + 1.3,
+            cy - (lin[1][0] * cx + lin[1][1] * cy) + 0.6,
+        ],
+    };
+    let b = warp_image(&a, W, H, &warp);
+    let (a8, b8) = (to_u8(&a), to_u8(&b));
+    let pts = detect(&a8, 400);
+    let mut t = KltTracker::new(KltParams::default()).unwrap();
+    t.push_frame(ImageView::new(W, H, W, &a8).unwrap()).unwrap();
+    t.push_frame(ImageView::new(W, H, W, &b8).unwrap()).unwrap();
+    let mut plain = vec![Track::default(); pts.len()];
+    t.track(&pts, None, &mut plain).unwrap();
+    let mut affine = vec![vision_core::klt::AffineTrack::default(); pts.len()];
+    t.track_affine(&pts, None, &mut affine).unwrap();
+    let (mut e_plain, mut e_affine, mut lin_err) = (Vec::new(), Vec::new(), 0.0f64);
+    let (mut counted, mut tracked) = (0, 0);
+    for ((p, tp), ta) in pts.iter().zip(&plain).zip(&affine) {
+        let gt = warp.apply([f64::from(p[0]), f64::from(p[1])]);
+        if gt[0] < 2.0 * MARGIN_PX
+            || gt[1] < 2.0 * MARGIN_PX
+            || gt[0] > W as f64 - 2.0 * MARGIN_PX
+            || gt[1] > H as f64 - 2.0 * MARGIN_PX
+        {
+            continue;
+        }
+        counted += 1;
+        let err = |q: [f32; 2]| {
+            ((f64::from(q[0]) - gt[0]).powi(2) + (f64::from(q[1]) - gt[1]).powi(2)).sqrt()
+        };
+        if tp.is_tracked() {
+            e_plain.push(err(tp.pos));
+        }
+        if ta.track.is_tracked() {
+            tracked += 1;
+            e_affine.push(err(ta.track.pos));
+            for (row, truth) in ta.linear.iter().zip(&lin) {
+                for (v, t) in row.iter().zip(truth) {
+                    lin_err = lin_err.max((f64::from(*v) - t).abs());
+                }
+            }
+        }
+    }
+    let (mp, pp) = median_p95(&mut e_plain);
+    let (ma, pa) = median_p95(&mut e_affine);
+    eprintln!("squeeze 7 %: translation median {mp:.4} p95 {pp:.4}; affine median {ma:.4} p95 {pa:.4}, tracked {tracked}/{counted}, max linear error {lin_err:.4}");
+    assert!(ma <= MEDIAN_MAX_PX && pa <= P95_MAX_PX);
+    assert!(
+        pa < 0.5 * pp,
+        "affine p95 {pa} not clearly better than translation {pp}"
+    );
+    assert!(tracked as f64 >= TRACKED_MIN * counted as f64);
+    assert!(lin_err < 0.03, "linear part off by {lin_err}");
+}
