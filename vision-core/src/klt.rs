@@ -1088,7 +1088,7 @@ fn refine_affine(
 /// between frames — a steeply viewed door squeezes ~7 % per frame, and a translation-only window
 /// then errs by pixels. `guesses[i]`, when given, is the predicted position and linear part of
 /// point `i` (e.g. from the body's 3-D motion); coarse levels use translation only. Costs about
-/// ten times [`track_points`] per point; allocates nothing.
+/// five times [`track_points`] per point (the window is resampled per pixel in `f32`); allocates nothing.
 ///
 /// # Errors
 /// As [`track_points`].
