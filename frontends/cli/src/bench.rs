@@ -35,6 +35,12 @@ fn median_ms(v: &mut [f64]) -> f64 {
 
 /// Runs the benchmark and prints one JSON object on stdout.
 pub fn klt(args: &KltBenchArgs) -> anyhow::Result<()> {
+    println!("{}", klt_json(args)?);
+    Ok(())
+}
+
+/// The benchmark's JSON object.
+fn klt_json(args: &KltBenchArgs) -> anyhow::Result<serde_json::Value> {
     let [a_path, b_path] = args.frames.as_slice() else {
         bail!("--frames needs exactly two PNG files (A B)");
     };
@@ -99,12 +105,60 @@ pub fn klt(args: &KltBenchArgs) -> anyhow::Result<()> {
             ]
         })
         .collect();
-    let out = serde_json::json!({
+    Ok(serde_json::json!({
         "features": n,
         "corners_ms": median_ms(&mut corner_ms),
         "klt_ms": median_ms(&mut klt_ms),
         "points": points,
-    });
-    println!("{out}");
-    Ok(())
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipercept_rgbd::png_io::write_rgb_png;
+    use vision_core::image::Rgb8;
+
+    #[test]
+    fn tracks_a_shifted_pair_and_reports_json() {
+        let dir = std::env::temp_dir().join(format!("ipercept_bench_klt_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, h) = (160usize, 120usize);
+        let f = |x: f32, y: f32| (128.0 + 60.0 * (x * 0.23).sin() * (y * 0.19).cos()) as u8;
+        let mut paths = Vec::new();
+        for (name, dx) in [("a.png", 0.0), ("b.png", 2.0)] {
+            let px: Vec<Rgb8> = (0..w * h)
+                .map(|i| [f((i % w) as f32 - dx, (i / w) as f32); 3])
+                .collect();
+            let img = Image::from_vec(w, h, px).unwrap();
+            let path = dir.join(name);
+            write_rgb_png(&path, img.view()).unwrap();
+            paths.push(path);
+        }
+        let args = KltBenchArgs {
+            frames: paths,
+            features: 30,
+            repeat: 2,
+            quality: 0.01,
+            min_distance: 10.0,
+            win: 21,
+            max_level: 3,
+        };
+        let v = klt_json(&args).unwrap();
+        let n = v["features"].as_u64().unwrap();
+        assert!(n > 5);
+        assert!(v["corners_ms"].as_f64().unwrap() >= 0.0 && v["klt_ms"].as_f64().unwrap() >= 0.0);
+        let points = v["points"].as_array().unwrap();
+        assert_eq!(points.len() as u64, n);
+        let moved = points
+            .iter()
+            .filter(|p| p[4].as_f64() == Some(1.0))
+            .filter(|p| {
+                let (x0, x1) = (p[0].as_f64().unwrap(), p[2].as_f64().unwrap());
+                x0 > 15.0 && x0 < 140.0 && (x1 - x0 - 2.0).abs() < 0.05
+            })
+            .count();
+        assert!(moved * 2 > points.len(), "{v}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

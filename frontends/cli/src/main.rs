@@ -61,8 +61,8 @@ enum Command {
 
 #[derive(Debug, Subcommand)]
 enum BenchAction {
-    /// Shi–Tomasi corners in A, KLT from A to B; prints
-    /// {"features":N,"corners_ms":median,"klt_ms":median,"points":[[x0,y0,x1,y1,status],...]}
+    /// Shi–Tomasi corners in A, KLT from A to B; prints one JSON object
+    /// `{"features":N,"corners_ms":median,"klt_ms":median,"points":[[x0,y0,x1,y1,status],...]}`
     /// (KLT time includes building both pyramids; status 1 = tracked).
     Klt {
         /// The frame pair: two 8-bit PNG files (colour is converted to gray).
