@@ -250,6 +250,8 @@ struct Template {
     hdiff: [i16; MAX_PW * (MAX_WIN + 2)],
     /// Vertical differences of the patch columns (Q3), the separable half of Scharr y.
     vdiff: [i16; (MAX_PW + 2) * MAX_WIN],
+    /// Residuals of the current iteration over the padded window.
+    resid: [i16; MAX_PW * MAX_WIN],
     /// Scaled normal matrix `[A11, A12, A22]` of the last level prepared, when it passed the
     /// eigenvalue test.
     normal: Option<[f32; 3]>,
@@ -264,6 +266,7 @@ impl Template {
             gy: [0; MAX_PW * MAX_WIN],
             hdiff: [0; MAX_PW * (MAX_WIN + 2)],
             vdiff: [0; (MAX_PW + 2) * MAX_WIN],
+            resid: [0; MAX_PW * MAX_WIN],
             normal: None,
         }
     }
@@ -465,21 +468,29 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
     [a11, a12, a22]
 }
 
-/// `[Σ d·gx, Σ d·gy]`.
+/// `[Σ d·gx, Σ d·gy]` over the window, rows of `pw` elements summed in `i32` (which cannot
+/// overflow within a row) and added in `i64`.
 ///
-/// Kept out of line with a run-time length: inlined into the caller with a constant length, LLVM
-/// unrolls it fully and then fails to vectorise (scalar multiplies); as a loop it becomes SSE2's
+/// Kept out of line with a run-time row length: inlined with a constant length, LLVM unrolls the
+/// loops fully and then fails to vectorise them (scalar multiplies); as loops they become SSE2's
 /// `pmaddwd` (8 products of `i16` pairs added pairwise into 4 `i32`).
 #[inline(never)]
-fn dot2(d: &[i16], gx: &[i16], gy: &[i16]) -> [i32; 2] {
-    let n = d.len().min(gx.len()).min(gy.len());
-    let (d, gx, gy) = (&d[..n], &gx[..n], &gy[..n]);
-    let (mut sx, mut sy) = (0i32, 0i32);
-    for k in 0..n {
-        sx += i32::from(d[k]) * i32::from(gx[k]);
-        sy += i32::from(d[k]) * i32::from(gy[k]);
+fn dot2_rows(d: &[i16], gx: &[i16], gy: &[i16], pw: usize) -> [i64; 2] {
+    let (mut bx, mut by) = (0i64, 0i64);
+    for ((d, gx), gy) in d
+        .chunks_exact(pw)
+        .zip(gx.chunks_exact(pw))
+        .zip(gy.chunks_exact(pw))
+    {
+        let (mut sx, mut sy) = (0i32, 0i32);
+        for k in 0..pw {
+            sx += i32::from(d[k]) * i32::from(gx[k]);
+            sy += i32::from(d[k]) * i32::from(gy[k]);
+        }
+        bx += i64::from(sx);
+        by += i64::from(sy);
     }
-    [sx, sy]
+    [bx, by]
 }
 
 /// `Σ (J(x + d) − T) ∇T` over the window: the right-hand side of one Gauss–Newton step.
@@ -488,12 +499,11 @@ fn residual_dot<const PW: usize>(
     data: &[u8],
     base: usize,
     stride: usize,
-    tpl: &Template,
+    tpl: &mut Template,
     win: usize,
     fx: i16,
     fy: i16,
 ) -> [i64; 2] {
-    let (mut bx, mut by) = (0i64, 0i64);
     let (fxs, fys) = splats::<MAX_PW>(fx, fy);
     // Each source row is interpolated along x once and used for two window rows.
     let mut h0 = [0i16; PW];
@@ -504,15 +514,13 @@ fn residual_dot<const PW: usize>(
     for k in 0..PW {
         h0[k] = lerp_h(a0[k], a1[k], fxs[k]);
     }
+    let mut rows = 0;
     for r in 0..win {
         let o = base + (r + 1) * stride;
-        let Some(row1) = data.get(o..o + PW + 1) else {
-            break;
-        };
-        let (Some(t), Some(gx), Some(gy)) = (
+        let (Some(row1), Some(t), Some(d)) = (
+            data.get(o..o + PW + 1),
             tpl.t.get(r * PW..r * PW + PW),
-            tpl.gx.get(r * PW..r * PW + PW),
-            tpl.gy.get(r * PW..r * PW + PW),
+            tpl.resid.get_mut(r * PW..r * PW + PW),
         ) else {
             break;
         };
@@ -521,17 +529,15 @@ fn residual_dot<const PW: usize>(
         for k in 0..PW {
             h1[k] = lerp_h(b0[k], b1[k], fxs[k]);
         }
-        let mut d = [0i16; PW];
         for k in 0..PW {
             // Both terms lie in −1..=255·2^I_BITS, so the difference fits i16.
             d[k] = lerp_v(h0[k], h1[k], fys[k]) - t[k];
         }
         h0 = h1;
-        let [sx, sy] = dot2(&d, gx, gy);
-        bx += i64::from(sx);
-        by += i64::from(sy);
+        rows = r + 1;
     }
-    [bx, by]
+    let n = rows * PW;
+    dot2_rows(&tpl.resid[..n], &tpl.gx[..n], &tpl.gy[..n], PW)
 }
 
 /// [`residual_dot`] without rounding the interpolated intensities (`i64` sums), scaled to the
@@ -640,7 +646,7 @@ fn prepare_template(
 
 #[inline]
 fn residual_at(
-    tpl: &Template,
+    tpl: &mut Template,
     level: &PaddedView<'_>,
     corner: [f32; 2],
     win: usize,
