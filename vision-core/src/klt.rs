@@ -419,7 +419,6 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
             v[k] = q3(p2[k] - p0[k]);
         }
     }
-    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
     for r in 0..win {
         let Some(p1) = tpl.patch.get((r + 1) * n..(r + 1) * n + n) else {
             break;
@@ -454,8 +453,18 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
         // Columns past the window carry zero gradient, so they never contribute.
         gx[win.min(PW)..].fill(0);
         gy[win.min(PW)..].fill(0);
+    }
+    let n = win * PW;
+    dot3_rows(&tpl.gx[..n], &tpl.gy[..n], PW)
+}
+
+/// `[Σ gx², Σ gx·gy, Σ gy²]` by rows of `pw` (out of line for the reason given at [`dot2_rows`]).
+#[inline(never)]
+fn dot3_rows(gx: &[i16], gy: &[i16], pw: usize) -> [i64; 3] {
+    let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
+    for (gx, gy) in gx.chunks_exact(pw).zip(gy.chunks_exact(pw)) {
         let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
-        for k in 0..PW {
+        for k in 0..pw {
             let (x, y) = (i32::from(gx[k]), i32::from(gy[k]));
             s11 += x * x;
             s12 += x * y;
