@@ -4,20 +4,26 @@
 //! `win_size × win_size` window matches best, coarse to fine over the pyramid levels, starting
 //! from a per-point initial guess (the estimator's prediction) or from the point itself.
 //!
-//! Numerics follow OpenCV so that its parameters mean the same here: fixed-point bilinear weights
-//! with [`W_BITS`] fractional bits, Scharr gradients (`[-3 0 3; -10 0 10; -3 0 3]`) of the
-//! interpolated template, `i32` accumulation per row, the 2×2 normal equations in OpenCV's scale
-//! (`2⁻²⁰`, Scharr units), the minimum-eigenvalue test `λ_min / win² < min_eig_threshold`, the
-//! stopping rules (step shorter than `epsilon_px`, oscillation) and the mean absolute residual
-//! (intensity units) as the error score. Intensities are interpolated with 7 fractional bits
-//! (OpenCV: 5), and after the last level one more step is taken without rounding, which makes
-//! integer shifts come out exact to ~1e-4 px instead of ~1e-3.
+//! The parameters mean what OpenCV's mean: Scharr gradients (`[-3 0 3; -10 0 10; -3 0 3]`) of
+//! the interpolated template, the 2×2 normal equations in OpenCV's scale (`2⁻²⁰`, Scharr units)
+//! with the minimum-eigenvalue test `λ_min / win² < min_eig_threshold`, the stopping rules (step
+//! shorter than `epsilon_px`, oscillation), and the mean absolute residual (intensity units) as
+//! the error score.
+//!
+//! The arithmetic is fixed point in 16-bit lanes, written so that the compiler vectorises it
+//! without `unsafe` (SSE2 on x86-64, NEON on aarch64): bilinear interpolation with Q15
+//! fractions and 6 fractional bits of intensity, each product the high half of an `i16`
+//! product; residual × gradient sums as `i16` pairs into `i32` per row (which cannot overflow)
+//! and `i64` per window. After the last level one more Gauss–Newton step is taken in `f32`
+//! without rounding, which removes the dead zone of the 16-bit rounding: integer shifts come
+//! out exact to ~1e-4 px.
 //!
 //! Unlike OpenCV the gradients are not computed over whole pyramid levels: they are taken from
-//! the interpolated template window of each point (the same numbers, because bilinear
-//! interpolation commutes with convolution), so no per-level derivative image is needed. Window
-//! rows are padded to a multiple of 8 pixels with zero gradients, so that the inner loops have a
-//! compile-time length and vectorise without remainders.
+//! the interpolated template window of each point (the same numbers up to rounding, because
+//! bilinear interpolation commutes with convolution), so no per-level derivative image is needed.
+//! Window rows are padded to a multiple of 8 pixels with zero gradients, so that the inner loops
+//! have a compile-time length and vectorise without remainders; each source row is interpolated
+//! along x once per window.
 //!
 //! [`track_points_affine`] refines a full affine warp per point (inverse compositional), for
 //! surfaces whose image shrinks or shears between frames (a steeply viewed door turning).
@@ -50,8 +56,6 @@ use crate::image::ImageView;
 #[cfg(feature = "alloc")]
 use crate::pyramid::{Pyramid, MAX_LEVEL};
 
-/// Fractional bits of the bilinear weights (OpenCV's `W_BITS`).
-pub const W_BITS: u32 = 14;
 /// Fractional bits of interpolated intensities (OpenCV: 5). 6 is the most that keeps the
 /// 16-bit interpolation of [`lerp_h`] and [`lerp_v`] in range.
 const I_BITS: u32 = 6;
@@ -270,17 +274,6 @@ impl Template {
             normal: None,
         }
     }
-}
-
-/// Fixed-point bilinear weights `[w00, w01, w10, w11]` (summing to `2^W_BITS`) of fractions `a`, `b`.
-#[inline]
-fn bilinear_weights(a: f32, b: f32) -> [i16; 4] {
-    let one = (1u32 << W_BITS) as f32;
-    let w00 = ((1.0 - a) * (1.0 - b) * one + 0.5) as i32;
-    let w01 = (a * (1.0 - b) * one + 0.5) as i32;
-    let w10 = ((1.0 - a) * b * one + 0.5) as i32;
-    let w11 = (1i32 << W_BITS) - w00 - w01 - w10;
-    [w00 as i16, w01 as i16, w10 as i16, w11 as i16]
 }
 
 /// Coordinates beyond this (px) are outside any image; clamping keeps integer maths in range.
@@ -549,10 +542,13 @@ fn residual_dot<const PW: usize>(
     dot2_rows(&tpl.resid[..n], &tpl.gx[..n], &tpl.gy[..n], PW)
 }
 
-/// [`residual_dot`] without rounding the interpolated intensities (`i64` sums), scaled to the
-/// same units, plus the sum of absolute residuals over the unpadded window (`I_BITS` units).
-/// Used once per point for the final step, where the rounding would leave a dead zone of about
-/// `2^-I_BITS / |∇I|` px.
+/// [`residual_dot`] in `f32` without rounding the interpolated intensities, in the same units
+/// (`I_BITS` residuals × gradients), plus the sum of absolute residuals over the unpadded window
+/// (intensity units). Used once per point for the final step, where the 16-bit rounding would
+/// leave a dead zone of about `2^-I_BITS / |∇I|` px.
+///
+/// Sums are kept per column (lanes) and added at the end, so that the loops vectorise without
+/// reassociating a floating-point reduction.
 #[inline(always)]
 fn residual_dot_exact<const PW: usize>(
     data: &[u8],
@@ -560,41 +556,54 @@ fn residual_dot_exact<const PW: usize>(
     stride: usize,
     tpl: &Template,
     win: usize,
-    w: [i16; 4],
-) -> [i64; 3] {
-    let [w00, w01, w10, w11] = w.map(i32::from);
-    let shift = W_BITS - I_BITS;
-    let (mut bx, mut by, mut l1) = (0i64, 0i64, 0i64);
+    ax: f32,
+    ay: f32,
+) -> [f32; 3] {
+    let t_scale = 1.0 / (1u32 << I_BITS) as f32;
+    let mut inside = [0.0f32; PW];
+    for (k, m) in inside.iter_mut().enumerate() {
+        *m = if k < win { 1.0 } else { 0.0 };
+    }
+    let lerp_row = |row: &[u8], out: &mut [f32; PW]| {
+        let (a0, a1) = (&row[..PW], &row[1..PW + 1]);
+        for k in 0..PW {
+            let (p0, p1) = (f32::from(a0[k]), f32::from(a1[k]));
+            out[k] = p0 + (p1 - p0) * ax;
+        }
+    };
+    let (mut sx, mut sy, mut sa) = ([0.0f32; PW], [0.0f32; PW], [0.0f32; PW]);
+    let mut h0 = [0.0f32; PW];
+    let Some(row) = data.get(base..base + PW + 1) else {
+        return [0.0; 3];
+    };
+    lerp_row(row, &mut h0);
     for r in 0..win {
-        let o = base + r * stride;
-        let (Some(row0), Some(row1)) = (
+        let o = base + (r + 1) * stride;
+        let (Some(row1), Some(t), Some(gx), Some(gy)) = (
             data.get(o..o + PW + 1),
-            data.get(o + stride..o + stride + PW + 1),
-        ) else {
-            break;
-        };
-        let (Some(t), Some(gx), Some(gy)) = (
             tpl.t.get(r * PW..r * PW + PW),
             tpl.gx.get(r * PW..r * PW + PW),
             tpl.gy.get(r * PW..r * PW + PW),
         ) else {
             break;
         };
+        let mut h1 = [0.0f32; PW];
+        lerp_row(row1, &mut h1);
         for k in 0..PW {
-            let v = i32::from(row0[k]) * w00
-                + i32::from(row0[k + 1]) * w01
-                + i32::from(row1[k]) * w10
-                + i32::from(row1[k + 1]) * w11;
-            // |d| < 2^22: residual with W_BITS fractional bits.
-            let d = v - (i32::from(t[k]) << shift);
-            bx += i64::from(d) * i64::from(gx[k]);
-            by += i64::from(d) * i64::from(gy[k]);
-            if k < win {
-                l1 += i64::from(d.abs());
-            }
+            let v = h0[k] + (h1[k] - h0[k]) * ay;
+            let d = v - f32::from(t[k]) * t_scale;
+            sx[k] += d * f32::from(gx[k]);
+            sy[k] += d * f32::from(gy[k]);
+            sa[k] += absf(d) * inside[k];
         }
+        h0 = h1;
     }
-    [bx >> shift, by >> shift, l1 >> shift]
+    let q = (1u32 << I_BITS) as f32;
+    [
+        sx.iter().sum::<f32>() * q,
+        sy.iter().sum::<f32>() * q,
+        sa.iter().sum::<f32>(),
+    ]
 }
 
 /// Base index of the window whose top-left pixel is `(x, y)` when the `cols × rows` block
@@ -817,19 +826,19 @@ fn track_one(
     let Some(base) = block_base(finest, ix, iy, pw + 1, win + 1) else {
         return lost(next_pt, TrackStatus::OutOfImage);
     };
-    let (data, stride, w) = (finest.data(), finest.stride(), bilinear_weights(ax, ay));
+    let (data, stride) = (finest.data(), finest.stride());
     let [bx, by, l1] = match pw {
-        8 => residual_dot_exact::<8>(data, base, stride, tpl, win, w),
-        16 => residual_dot_exact::<16>(data, base, stride, tpl, win, w),
-        24 => residual_dot_exact::<24>(data, base, stride, tpl, win, w),
-        _ => residual_dot_exact::<32>(data, base, stride, tpl, win, w),
+        8 => residual_dot_exact::<8>(data, base, stride, tpl, win, ax, ay),
+        16 => residual_dot_exact::<16>(data, base, stride, tpl, win, ax, ay),
+        24 => residual_dot_exact::<24>(data, base, stride, tpl, win, ax, ay),
+        _ => residual_dot_exact::<32>(data, base, stride, tpl, win, ax, ay),
     };
-    let error = l1 as f32 / ((1u32 << I_BITS) as f32 * (win * win) as f32);
+    let error = l1 / (win * win) as f32;
     if let Some([a11, a12, a22]) = tpl.normal {
         let det = a11 * a22 - a12 * a12;
         let (b1, b2) = (
-            bx as f32 * (FLT_SCALE * RHS_TO_OPENCV),
-            by as f32 * (FLT_SCALE * RHS_TO_OPENCV),
+            bx * (FLT_SCALE * RHS_TO_OPENCV),
+            by * (FLT_SCALE * RHS_TO_OPENCV),
         );
         let delta = [(a12 * b2 - a22 * b1) / det, (a12 * b1 - a11 * b2) / det];
         if finite2(delta) {
