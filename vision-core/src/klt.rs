@@ -455,7 +455,11 @@ fn template_from_patch<const PW: usize>(tpl: &mut Template, win: usize) -> [i64;
 #[inline(never)]
 fn dot3_rows(gx: &[i16], gy: &[i16], pw: usize) -> [i64; 3] {
     let (mut a11, mut a12, mut a22) = (0i64, 0i64, 0i64);
-    for (gx, gy) in gx.chunks_exact(pw).zip(gy.chunks_exact(pw)) {
+    let n = gx.len().min(gy.len());
+    let mut start = 0;
+    while start + pw <= n {
+        let (gx, gy) = (&gx[start..start + pw], &gy[start..start + pw]);
+        start += pw;
         let (mut s11, mut s12, mut s22) = (0i32, 0i32, 0i32);
         for k in 0..pw {
             let (x, y) = (i32::from(gx[k]), i32::from(gy[k]));
@@ -479,11 +483,16 @@ fn dot3_rows(gx: &[i16], gy: &[i16], pw: usize) -> [i64; 3] {
 #[inline(never)]
 fn dot2_rows(d: &[i16], gx: &[i16], gy: &[i16], pw: usize) -> [i64; 2] {
     let (mut bx, mut by) = (0i64, 0i64);
-    for ((d, gx), gy) in d
-        .chunks_exact(pw)
-        .zip(gx.chunks_exact(pw))
-        .zip(gy.chunks_exact(pw))
-    {
+    let n = d.len().min(gx.len()).min(gy.len());
+    let mut start = 0;
+    // Row by row without `chunks_exact`, whose length division costs more than a short row.
+    while start + pw <= n {
+        let (d, gx, gy) = (
+            &d[start..start + pw],
+            &gx[start..start + pw],
+            &gy[start..start + pw],
+        );
+        start += pw;
         let (mut sx, mut sy) = (0i32, 0i32);
         for k in 0..pw {
             sx += i32::from(d[k]) * i32::from(gx[k]);
