@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use ipercept_sim::render::{Renderer, SensorNoise, NO_BODY};
-use ipercept_sim::scene::{NoiseLevel, Scene};
+use ipercept_sim::scene::{CameraPose, LookAt, NoiseLevel, Scene};
 use kinematics_core::se3::Se3;
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::image::{gray_from_rgb_pixel, ImageView};
@@ -68,9 +68,19 @@ fn median_p95_max(v: &mut [f64]) -> (f64, f64, f64) {
     (q(0.5), q(0.95), q(1.0))
 }
 
-#[test]
-fn static_scenery_stays_and_the_door_follows_the_true_flow() {
-    let scene = Scene::door();
+/// Errors against the true flow over the frame pairs `(t0, t0 + dt)`.
+#[derive(Default)]
+struct Errors {
+    static_px: Vec<f64>,
+    plain_px: Vec<f64>,
+    affine_px: Vec<f64>,
+    /// `det` of the affine tracker's linear part on the door (area change per frame).
+    affine_det: Vec<f64>,
+    moving: usize,
+    moving_tracked: usize,
+}
+
+fn evaluate(scene: &Scene, times: &[f64], dt: f64) -> Errors {
     let cam = scene.camera;
     let (w, h) = (cam.width as usize, cam.height as usize);
     let mut renderer = Renderer::new(scene.clone()).unwrap();
@@ -80,13 +90,10 @@ fn static_scenery_stays_and_the_door_follows_the_true_flow() {
         min_distance_px: 8.0,
     });
     let mut tracker = KltTracker::new(KltParams::default()).unwrap();
-    let (mut static_err, mut plain_err, mut affine_err) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut moving, mut moving_tracked) = (0usize, 0usize);
-    // Three pairs while the door swings (it opens 80° over 0.5–6.5 s).
-    for t0 in [1.5, 3.0, 4.5] {
-        let t1 = t0 + 1.0 / RATE_HZ;
-        let f0 = render(&mut renderer, &scene, t0);
-        let f1 = render(&mut renderer, &scene, t1);
+    let mut e = Errors::default();
+    for &t0 in times {
+        let f0 = render(&mut renderer, scene, t0);
+        let f1 = render(&mut renderer, scene, t0 + dt);
         tracker
             .push_frame(ImageView::new(w, h, w, &f0.gray).unwrap())
             .unwrap();
@@ -131,32 +138,77 @@ fn static_scenery_stays_and_the_door_follows_the_true_flow() {
             };
             if body == 0 {
                 assert!(p.is_tracked(), "static feature {c:?} lost: {p:?}");
-                static_err.push(err(p.pos));
+                e.static_px.push(err(p.pos));
             } else {
-                moving += 1;
+                e.moving += 1;
                 if a.track.is_tracked() {
-                    moving_tracked += 1;
-                    affine_err.push(err(a.track.pos));
+                    e.moving_tracked += 1;
+                    e.affine_px.push(err(a.track.pos));
+                    let l = a.linear;
+                    e.affine_det
+                        .push(f64::from(l[0][0] * l[1][1] - l[0][1] * l[1][0]));
                 }
                 if p.is_tracked() {
-                    plain_err.push(err(p.pos));
+                    e.plain_px.push(err(p.pos));
                 }
             }
         }
     }
-    let (sm, sp, sx) = median_p95_max(&mut static_err);
-    let (pm, pp, _) = median_p95_max(&mut plain_err);
-    let (am, ap, ax) = median_p95_max(&mut affine_err);
+    e
+}
+
+#[test]
+fn static_scenery_stays_and_the_door_follows_the_true_flow() {
+    // Three pairs while the door swings (it opens 80° over 0.5–6.5 s).
+    let mut e = evaluate(&Scene::door(), &[1.5, 3.0, 4.5], 1.0 / RATE_HZ);
+    let (sm, sp, sx) = median_p95_max(&mut e.static_px);
+    let (pm, pp, _) = median_p95_max(&mut e.plain_px);
+    let (am, ap, ax) = median_p95_max(&mut e.affine_px);
     eprintln!(
-        "static: {} features, median {sm:.4} p95 {sp:.4} max {sx:.4} px; door: {moving} features, \
-         translation median {pm:.4} p95 {pp:.4}; affine median {am:.4} p95 {ap:.4} max {ax:.4}, tracked {moving_tracked}",
-        static_err.len()
+        "static: {} features, median {sm:.4} p95 {sp:.4} max {sx:.4} px; door: {} features, \
+         translation median {pm:.4} p95 {pp:.4}; affine median {am:.4} p95 {ap:.4} max {ax:.4}, tracked {}",
+        e.static_px.len(),
+        e.moving,
+        e.moving_tracked
     );
     assert!(
-        static_err.len() >= 100 && moving >= 30,
+        e.static_px.len() >= 100 && e.moving >= 30,
         "too few features to judge"
     );
     assert!(sx <= STATIC_MAX_PX, "a static feature moved by {sx} px");
     assert!(am <= MOVING_MEDIAN_MAX_PX && ap <= MOVING_P95_MAX_PX);
-    assert!(moving_tracked as f64 >= 0.95 * moving as f64);
+    assert!(e.moving_tracked as f64 >= 0.95 * e.moving as f64);
+}
+
+/// The door seen from the side, sampled at 3.75 Hz (8 frames of the 30 Hz recording apart):
+/// its image changes area by ~9 % per pair, where translation-only windows lose accuracy and
+/// affine windows keep it (issue 4).
+#[test]
+fn steeply_viewed_door_needs_affine_windows() {
+    let mut scene = Scene::door();
+    scene.camera.pose = CameraPose::LookAt(LookAt {
+        eye: [-1.6, -0.3, 0.7],
+        target: [0.0, -0.1, 0.55],
+        up: [0.0, 0.0, 1.0],
+    });
+    let mut e = evaluate(&scene, &[3.0, 3.5, 4.0, 4.5], 8.0 / RATE_HZ);
+    let (pm, pp, _) = median_p95_max(&mut e.plain_px);
+    let (am, ap, ax) = median_p95_max(&mut e.affine_px);
+    let (dm, _, _) = median_p95_max(&mut e.affine_det);
+    eprintln!(
+        "steep door: {} features, area change per pair median {dm:.3}; translation median {pm:.4} \
+         p95 {pp:.4}; affine median {am:.4} p95 {ap:.4} max {ax:.4}, tracked {}",
+        e.moving, e.moving_tracked
+    );
+    assert!(e.moving >= 100, "too few door features to judge");
+    assert!(
+        (dm - 1.0).abs() > 0.05,
+        "the door does not squeeze enough to test ({dm})"
+    );
+    assert!(am <= MOVING_MEDIAN_MAX_PX && ap <= MOVING_P95_MAX_PX);
+    assert!(
+        ap < 0.5 * pp,
+        "affine p95 {ap} not clearly better than translation {pp}"
+    );
+    assert!(e.moving_tracked as f64 >= 0.95 * e.moving as f64);
 }
