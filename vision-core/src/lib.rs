@@ -9,8 +9,14 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+pub mod corners;
 pub mod depth_features;
+#[cfg(feature = "alloc")]
+pub mod features;
 pub mod image;
+pub mod klt;
+mod math;
 #[cfg(feature = "alloc")]
 pub mod online;
+pub mod pyramid;
 pub mod source;
