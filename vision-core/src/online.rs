@@ -81,7 +81,13 @@ impl Default for OnlineParams {
     fn default() -> Self {
         Self {
             rigid: RigidBodyParams::default(),
-            joints: JointParams::default(),
+            // Tracked image features drift along surfaces by a fraction of a pixel per frame, so
+            // body poses carry a slowly varying error that point-cloud joints never see: three
+            // times the joint filters' default slack keeps a revolute door revolute.
+            joints: JointParams {
+                slack_std: [3e-3, 1.5e-3],
+                ..JointParams::default()
+            },
             selection: SelectionParams::default(),
             unexplained_m: 0.02,
             miss_frames: 3,
@@ -213,6 +219,8 @@ struct Feature {
     seen: usize,
     /// First observation (frame, position), for assignment by displacement.
     first: (usize, Vector3<f64>),
+    /// Pixel samples taken while it was on a body it has left, for the body it joins next.
+    samples: Vec<(u64, usize, f64, f64)>,
 }
 
 #[derive(Debug, Clone)]
@@ -223,7 +231,9 @@ struct BodyTrack {
     /// `(frame, pose, measured)` of the last [`POSE_HISTORY`] frames, oldest first; `measured`
     /// is false for frames the body coasted through unseen.
     history: Vec<(usize, Se3, bool)>,
-    pixels: Vec<(usize, f64, f64)>,
+    /// `(feature, frame, u, v)` samples of the features assigned now (a feature that leaves
+    /// takes its samples along).
+    pixels: Vec<(u64, usize, f64, f64)>,
     observed: usize,
     born_frame: usize,
     /// The body it split from and that body's pose at the split.
@@ -334,13 +344,16 @@ impl OnlineEstimator {
         })
     }
 
-    /// Pixel samples `(frame, u, v)` of body `id`'s features (frame = index of the step).
+    /// Pixel samples `(frame, u, v)` of body `id`'s features (frame = index of the step): of
+    /// the features it has now, including their samples from before they joined it.
     #[must_use]
-    pub fn pixel_samples(&self, id: usize) -> &[(usize, f64, f64)] {
+    pub fn pixel_samples(&self, id: usize) -> Vec<(usize, f64, f64)> {
         self.bodies
             .iter()
             .find(|b| b.id == id)
-            .map_or(&[], |b| &b.pixels)
+            .map_or_else(Vec::new, |b| {
+                b.pixels.iter().map(|&(_, k, u, v)| (k, u, v)).collect()
+            })
     }
 
     /// The body a feature is assigned to.
@@ -406,6 +419,7 @@ impl OnlineEstimator {
                 pixel: o.pixel,
                 seen: frame,
                 first: (frame, o.position),
+                samples: Vec::new(),
             });
             f.previous = (f.seen + 1 == frame).then_some(f.position);
             f.position = o.position;
@@ -558,8 +572,21 @@ impl OnlineEstimator {
                 leaving.push((*id, body, slot));
             }
         }
-        for (_, body, slot) in leaving {
+        for (id, body, slot) in leaving {
             self.free_slot(body, slot);
+            if let Some(b) = self.bodies.iter_mut().find(|b| b.id == body) {
+                let mut taken = Vec::new();
+                b.pixels.retain(|s| {
+                    let mine = s.0 == id;
+                    if mine {
+                        taken.push(*s);
+                    }
+                    !mine
+                });
+                if let Some(f) = self.features.get_mut(&id) {
+                    f.samples.extend(taken);
+                }
+            }
         }
     }
 
@@ -621,12 +648,17 @@ impl OnlineEstimator {
             f.birth = birth;
             f.misses = 0;
             f.left = None;
+            let samples = core::mem::take(&mut f.samples);
+            if let Some(track) = self.bodies.iter_mut().find(|b| b.id == body) {
+                track.pixels.extend(samples);
+            }
         }
     }
 
     /// Step 4: features tracked long enough go to the body whose motion explains theirs.
     fn assign_new_features(&mut self, frame: usize) {
         let mut assign = Vec::new();
+        let mut newcomers = Vec::new();
         for (id, f) in &self.features {
             if f.assigned.is_some() || f.seen != frame {
                 continue;
@@ -684,12 +716,34 @@ impl OnlineEstimator {
                     }
                 }
                 (Some(b), _) => b,
-                (None, _) => continue,
+                (None, _) => {
+                    // First seen on something already moving that no body explains: treat it as
+                    // having left the environment where it was first seen, so RANSAC can group
+                    // it with others into a new body.
+                    if old.is_none() {
+                        if let Some(env) = self.bodies.first() {
+                            if let (Some(then), Some(now)) =
+                                (env.pose_at(first_frame), env.pose_at(frame))
+                            {
+                                let at_rest = now * (then.inverse() * first_pos);
+                                if (at_rest - f.position).norm() > gate {
+                                    newcomers.push((*id, env.id, then.inverse() * first_pos));
+                                }
+                            }
+                        }
+                    }
+                    continue;
+                }
             };
             assign.push((*id, chosen.1));
         }
         for (id, body) in assign {
             self.attach(id, body);
+        }
+        for (id, env, birth) in newcomers {
+            if let Some(f) = self.features.get_mut(&id) {
+                f.left = Some((env, birth));
+            }
         }
         // Features that matched nobody for the whole pose history start over.
         for f in self.features.values_mut() {
@@ -839,6 +893,7 @@ impl OnlineEstimator {
                     f.birth = rest[k];
                     f.left = None;
                     f.misses = 0;
+                    track.pixels.append(&mut f.samples);
                 }
                 track.slots.push(Some(*fid));
                 slot += 1;
@@ -865,7 +920,7 @@ impl OnlineEstimator {
                 // A few samples per feature spread over time: every 10th frame per feature.
                 if f.seen == frame && (frame as u64 + id).is_multiple_of(10) && b.pixels.len() < cap
                 {
-                    b.pixels.push((frame, f.pixel[0], f.pixel[1]));
+                    b.pixels.push((*id, frame, f.pixel[0], f.pixel[1]));
                 }
             }
         }

@@ -49,7 +49,7 @@ enum Command {
         #[arg(long, default_value_t = 30.0)]
         rate: f64,
         /// Level 1: how features are tracked.
-        #[arg(long, value_enum, default_value_t = online::Tracker::Oracle)]
+        #[arg(long, value_enum, default_value_t = online::Tracker::Klt)]
         tracker: online::Tracker,
         /// Features kept alive.
         #[arg(long, default_value_t = 150)]

@@ -16,10 +16,16 @@ use ipercept_sim::scene::{NoiseLevel, Scene};
 use kinematics_core::joints::{JointEstimate, JointKind};
 use kinematics_core::rigid_body::FeatureNoise;
 use nalgebra::Vector3;
+use vision_core::camera::Pinhole;
+use vision_core::corners::CornerParams;
+use vision_core::depth_features::{feature_from_depth, DepthParams};
+use vision_core::features::FeatureSet;
+use vision_core::image::{gray_from_rgb_pixel, ImageView};
+use vision_core::klt::{KltParams, KltTracker};
 use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
 
 use crate::demo::{fmt_value, fmt_vec, summarise_errors};
-use crate::eval::{axis_sign, evaluate_with, BodyMatch};
+use crate::eval::{axis_sign, evaluate_with, match_bodies, read_truth_masks, BodyMatch};
 use crate::formats::{
     write_json_atomic, Model, ModelBody, ModelJoint, Probabilities, Timing, MODEL_FORMAT,
 };
@@ -27,6 +33,9 @@ use crate::formats::{
 /// How level 1 gets its features.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Tracker {
+    /// Shi–Tomasi corners tracked by pyramidal KLT in the rendered images, seeded with the
+    /// positions the estimator predicts, with depth from the rendered depth image.
+    Klt,
     /// True surface points with tracker and depth-sensor noise (isolates levels 2–3).
     Oracle,
 }
@@ -48,9 +57,114 @@ pub struct SceneOptions {
     pub features: usize,
 }
 
-/// Level 1: features with 3-D positions for one frame.
+/// Level 1: features with 3-D positions for one frame; `est` gives the predictions that seed the
+/// tracker.
 trait Level1 {
-    fn observe(&mut self, t: f64, frame: &RenderedFrame) -> Vec<PointObservation>;
+    fn observe(
+        &mut self,
+        t: f64,
+        frame: &RenderedFrame,
+        est: &OnlineEstimator,
+    ) -> anyhow::Result<Vec<PointObservation>>;
+}
+
+/// KLT features with depth: the real level 1.
+struct KltLevel1 {
+    tracker: KltTracker,
+    set: FeatureSet,
+    camera: Pinhole,
+    depth: DepthParams,
+    gray: Vec<u8>,
+    valid: Vec<u8>,
+    guesses: Vec<[f32; 2]>,
+    last_t: Option<f64>,
+}
+
+impl KltLevel1 {
+    fn new(features: usize, camera: Pinhole) -> anyhow::Result<Self> {
+        Ok(Self {
+            tracker: KltTracker::new(KltParams::default())
+                .map_err(|e| anyhow!("KLT parameters: {e}"))?,
+            set: FeatureSet::new(features, CornerParams::default()),
+            camera,
+            depth: DepthParams::default(),
+            gray: Vec::new(),
+            valid: Vec::new(),
+            guesses: Vec::new(),
+            last_t: None,
+        })
+    }
+
+    /// Where the estimator predicts feature `id` at time `t`, in pixels.
+    fn guess(&self, est: &OnlineEstimator, id: u64, dt: f64) -> Option<[f32; 2]> {
+        let p = est.predict_feature(id, dt)?;
+        let (u, v) = self.camera.project([p.x, p.y, p.z]).ok()?;
+        (u.is_finite() && v.is_finite()).then_some([u as f32, v as f32])
+    }
+}
+
+impl Level1 for KltLevel1 {
+    fn observe(
+        &mut self,
+        t: f64,
+        frame: &RenderedFrame,
+        est: &OnlineEstimator,
+    ) -> anyhow::Result<Vec<PointObservation>> {
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        self.gray.clear();
+        self.gray.extend(
+            frame
+                .rgb
+                .chunks_exact(3)
+                .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
+        );
+        let gray = ImageView::new(w, h, w, &self.gray)?;
+        self.tracker
+            .push_frame(gray)
+            .map_err(|e| anyhow!("KLT: {e}"))?;
+        if let Some(last) = self.last_t {
+            let dt = t - last;
+            self.guesses.clear();
+            for f in self.set.features() {
+                let g = self.guess(est, f.id, dt).unwrap_or(f.pos);
+                self.guesses.push(g);
+            }
+            let guesses = std::mem::take(&mut self.guesses);
+            let tracked = self.set.track(&self.tracker, Some(&guesses));
+            self.guesses = guesses;
+            tracked.map_err(|e| anyhow!("{e}"))?;
+        }
+        self.last_t = Some(t);
+        // New corners only where there is depth.
+        self.valid.clear();
+        self.valid.extend(
+            frame
+                .depth_m
+                .iter()
+                .map(|z| u8::from(z.is_finite() && *z > 0.0)),
+        );
+        let valid = ImageView::new(w, h, w, &self.valid)?;
+        self.set
+            .replenish(gray, Some(valid))
+            .map_err(|e| anyhow!("{e}"))?;
+        let depth = ImageView::new(w, h, w, &frame.depth_m)?;
+        Ok(self
+            .set
+            .features()
+            .iter()
+            .filter_map(|f| {
+                let (u, v) = (f64::from(f.pos[0]), f64::from(f.pos[1]));
+                let (position, cov) =
+                    feature_from_depth(u, v, 1.0, &depth, &self.camera, &self.depth).ok()?;
+                Some(PointObservation {
+                    id: f.id,
+                    position,
+                    cov,
+                    pixel: [u, v],
+                })
+            })
+            .collect())
+    }
 }
 
 struct OracleLevel1 {
@@ -59,8 +173,14 @@ struct OracleLevel1 {
 }
 
 impl Level1 for OracleLevel1 {
-    fn observe(&mut self, t: f64, _frame: &RenderedFrame) -> Vec<PointObservation> {
-        self.oracle
+    fn observe(
+        &mut self,
+        t: f64,
+        _frame: &RenderedFrame,
+        _est: &OnlineEstimator,
+    ) -> anyhow::Result<Vec<PointObservation>> {
+        Ok(self
+            .oracle
             .frame(t)
             .iter()
             .map(|p| PointObservation {
@@ -69,7 +189,7 @@ impl Level1 for OracleLevel1 {
                 cov: self.noise.covariance(p.position.z, 1.0),
                 pixel: [p.u, p.v],
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -112,7 +232,7 @@ fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
             id: b.id,
             is_static: b.id == 0,
             features: b.features,
-            pixels: est.pixel_samples(b.id).to_vec(),
+            pixels: est.pixel_samples(b.id),
         })
         .collect();
     let joints = est
@@ -224,7 +344,10 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     let mask_dir = out.join("mask");
     std::fs::create_dir_all(&mask_dir)
         .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
+    let c = scene.camera;
+    let camera = Pinhole::new(c.fx, c.fy, c.cx, c.cy).map_err(|e| anyhow!("camera: {e}"))?;
     let mut level1: Box<dyn Level1> = match opts.tracker {
+        Tracker::Klt => Box::new(KltLevel1::new(opts.features, camera)?),
         Tracker::Oracle => Box::new(OracleLevel1 {
             oracle: OracleTracker::new(
                 scene.clone(),
@@ -237,14 +360,13 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             noise: FeatureNoise::default(),
         }),
     };
-    let mut est = OnlineEstimator::new(OnlineParams::default());
+    let params = OnlineParams::default();
+    let mut est = OnlineEstimator::new(params);
     let mut rec = Recorder::default();
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
-    // Votes of each estimated body's pixel samples for the true body under them.
-    let mut votes: BTreeMap<usize, BTreeMap<usize, usize>> = BTreeMap::new();
-    let mut sampled: BTreeMap<usize, usize> = BTreeMap::new();
     let tty = std::io::stderr().is_terminal();
+    let debug = std::env::var_os("IPERCEPT_DEBUG").is_some();
     for k in 0..frames {
         let t = frame_time(k, opts.rate);
         let start = Instant::now();
@@ -259,31 +381,42 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .map_err(|e| anyhow!("mask of frame {k}: {e}"))?;
         ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask)?;
         let start = Instant::now();
-        let obs = level1.observe(t, &frame);
+        let obs = level1.observe(t, &frame, &est)?;
         // Frame times increase by construction, so a step cannot fail.
         let _ = est.step(t, &obs);
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
         rec.record(t, &est);
-        let w = frame.width as usize;
-        for b in est.bodies() {
-            let samples = est.pixel_samples(b.id);
-            let done = sampled.entry(b.id).or_default();
-            for &(_, u, v) in &samples[*done..] {
-                let (x, y) = (u.round(), v.round());
-                if x >= 0.0 && y >= 0.0 && (x as usize) < w {
-                    let i = y as usize * w + x as usize;
-                    if let Some(&m) = frame.mask.get(i) {
-                        if m != NO_BODY {
-                            *votes
-                                .entry(b.id)
-                                .or_default()
-                                .entry(usize::from(m))
-                                .or_default() += 1;
-                        }
-                    }
+        if debug && k % 15 == 0 {
+            // Per estimated body: the true bodies under its observed features.
+            let mut per: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
+            let w = frame.width as usize;
+            for o in &obs {
+                let b = est.feature_body(o.id).unwrap_or(usize::MAX);
+                let i = o.pixel[1].round() as usize * w + o.pixel[0].round() as usize;
+                let m = frame.mask.get(i).copied().unwrap_or(NO_BODY);
+                *per.entry(b).or_default().entry(m).or_default() += 1;
+            }
+            eprintln!("t {t:.2}: {} observations {per:?}", obs.len());
+            let (now, then) = (scene.cam_from_bodies(t), scene.cam_from_bodies(0.0));
+            for b in est.bodies().filter(|b| b.id > 0) {
+                // Compared with the true body that most of its features are on.
+                let Some(true_id) = per.get(&b.id).and_then(|m| m.iter().max_by_key(|x| x.1)) else {
+                    continue;
+                };
+                let tb = usize::from(*true_id.0);
+                if let (Some(n), Some(z), Some(s)) = (now.get(tb), then.get(tb), est.body_state(b.id)) {
+                    let truth = *n * z.inverse();
+                    // The body was born at rest positions, its pose is its displacement from rest.
+                    let d = (s.pose.inverse() * truth).log();
+                    eprintln!(
+                        "   body {} vs true {tb}: {:.2}° {:.4} m, procs {:?}",
+                        b.id,
+                        d.angular.norm().to_degrees(),
+                        d.linear.norm(),
+                        est.model().joints().find(|j| j.parent == 0 && j.child == b.id).map(|j| j.probabilities)
+                    );
                 }
             }
-            *done = samples.len();
         }
         if tty && (k % 10 == 0 || k + 1 == frames) {
             eprint!("\rframe {}/{frames}", k + 1);
@@ -299,13 +432,11 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         io_ms_median: percentile(&mut io_ms, 0.5),
     };
     let model = model_from(&est, &rec, timing);
-    let mut matches = BodyMatch::default();
-    for (b, v) in &votes {
-        let total = v.values().sum();
-        if let Some((&id, &n)) = v.iter().rev().max_by_key(|(_, n)| **n) {
-            matches.map.insert(*b, (id, n, total));
-        }
-    }
+    // Estimated bodies to true ones through the true masks under their pixel samples, as
+    // `ipercept eval` does.
+    let sampled = model.bodies.iter().flat_map(|b| b.pixels.iter().map(|p| p.0));
+    let truth_masks = read_truth_masks(&gt, out, sampled)?;
+    let matches = match_bodies(&model, &gt, &truth_masks)?;
     let model_path = out.join("model.json");
     write_json_atomic(&model_path, &model)?;
     let gt_path = out.join("groundtruth.json");

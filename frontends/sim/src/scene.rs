@@ -1096,11 +1096,10 @@ fn cabinet_scene(
         cell_m: 0.02,
         octaves: 2,
     };
-    let door_tex = Texture::Noise {
-        a: [40, 70, 40],
-        b: [170, 210, 150],
-        cell_m: 0.015,
-        octaves: 2,
+    let door_tex = Texture::Blobs {
+        a: [40, 90, 50],
+        b: [200, 230, 170],
+        cell_m: 0.03,
     };
     let drawer_tex = Texture::Checker {
         a: [200, 60, 40],
