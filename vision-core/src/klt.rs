@@ -11,7 +11,7 @@
 //! the error score.
 //!
 //! The arithmetic is fixed point in 16-bit lanes, written so that the compiler vectorises it
-//! without `unsafe` (SSE2 on x86-64, NEON on aarch64): bilinear interpolation with Q15
+//! without `unsafe` (checked on baseline x86-64, i.e. SSE2): bilinear interpolation with Q15
 //! fractions and 6 fractional bits of intensity, each product the high half of an `i16`
 //! product; residual × gradient sums as `i16` pairs into `i32` per row (which cannot overflow)
 //! and `i64` per window. After the last level one more Gauss–Newton step is taken in `f32`
