@@ -5,9 +5,12 @@
 use ipercept_sim::render::{Renderer, SensorNoise, NO_BODY};
 use ipercept_sim::scene::{CameraPose, LookAt, NoiseLevel, Scene};
 use kinematics_core::se3::Se3;
+use vision_core::camera::Pinhole;
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::image::{gray_from_rgb_pixel, ImageView};
-use vision_core::klt::{AffineTrack, KltParams, KltTracker, Track};
+use vision_core::klt::{
+    affine_guess_from_motion, AffineTrack, KltParams, KltTracker, RigidMotion, Track,
+};
 
 /// Issue 4: static features stay within this of where they were (px).
 const STATIC_MAX_PX: f64 = 0.05;
@@ -76,8 +79,31 @@ struct Errors {
     affine_px: Vec<f64>,
     /// `det` of the affine tracker's linear part on the door (area change per frame).
     affine_det: Vec<f64>,
+    /// Affine windows started from the warp predicted by the true 3-D motion of the door
+    /// (`affine_guess_from_motion` with the door's plane), as the estimator would.
+    guided_px: Vec<f64>,
+    /// Distance of those predicted positions themselves to the true flow.
+    guess_px: Vec<f64>,
     moving: usize,
     moving_tracked: usize,
+}
+
+/// `next_from_prev = cam_from_body(t1) · cam_from_body(t0)⁻¹` from row-major 4×4 matrices.
+fn relative_motion(m0: &[f64; 16], m1: &[f64; 16]) -> RigidMotion {
+    let r0 = |i: usize, j: usize| m0[4 * i + j];
+    let r1 = |i: usize, j: usize| m1[4 * i + j];
+    // inv(m0) = [R0ᵀ, −R0ᵀ t0]; product R1 R0ᵀ, t1 − R1 R0ᵀ t0.
+    let rotation: [[f64; 3]; 3] = core::array::from_fn(|i| {
+        core::array::from_fn(|j| (0..3).map(|k| r1(i, k) * r0(j, k)).sum())
+    });
+    let t0 = [m0[3], m0[7], m0[11]];
+    let translation = core::array::from_fn(|i| {
+        m1[4 * i + 3] - (0..3).map(|j| rotation[i][j] * t0[j]).sum::<f64>()
+    });
+    RigidMotion {
+        rotation,
+        translation,
+    }
 }
 
 fn evaluate(scene: &Scene, times: &[f64], dt: f64) -> Errors {
@@ -113,7 +139,39 @@ fn evaluate(scene: &Scene, times: &[f64], dt: f64) -> Errors {
         tracker.track(&corners, None, &mut plain).unwrap();
         let mut affine = vec![AffineTrack::default(); n];
         tracker.track_affine(&corners, None, &mut affine).unwrap();
-        for ((c, p), a) in corners.iter().zip(&plain).zip(&affine) {
+        // Door plane (its thin axis is the body's y) and motion between the two frames.
+        let pinhole = Pinhole::new(cam.fx, cam.fy, cam.cx, cam.cy).unwrap();
+        let door_from = |f: &Frame| f.cam_from_body[1].to_row_major();
+        let (m0, m1) = (door_from(&f0), door_from(&f1));
+        let normal = [m0[1], m0[5], m0[9]];
+        let motion = relative_motion(&m0, &m1);
+        let guesses: Vec<([f32; 2], [[f32; 2]; 2])> = corners
+            .iter()
+            .map(|c| {
+                let (x, y) = (c[0] as usize, c[1] as usize);
+                let z = f64::from(f0.depth_m[y * w + x]);
+                affine_guess_from_motion(
+                    &pinhole,
+                    [f64::from(c[0]), f64::from(c[1])],
+                    z,
+                    normal,
+                    &motion,
+                )
+                .filter(|_| f0.mask[y * w + x] == 1)
+                .unwrap_or((*c, [[1.0, 0.0], [0.0, 1.0]]))
+            })
+            .collect();
+        let mut guided = vec![AffineTrack::default(); n];
+        tracker
+            .track_affine(&corners, Some(&guesses), &mut guided)
+            .unwrap();
+        for ((((c, p), a), g), q) in corners
+            .iter()
+            .zip(&plain)
+            .zip(&affine)
+            .zip(&guided)
+            .zip(&guesses)
+        {
             let (x, y) = (c[0] as usize, c[1] as usize);
             let Some(body) = pure_body(&f0, w, h, x, y) else {
                 continue;
@@ -151,6 +209,10 @@ fn evaluate(scene: &Scene, times: &[f64], dt: f64) -> Errors {
                 if p.is_tracked() {
                     e.plain_px.push(err(p.pos));
                 }
+                if g.track.is_tracked() {
+                    e.guided_px.push(err(g.track.pos));
+                }
+                e.guess_px.push(err(q.0));
             }
         }
     }
@@ -195,11 +257,23 @@ fn steeply_viewed_door_needs_affine_windows() {
     let (pm, pp, _) = median_p95_max(&mut e.plain_px);
     let (am, ap, ax) = median_p95_max(&mut e.affine_px);
     let (dm, _, _) = median_p95_max(&mut e.affine_det);
+    let (gm, gp, _) = median_p95_max(&mut e.guided_px);
+    let (qm, _, _) = median_p95_max(&mut e.guess_px);
     eprintln!(
         "steep door: {} features, area change per pair median {dm:.3}; translation median {pm:.4} \
-         p95 {pp:.4}; affine median {am:.4} p95 {ap:.4} max {ax:.4}, tracked {}",
-        e.moving, e.moving_tracked
+         p95 {pp:.4}; affine median {am:.4} p95 {ap:.4} max {ax:.4}, tracked {}; affine from the \
+         predicted warp median {gm:.4} p95 {gp:.4} ({} tracked; the prediction alone: median {qm:.4})",
+        e.moving,
+        e.moving_tracked,
+        e.guided_px.len()
     );
+    assert!(gm <= MOVING_MEDIAN_MAX_PX && gp <= MOVING_P95_MAX_PX);
+    // From the true motion and depth, the predicted position is the true flow (planar door).
+    assert!(
+        qm <= MOVING_MEDIAN_MAX_PX,
+        "predicted positions off by {qm} px"
+    );
+    assert!(e.guided_px.len() as f64 >= 0.95 * e.moving as f64);
     assert!(e.moving >= 100, "too few door features to judge");
     assert!(
         (dm - 1.0).abs() > 0.05,

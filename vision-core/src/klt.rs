@@ -1116,6 +1116,78 @@ fn refine_affine(
     Ok(error)
 }
 
+/// A rigid motion `p_next = rotation · p_prev + translation` (camera frames, metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidMotion {
+    /// Row-major rotation matrix.
+    pub rotation: [[f64; 3]; 3],
+    /// Translation (m).
+    pub translation: [f64; 3],
+}
+
+/// Smallest `|n·X|` (m) for which a surface plane is not taken to pass through the camera centre.
+const MIN_PLANE_DISTANCE_M: f64 = 1e-6;
+
+/// The guess for [`track_points_affine`] of a point on a locally planar surface that moves
+/// rigidly: where pixel `pixel` (seen at depth `depth_m` on a surface with normal `normal`, both
+/// in the previous camera frame) goes, and the linear part of the image warp there.
+///
+/// The surface's plane `n·X = n·X₀` maps between the frames by the homography
+/// `H = K (R + t nᵀ / (n·X₀)) K⁻¹`; the linear part is its Jacobian at the pixel. This is how
+/// the estimator turns a body's predicted 3-D motion into the squeeze of a steeply viewed door.
+/// `None` when the depth is not positive, the plane passes through the camera centre, or the
+/// point ends behind the camera.
+#[must_use]
+pub fn affine_guess_from_motion(
+    camera: &crate::camera::Pinhole,
+    pixel: [f64; 2],
+    depth_m: f64,
+    normal: [f64; 3],
+    motion: &RigidMotion,
+) -> Option<([f32; 2], Linear2)> {
+    let [fx, fy, cx, cy] = camera.intrinsics();
+    let x0 = camera.unproject(pixel[0], pixel[1], depth_m).ok()?;
+    let d = normal[0] * x0[0] + normal[1] * x0[1] + normal[2] * x0[2];
+    if d.is_nan() || d.abs() <= MIN_PLANE_DISTANCE_M {
+        return None;
+    }
+    // M = R + t nᵀ / d maps points of the plane; H = K M K⁻¹.
+    let (r, t) = (motion.rotation, motion.translation);
+    let mut m = [[0.0f64; 3]; 3];
+    for (i, row) in m.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = r[i][j] + t[i] * normal[j] / d;
+        }
+    }
+    let k = [[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]];
+    let k_inv = [
+        [1.0 / fx, 0.0, -cx / fx],
+        [0.0, 1.0 / fy, -cy / fy],
+        [0.0, 0.0, 1.0],
+    ];
+    let mul = |a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]| {
+        let mut c = [[0.0f64; 3]; 3];
+        for (i, row) in c.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = (0..3).map(|l| a[i][l] * b[l][j]).sum();
+            }
+        }
+        c
+    };
+    let h = mul(&mul(&k, &m), &k_inv);
+    let xh = [pixel[0], pixel[1], 1.0];
+    let y: [f64; 3] = core::array::from_fn(|i| (0..3).map(|j| h[i][j] * xh[j]).sum());
+    if y[2].is_nan() || y[2] <= 0.0 {
+        return None;
+    }
+    let f = [y[0] / y[2], y[1] / y[2]];
+    let lin: Linear2 = core::array::from_fn(|i| {
+        core::array::from_fn(|j| ((h[i][j] - f[i] * h[2][j]) / y[2]) as f32)
+    });
+    let pos = [f[0] as f32, f[1] as f32];
+    (finite2(pos) && lin.iter().flatten().all(|v| v.is_finite())).then_some((pos, lin))
+}
+
 /// Tracks `points` like [`track_points`], then refines an affine window per point at full
 /// resolution (inverse compositional), for surfaces whose image shrinks, grows or shears
 /// between frames — a steeply viewed door squeezes ~7 % per frame, and a translation-only window
@@ -1295,5 +1367,64 @@ impl KltTracker {
         let (pv, pn) = self.prev.views();
         let (nv, nn) = self.next.views();
         track_points_affine(&pv[..pn], &nv[..nn], &self.params, points, guesses, out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Pinhole;
+
+    /// Finite-difference tolerance of the warp Jacobian check.
+    const JAC_TOL: f32 = 1e-4;
+
+    #[test]
+    fn affine_guess_matches_projected_plane_points() {
+        let cam = Pinhole::new(525.0, 525.0, 319.5, 239.5).unwrap();
+        // A door-like plane seen obliquely, turning by 2° about a vertical axis through a hinge.
+        let n = [0.8f64, 0.0, -0.6];
+        let (s, c) = 2.0f64.to_radians().sin_cos();
+        let rot = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]];
+        let hinge = [-0.3f64, 0.0, 1.5];
+        // p' = R (p - h) + h.
+        let t: [f64; 3] =
+            core::array::from_fn(|i| hinge[i] - (0..3).map(|j| rot[i][j] * hinge[j]).sum::<f64>());
+        let motion = RigidMotion {
+            rotation: rot,
+            translation: t,
+        };
+        let (u, v, z) = (400.0, 260.0, 1.6);
+        let (pos, lin) = affine_guess_from_motion(&cam, [u, v], z, n, &motion).unwrap();
+        let x0 = cam.unproject(u, v, z).unwrap();
+        let d: f64 = (0..3).map(|i| n[i] * x0[i]).sum();
+        // Where pixel (u', v') of the plane goes, by intersecting its ray with the plane.
+        let map = |u: f64, v: f64| {
+            let ray = [(u - 319.5) / 525.0, (v - 239.5) / 525.0, 1.0];
+            let s = d / (0..3).map(|i| n[i] * ray[i]).sum::<f64>();
+            let p: [f64; 3] = core::array::from_fn(|i| ray[i] * s);
+            let q: [f64; 3] =
+                core::array::from_fn(|i| (0..3).map(|j| rot[i][j] * p[j]).sum::<f64>() + t[i]);
+            cam.project(q).unwrap()
+        };
+        let (pu, pv) = map(u, v);
+        assert!((f64::from(pos[0]) - pu).abs() < 1e-3 && (f64::from(pos[1]) - pv).abs() < 1e-3);
+        let e = 1e-3;
+        let (a, b) = (map(u + e, v), map(u - e, v));
+        let (c2, d2) = (map(u, v + e), map(u, v - e));
+        let num = [
+            [(a.0 - b.0) / (2.0 * e), (c2.0 - d2.0) / (2.0 * e)],
+            [(a.1 - b.1) / (2.0 * e), (c2.1 - d2.1) / (2.0 * e)],
+        ];
+        for i in 0..2 {
+            for j in 0..2 {
+                assert!(
+                    (lin[i][j] - num[i][j] as f32).abs() < JAC_TOL,
+                    "{lin:?} vs {num:?}"
+                );
+            }
+        }
+        // The plane through the camera centre, or a point behind it: no guess.
+        assert!(affine_guess_from_motion(&cam, [u, v], z, [0.0, 0.0, 0.0], &motion).is_none());
+        assert!(affine_guess_from_motion(&cam, [u, v], -1.0, n, &motion).is_none());
     }
 }
