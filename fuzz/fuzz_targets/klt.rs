@@ -8,6 +8,7 @@
 //!   that is not finite gives `NotFinite`;
 //! - tracking is deterministic (same input, bit-identical output);
 //! - the affine variant obeys the same rules, and its linear part is finite;
+//! - `affine_guess_from_motion` answers `None` or finite numbers, for any input;
 //! - corners: at most the requested count, inside the image minus its outer ring, allowed by the
 //!   mask, and pairwise at least `min_distance_px` apart.
 
@@ -15,9 +16,12 @@
 
 use ipercept_fuzz::Bytes;
 use libfuzzer_sys::fuzz_target;
+use vision_core::camera::Pinhole;
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::image::ImageView;
-use vision_core::klt::{AffineTrack, KltParams, KltTracker, Track, TrackStatus};
+use vision_core::klt::{
+    affine_guess_from_motion, AffineTrack, KltParams, KltTracker, RigidMotion, Track, TrackStatus,
+};
 
 const MAX_W: usize = 80;
 const MAX_H: usize = 64;
@@ -246,5 +250,39 @@ fn check_corners(
                 );
             }
         }
+    }
+}
+
+fn check_guess(b: &mut Bytes<'_>) {
+    let Ok(cam) = Pinhole::new(
+        b.f64_in(1.0, 1000.0),
+        b.f64_in(1.0, 1000.0),
+        b.f64_in(-10.0, 700.0),
+        b.f64_in(-10.0, 500.0),
+    ) else {
+        return;
+    };
+    let pixel = [b.f64_in(-50.0, 700.0), b.f64_in(-50.0, 500.0)];
+    let depth = b.f64_in(-1.0, 10.0);
+    let normal = [
+        b.f64_in(-1.0, 1.0),
+        b.f64_in(-1.0, 1.0),
+        b.f64_in(-1.0, 1.0),
+    ];
+    let rotation = core::array::from_fn(|_| core::array::from_fn(|_| b.f64_in(-1.0, 1.0)));
+    let translation = [
+        b.f64_in(-1.0, 1.0),
+        b.f64_in(-1.0, 1.0),
+        b.f64_in(-1.0, 1.0),
+    ];
+    let motion = RigidMotion {
+        rotation,
+        translation,
+    };
+    if let Some((pos, lin)) = affine_guess_from_motion(&cam, pixel, depth, normal, &motion) {
+        assert!(
+            pos.iter().chain(lin.iter().flatten()).all(|v| v.is_finite()),
+            "guess not finite: {pos:?} {lin:?} from {cam:?} {pixel:?} {depth} {normal:?} {motion:?}"
+        );
     }
 }
