@@ -18,8 +18,8 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::eval::{axis_sign, evaluate, JointMetrics};
 use crate::formats::{
-    write_json_atomic, GroundTruth, JointType, Model, ModelBody, ModelJoint, Probabilities,
-    TrueBody, TrueFrame, TrueJoint, GROUNDTRUTH_FORMAT, MODEL_FORMAT,
+    write_json_atomic, GroundTruth, GtBody, GtFrame, GtJoint, JointType, Model, ModelBody,
+    ModelJoint, Probabilities, GROUNDTRUTH_FORMAT, MODEL_FORMAT,
 };
 
 /// Initial velocity uncertainty `[rad/s, m/s]` of a new body: the value `run_trial` uses.
@@ -235,6 +235,7 @@ fn model_from_run(run: &Run) -> Model {
         frames: run.timestamps.len(),
         bodies,
         joints,
+        timing: None,
     }
 }
 
@@ -254,7 +255,7 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
                 cam_from_body.insert(PARENT.to_string(), f.parent_pose.to_row_major());
             }
             cam_from_body.insert(CHILD.to_string(), f.child_pose.to_row_major());
-            TrueFrame {
+            GtFrame {
                 t: f.t,
                 rgb: None,
                 depth: None,
@@ -268,18 +269,18 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
         format: GROUNDTRUTH_FORMAT.to_owned(),
         camera: None,
         bodies: vec![
-            TrueBody {
+            GtBody {
                 id: PARENT,
                 name: if parent_moves { "parent" } else { "static" }.to_owned(),
                 centroid: Some(arr(&centroid(&scene.parent_points))),
             },
-            TrueBody {
+            GtBody {
                 id: CHILD,
                 name: "child".to_owned(),
                 centroid: Some(arr(&scene.child_centroid())),
             },
         ],
-        joints: vec![TrueJoint {
+        joints: vec![GtJoint {
             parent: PARENT,
             child: CHILD,
             kind,
@@ -290,12 +291,12 @@ fn groundtruth(scene: &PairScene, traj: &Trajectory) -> GroundTruth {
     }
 }
 
-fn fmt_vec(v: [f64; 3]) -> String {
+pub(crate) fn fmt_vec(v: [f64; 3]) -> String {
     format!("[{:+.4}, {:+.4}, {:+.4}]", v[0], v[1], v[2])
 }
 
 /// A joint value with its unit: radians (and degrees) or metres.
-fn fmt_value(kind: JointType, q: f64) -> String {
+pub(crate) fn fmt_value(kind: JointType, q: f64) -> String {
     match kind {
         JointType::Revolute => format!("{q:+.4} rad ({:+.2}°)", q.to_degrees()),
         _ => format!("{q:+.4} m"),
@@ -372,7 +373,7 @@ fn summary(scene: &PairScene, run: &Run, model: &Model, gt: &GroundTruth) -> Str
     s
 }
 
-fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint, gt: &GroundTruth) {
+pub(crate) fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint, gt: &GroundTruth) {
     let truth = gt
         .joints
         .iter()

@@ -4,6 +4,7 @@ mod bench;
 mod demo;
 mod eval;
 mod formats;
+mod online;
 mod sim;
 
 use std::path::PathBuf;
@@ -24,17 +25,37 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Estimate the joint of a simulated two-body scene and compare it with the ground truth.
+    /// Find the bodies and joints of a simulated articulated scene online and compare them with
+    /// the ground truth.
     #[command(long_about = DEMO_HELP)]
     Demo {
-        /// The scene.
-        #[arg(value_enum, default_value_t = demo::Scene::Revolute)]
-        scene: demo::Scene,
-        /// Seed of the scene's geometry and noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        /// A built-in scene (cabinet, drawer, door, book, umbrella, arm2, laptop, globe,
+        /// cabinet-book, ...) or a scene TOML file.
+        #[arg(default_value = "cabinet", conflicts_with = "points")]
+        scene: String,
+        /// Instead: a two-body 3-D point scene of this joint type, straight into levels 2-3.
+        #[arg(long, value_enum, value_name = "KIND")]
+        points: Option<demo::Scene>,
+        /// Seed of the scene's textures, motion and noise (default: the scene's; 0 for points).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Sensor noise: none, low, default or high (default: the scene's).
+        #[arg(long)]
+        noise: Option<String>,
+        /// Frames (default: the whole scene).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Frame rate (Hz).
+        #[arg(long, default_value_t = 30.0)]
+        rate: f64,
+        /// Level 1: how features are tracked.
+        #[arg(long, value_enum, default_value_t = online::Tracker::Oracle)]
+        tracker: online::Tracker,
+        /// Features kept alive.
+        #[arg(long, default_value_t = 150)]
+        features: usize,
         /// Directory for model.json and groundtruth.json (created if missing).
-        #[arg(long, value_name = "DIR", default_value = "out/demo")]
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
@@ -46,6 +67,9 @@ enum Command {
         /// The ground truth (groundtruth.json).
         #[arg(long, value_name = "FILE")]
         groundtruth: PathBuf,
+        /// Estimated per-frame body-label masks, DIR/<frame index, 6 digits>.png (8-bit).
+        #[arg(long, value_name = "DIR")]
+        masks: Option<PathBuf>,
     },
     /// Time the hot paths on your own data (compare with `benches/peers/`).
     Bench {
@@ -93,7 +117,8 @@ enum BenchAction {
 enum SimAction {
     /// Render a scene to a TUM RGB-D folder with masks, camera.yaml and groundtruth.json.
     Render {
-        /// A built-in scene (cabinet, drawer, door, book) or a scene TOML file.
+        /// A built-in scene (cabinet, drawer, door, book, umbrella, arm2, laptop, globe, cabinet-book,
+        /// pusher, train, scissors, pliers2) or a scene TOML file.
         scene: String,
         /// Output directory (created if missing).
         #[arg(long, value_name = "DIR")]
@@ -136,11 +161,20 @@ const EVAL_HELP: &str = "\
 Score a model.json against a groundtruth.json; prints the metrics as JSON on stdout:
 
   {\"joints\":[{\"parent\",\"child\",\"true_type\",\"estimated_type\",\"type_correct\",
-    \"axis_error_deg\",\"point_error_m\",\"value_rms\",\"value_frames\"}]}
+    \"axis_error_deg\",\"point_error_m\",\"value_rms\",\"value_frames\"}],
+   \"bodies\":[{\"id\",\"name\",\"matched\",\"pixel_agreement\",\"iou\",\"iou_label\"}]}
 
-One entry per ground-truth joint. The model's joint with the same (parent, child), in that order,
-is matched to it; a pair the model does not list counts as estimated \"disconnected\". Metrics that
-do not apply are null.
+Bodies: each model body is matched to the ground-truth body that its `pixels` samples
+([frame, u, v]) fall on most often in the ground-truth masks (mask/ beside groundtruth.json);
+a body without samples, or ground truth without masks, matches the body with its own id.
+pixel_agreement is the fraction of the matched bodies' samples on that body.
+
+Joints: one entry per ground-truth joint (p, c). The model joint whose bodies match (p, c) is
+used; one matching (c, p) counts with its joint values negated. A pair the model does not
+list counts as estimated \"disconnected\". Metrics that do not apply are null.
+
+--masks DIR: estimated label masks DIR/000000.png ... (8-bit, any labels). iou is the pooled
+  IoU over all frames present in both of the best estimated label against each true body.
 
 axis_error_deg: angle between estimated and true axis, sign-agnostic (min(a, 180° - a)), when both
   joints have an axis.
@@ -157,11 +191,63 @@ Exit code 2 with a one-line cause when a file is missing or not valid.";
 
 fn run(command: Command) -> anyhow::Result<()> {
     match command {
-        Command::Demo { scene, seed, out } => demo::run(scene, seed, &out),
-        Command::Eval { model, groundtruth } => {
+        Command::Demo {
+            scene,
+            points,
+            seed,
+            noise,
+            frames,
+            rate,
+            tracker,
+            features,
+            out,
+        } => match points {
+            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out),
+            None => {
+                let noise = noise
+                    .map(|n| {
+                        ipercept_sim::scene::NoiseLevel::from_name(&n).ok_or_else(|| {
+                            anyhow::anyhow!("--noise {n}: expected none, low, default or high")
+                        })
+                    })
+                    .transpose()?;
+                online::run_scene(
+                    &scene,
+                    &online::SceneOptions {
+                        seed,
+                        noise,
+                        frames,
+                        rate,
+                        tracker,
+                        features,
+                    },
+                    &out,
+                )
+            }
+        },
+        Command::Eval {
+            model,
+            groundtruth,
+            masks,
+        } => {
             let m = formats::read_model(&model)?;
             let g = formats::read_groundtruth(&groundtruth)?;
-            let metrics = eval::evaluate(&m, &g);
+            let gt_dir = groundtruth.parent().unwrap_or(std::path::Path::new("."));
+            let estimated = masks
+                .as_deref()
+                .map(|dir| eval::read_estimated_masks(&g, dir))
+                .transpose()?;
+            let sampled = m.bodies.iter().flat_map(|b| b.pixels.iter().map(|p| p.0));
+            let frames: Vec<usize> = match &estimated {
+                Some(e) => sampled.chain(e.keys().copied()).collect(),
+                None => sampled.collect(),
+            };
+            let truth = eval::read_truth_masks(&g, gt_dir, frames)?;
+            let matches = eval::match_bodies(&m, &g, &truth)?;
+            let iou = estimated
+                .map(|estimated| eval::segmentation_iou(&eval::MaskInputs { truth, estimated }))
+                .transpose()?;
+            let metrics = eval::evaluate_with(&m, &g, &matches, iou.as_ref());
             println!("{}", serde_json::to_string_pretty(&metrics)?);
             Ok(())
         }

@@ -2,8 +2,10 @@
 #![forbid(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod arm;
 pub mod groundtruth;
 pub mod harness;
+pub mod oracle;
 pub mod points;
 pub mod render;
 pub mod scene;

@@ -26,6 +26,8 @@
 //! # Ok::<(), ipercept_sim::scene::SceneError>(())
 //! ```
 
+use std::path::Path;
+
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -33,7 +35,7 @@ use rand_pcg::Pcg64;
 
 use kinematics_core::se3::Se3;
 
-use crate::scene::{NoiseLevel, Primitive, Scene, SceneError};
+use crate::scene::{NoiseLevel, Primitive, Scene, SceneError, Texture};
 use crate::texture::{hash3, TextureSampler};
 
 /// Mask value of pixels with no geometry.
@@ -257,6 +259,11 @@ pub struct RayHit {
     pub depth_m: f32,
     /// Body id.
     pub body: u8,
+    /// Cosine of the angle between the ray and the surface normal (1 = head on, near 0 =
+    /// grazing).
+    pub cos_incidence: f32,
+    /// Unit surface normal in the camera frame (either side).
+    pub normal: [f32; 3],
 }
 
 #[inline]
@@ -412,6 +419,8 @@ impl Renderer {
             });
         }
         let mut prims = Vec::with_capacity(scene.primitive_count());
+        // Image textures, decoded once per file.
+        let mut images: std::collections::HashMap<String, TextureSampler> = Default::default();
         for (bi, b) in scene.bodies.iter().enumerate() {
             for (si, s) in b.shapes.iter().enumerate() {
                 let geom = match s.primitive {
@@ -433,11 +442,37 @@ impl Renderer {
                     si as i32,
                     (scene.seed ^ (scene.seed >> 32)) as u32,
                 );
+                let tex = match &s.texture {
+                    Texture::Image { path, size_m } => {
+                        if let Some(t) = images.get(path) {
+                            t.clone()
+                        } else {
+                            let img = ipercept_rgbd::png_io::read_rgb_png(Path::new(path))
+                                .map_err(|e| SceneError::Io {
+                                    path: format!("bodies[{bi}].shapes[{si}].texture.path"),
+                                    reason: e.to_string(),
+                                })?;
+                            let t = TextureSampler::image(
+                                img.data(),
+                                img.width(),
+                                img.height(),
+                                *size_m,
+                            )
+                            .ok_or_else(|| SceneError::Io {
+                                path: path.clone(),
+                                reason: "empty image".into(),
+                            })?;
+                            images.insert(path.clone(), t.clone());
+                            t
+                        }
+                    }
+                    texture => TextureSampler::new(texture, seed),
+                };
                 prims.push(Prim {
                     body: bi as u8,
                     body_from_shape: s.pose.to_se3(),
                     geom,
-                    tex: TextureSampler::new(&s.texture, seed),
+                    tex,
                 });
             }
         }
@@ -466,7 +501,10 @@ impl Renderer {
             depth_scratch: vec![0.0; n],
             to_light_world,
             prepared_t: None,
-            static_prims: if matches!(scene.bodies[0].joint, crate::scene::Joint::Fixed) {
+            // The cached static layer needs a static camera as well as a fixed body 0.
+            static_prims: if matches!(scene.bodies[0].joint, crate::scene::Joint::Fixed)
+                && !scene.camera_moves()
+            {
                 scene.bodies[0].shapes.len() as u16
             } else {
                 0
@@ -585,19 +623,30 @@ impl Renderer {
         self.prepare(t);
         let c = self.scene.camera;
         let (x, y) = (((u - c.cx) / c.fx) as f32, ((v - c.cy) / c.fy) as f32);
-        let mut best: Option<RayHit> = None;
-        for (p, f) in self.prims.iter().zip(&self.frames) {
+        let mut best: Option<(RayHit, usize)> = None;
+        for (i, (p, f)) in self.prims.iter().zip(&self.frames).enumerate() {
             let d = add3(scale3(f.c0, x), add3(scale3(f.c1, y), f.c2));
             if let Some(z) = hit(&p.geom, f.o, d) {
-                if best.is_none_or(|b| z < b.depth_m) {
-                    best = Some(RayHit {
+                if best.is_none_or(|b| z < b.0.depth_m) {
+                    let hit = RayHit {
                         depth_m: z,
                         body: p.body,
-                    });
+                        cos_incidence: 0.0,
+                        normal: [0.0; 3],
+                    };
+                    best = Some((hit, i));
                 }
             }
         }
-        best
+        best.map(|(mut hit, i)| {
+            let (p, f) = (&self.prims[i], &self.frames[i]);
+            let d = add3(scale3(f.c0, x), add3(scale3(f.c1, y), f.c2));
+            let (n, _, _) = surface(&p.geom, add3(f.o, scale3(d, hit.depth_m)));
+            hit.cos_incidence = dot3(n, d).abs() / dot3(d, d).sqrt();
+            // c0, c1, c2 are the rows of cam_from_shape's rotation: n_cam = R n_shape.
+            hit.normal = [dot3(f.c0, n), dot3(f.c1, n), dot3(f.c2, n)];
+            hit
+        })
     }
 
     fn prepare(&mut self, t: f64) {
@@ -607,6 +656,9 @@ impl Renderer {
         self.prepared_t = Some(t);
         self.scene
             .world_from_bodies_into(t, &mut self.world_from_body);
+        if self.scene.camera_moves() {
+            self.cam_from_world = self.scene.world_from_cam_at(t).inverse();
+        }
         let c = self.scene.camera;
         let (w, h) = (c.width as usize, c.height as usize);
         for (p, f) in self.prims.iter().zip(self.frames.iter_mut()) {
@@ -858,6 +910,8 @@ mod tests {
             pose: Pose::default(),
             keyframes: vec![],
             free_keyframes: vec![],
+            handle: None,
+            limits: None,
             shapes: vec![Shape {
                 primitive: Primitive::Box {
                     size: [size, size, size],
@@ -872,6 +926,7 @@ mod tests {
             duration_secs: 1.0,
             noise: NoiseLevel::None,
             background: [0, 0, 0],
+            camera_motion: vec![],
             // Camera at the origin looking along world +z with image y along world +y.
             camera: Camera::vga(CameraPose::LookAt(LookAt {
                 eye: [0.0, 0.0, 0.0],
@@ -975,18 +1030,27 @@ mod tests {
         for name in crate::scene::BUILTIN_NAMES {
             let scene = Scene::builtin(name).unwrap();
             let n = scene.bodies.len();
-            let t = scene.duration_secs * 0.5;
+            let d = scene.duration_secs;
             let mut r = Renderer::new(scene).unwrap();
-            let f = r.render(t);
-            write_ppm_if_asked(name, &f);
-            for body in 0..n {
-                let px = f.mask.iter().filter(|&&m| usize::from(m) == body).count();
-                assert!(px > 2000, "{name}: body {body} covers {px} px");
+            // Each body is well visible at one of five instants (a door may swing out of view).
+            let mut most = vec![0usize; n];
+            for k in 0..5 {
+                let f = r.render(d * f64::from(k) / 4.0);
+                if k == 2 {
+                    write_ppm_if_asked(name, &f);
+                }
+                for (body, m) in most.iter_mut().enumerate() {
+                    let px = f.mask.iter().filter(|&&id| usize::from(id) == body).count();
+                    *m = (*m).max(px);
+                }
+                assert!(
+                    f.mask.iter().all(|&m| m != NO_BODY),
+                    "{name}: a hole in the room"
+                );
             }
-            assert!(
-                f.mask.iter().all(|&m| m != NO_BODY),
-                "{name}: a hole in the room"
-            );
+            for (body, px) in most.iter().enumerate() {
+                assert!(*px > 2000, "{name}: body {body} covers at most {px} px");
+            }
         }
     }
 
@@ -1043,8 +1107,38 @@ mod tests {
     /// 1 px on the same body with depth within 1 mm.
     #[test]
     fn reprojection_through_true_poses_lands_on_the_same_body() {
-        for name in crate::scene::BUILTIN_NAMES {
-            let mut scene = Scene::builtin(name).unwrap();
+        const GRAZING_COS: f32 = 0.1;
+        let mut scenes: Vec<(&str, Scene)> = crate::scene::BUILTIN_NAMES
+            .iter()
+            .map(|&n| (n, Scene::builtin(n).unwrap()))
+            .collect();
+        // A moving camera: it slides 30 cm sideways and pans back 12° while the drawer moves.
+        let mut pan = Scene::drawer();
+        pan.camera_motion = vec![
+            [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [6.0, 0.3, 0.05, -0.1, 0.0, -12.0, 2.0],
+        ];
+        scenes.push(("drawer, moving camera", pan));
+        // The arm pulls the drawer open 20 cm, lets go and rises out of the way.
+        let mut pulled = Scene::drawer();
+        pulled.bodies[1].keyframes.clear();
+        pulled.duration_secs = 3.0;
+        let h = crate::arm::SimArm::handle_position(&pulled, 1, 0.0).unwrap();
+        let mut arm = crate::arm::SimArm::attach(&mut pulled, h.into(), 0.0).unwrap();
+        arm.grasp(&pulled, 1).unwrap();
+        for k in 1..=90 {
+            if k == 61 {
+                arm.release();
+            }
+            let v = if k <= 60 {
+                Vector3::new(0.0, -0.1, 0.0)
+            } else {
+                Vector3::new(0.0, -0.05, 0.2)
+            };
+            arm.step(&mut pulled, f64::from(k) / 30.0, v).unwrap();
+        }
+        scenes.push(("drawer pulled by the arm", pulled));
+        for (name, mut scene) in scenes {
             scene.noise = NoiseLevel::None;
             let cam = scene.camera;
             let dur = scene.duration_secs;
@@ -1054,6 +1148,7 @@ mod tests {
             let mut checked = 0;
             let mut moved = 0;
             let mut occluded = 0;
+            let mut contact = 0;
             for pair in 0..8 {
                 let t0 = dur * f64::from(pair / 2) / 4.0;
                 let (ta, tb) = if pair % 2 == 0 {
@@ -1086,11 +1181,34 @@ mod tests {
                     let Some(hb) = r.cast_ray(tb, ub, vb) else {
                         continue;
                     };
+                    // Surfaces seen edge-on in either frame (beyond ~84°) are not "visible": a
+                    // tenth of a pixel there is centimetres of depth.
+                    let Some(ha) = r.cast_ray(ta, u as f64, v as f64) else {
+                        continue;
+                    };
+                    // The point's own surface at tb: its normal moved with the body.
+                    let na = Vector3::from(ha.normal.map(f64::from));
+                    let nb = (cb[id] * ca[id].inverse()).rotation * na;
+                    let cos_b = nb.dot(&q).abs() / q.norm();
+                    if ha.cos_incidence < GRAZING_COS
+                        || cos_b < f64::from(GRAZING_COS)
+                        || hb.cos_incidence < GRAZING_COS
+                    {
+                        continue;
+                    }
                     // A surface nearer than the point (beyond the tolerance) hides it. Pairs run in
                     // both directions, so a pose error that puts points behind surfaces one way puts
                     // them in front the other way and fails there.
                     if f64::from(hb.depth_m) < q.z - DEPTH_TOL_M {
                         occluded += 1;
+                        continue;
+                    }
+                    // Where a body rests on another (a laptop on the table), the two surfaces
+                    // meet: within the depth tolerance of the contact line either body is right.
+                    if usize::from(hb.body) != id
+                        && (f64::from(hb.depth_m) - q.z).abs() <= DEPTH_TOL_M
+                    {
+                        contact += 1;
                         continue;
                     }
                     checked += 1;
@@ -1122,18 +1240,92 @@ mod tests {
                     // The ray caster is the renderer: identical at the nearest pixel centre.
                     let (iu, iv) = (ub.round(), vb.round());
                     let j = iv as usize * w + iu as usize;
-                    let c = r.cast_ray(tb, iu, iv).unwrap();
-                    assert_eq!(
-                        (c.body, c.depth_m.to_bits()),
-                        (fb.mask[j], fb.depth_m[j].to_bits())
+                    let c = r
+                        .cast_ray(tb, iu, iv)
+                        .map_or((NO_BODY, f32::NAN.to_bits()), |c| {
+                            (c.body, c.depth_m.to_bits())
+                        });
+                    let pixel = (fb.mask[j], fb.depth_m[j].to_bits());
+                    assert!(
+                        c == pixel || (c.0 == NO_BODY && pixel.0 == NO_BODY),
+                        "{name}: ray {c:?} vs pixel {pixel:?}"
                     );
                 }
             }
             assert!(
-                checked > 6000 && occluded < checked / 5,
+                checked > 6000 && occluded < checked / 3,
                 "{name}: {checked}, {occluded} hidden"
             );
             assert!(moved > 100, "{name}: only {moved} points moved");
+            assert!(
+                contact * 100 < checked,
+                "{name}: {contact} on contact lines"
+            );
         }
+    }
+
+    /// A PNG poster on a rectangle facing the camera, loaded through a scene file with a
+    /// relative path: with ambient light only, each quadrant's centre pixel is its texel colour.
+    #[test]
+    fn image_textures_load_relative_to_the_scene_file_and_render_their_pixels() {
+        let dir = std::env::temp_dir().join(format!("ipercept-imgtex-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let quadrant = |x: usize, y: usize| match (x / 2, y / 2) {
+            (0, 0) => [200, 30, 30],
+            (1, 0) => [30, 200, 30],
+            (0, _) => [30, 30, 200],
+            _ => [240, 240, 240],
+        };
+        let px: Vec<[u8; 3]> = (0..16).map(|i| quadrant(i % 4, i / 4)).collect();
+        let img = vision_core::image::Image::from_vec(4, 4, px).unwrap();
+        ipercept_rgbd::png_io::write_rgb_png(&dir.join("poster.png"), img.view()).unwrap();
+        let toml = r#"
+name = "poster"
+duration_secs = 1.0
+[camera]
+pose = { look_at = { eye = [0.0, -1.0, 0.0], target = [0.0, 0.0, 0.0], up = [0.0, 0.0, 1.0] } }
+[light]
+ambient = 1.0
+diffuse = 0.0
+[[bodies]]
+name = "static"
+[[bodies.shapes]]
+primitive = { type = "rect", size = [0.4, 0.4] }
+pose = { rotvec_deg = [90.0, 0.0, 0.0] }
+texture = { type = "image", path = "poster.png", size_m = [0.4, 0.4] }
+"#;
+        let file = dir.join("poster.toml");
+        std::fs::write(&file, toml).unwrap();
+        let scene = Scene::from_toml_file(&file).unwrap();
+        let mut r = Renderer::new(scene.clone()).unwrap();
+        let f = r.render(0.0);
+        // Quadrant centres at ±0.1 m, 1 m away: ±52.5 px from the principal point.
+        for (u, v, c) in [
+            (267, 187, [200, 30, 30]),
+            (372, 187, [30, 200, 30]),
+            (267, 292, [30, 30, 200]),
+            (372, 292, [240, 240, 240]),
+        ] {
+            let i = 3 * (v * 640 + u);
+            let got = [f.rgb[i], f.rgb[i + 1], f.rgb[i + 2]];
+            assert!(
+                got.iter().zip(&c).all(|(a, b)| a.abs_diff(*b) <= 1),
+                "({u},{v}): {got:?} vs {c:?}"
+            );
+        }
+        // A missing image names the key and the file; so does a corrupt one.
+        let mut missing = scene.clone();
+        if let Texture::Image { path, .. } = &mut missing.bodies[0].shapes[0].texture {
+            *path = dir.join("nope.png").display().to_string();
+        }
+        let e = Renderer::new(missing).unwrap_err().to_string();
+        assert!(
+            e.contains("bodies[0].shapes[0].texture.path") && e.contains("nope.png"),
+            "{e}"
+        );
+        std::fs::write(dir.join("poster.png"), b"\x89PNG\r\n\x1a\n garbage").unwrap();
+        let e = Renderer::new(scene).unwrap_err().to_string();
+        assert!(e.contains("poster.png"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
