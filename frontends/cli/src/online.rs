@@ -400,11 +400,14 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             let (now, then) = (scene.cam_from_bodies(t), scene.cam_from_bodies(0.0));
             for b in est.bodies().filter(|b| b.id > 0) {
                 // Compared with the true body that most of its features are on.
-                let Some(true_id) = per.get(&b.id).and_then(|m| m.iter().max_by_key(|x| x.1)) else {
+                let Some(true_id) = per.get(&b.id).and_then(|m| m.iter().max_by_key(|x| x.1))
+                else {
                     continue;
                 };
                 let tb = usize::from(*true_id.0);
-                if let (Some(n), Some(z), Some(s)) = (now.get(tb), then.get(tb), est.body_state(b.id)) {
+                if let (Some(n), Some(z), Some(s)) =
+                    (now.get(tb), then.get(tb), est.body_state(b.id))
+                {
                     let truth = *n * z.inverse();
                     // The body was born at rest positions, its pose is its displacement from rest.
                     let d = (s.pose.inverse() * truth).log();
@@ -413,7 +416,10 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
                         b.id,
                         d.angular.norm().to_degrees(),
                         d.linear.norm(),
-                        est.model().joints().find(|j| j.parent == 0 && j.child == b.id).map(|j| j.probabilities)
+                        est.model()
+                            .joints()
+                            .find(|j| j.parent == 0 && j.child == b.id)
+                            .map(|j| j.probabilities)
                     );
                 }
             }
@@ -434,7 +440,10 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     let model = model_from(&est, &rec, timing);
     // Estimated bodies to true ones through the true masks under their pixel samples, as
     // `ipercept eval` does.
-    let sampled = model.bodies.iter().flat_map(|b| b.pixels.iter().map(|p| p.0));
+    let sampled = model
+        .bodies
+        .iter()
+        .flat_map(|b| b.pixels.iter().map(|p| p.0));
     let truth_masks = read_truth_masks(&gt, out, sampled)?;
     let matches = match_bodies(&model, &gt, &truth_masks)?;
     let model_path = out.join("model.json");

@@ -148,36 +148,74 @@ fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
     let _ = fs::remove_dir_all(&dir);
 }
 
-/// `ipercept demo` with no arguments: the cabinet scene online, into `./ipercept-out`; `eval`
-/// of what it wrote finds the door revolute and the drawer prismatic, through the bodies'
-/// pixel samples, within the 2°.
+/// `ipercept demo` with no arguments: the cabinet scene online with KLT features, into
+/// `./ipercept-out`; `eval` of what it wrote matches the three estimated bodies to the
+/// environment, the door and the drawer through their pixel samples.
 #[test]
-fn demo_defaults_to_the_cabinet_and_finds_the_door_and_the_drawer() {
+fn demo_defaults_to_the_cabinet_and_finds_its_bodies() {
     let dir = scratch("demo-cabinet");
     let out = ipercept().arg("demo").current_dir(&dir).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.contains("scene cabinet"), "{text}");
+    assert!(
+        text.contains("scene cabinet") && text.contains("Klt"),
+        "{text}"
+    );
     let out_dir = dir.join("ipercept-out");
     let model = read_json(&out_dir.join("model.json"));
     assert!(model["timing"]["pipeline_ms_median"].as_f64().unwrap() > 0.0);
-    assert!(!model["bodies"][1]["pixels"].as_array().unwrap().is_empty());
-    let eval = ipercept()
-        .arg("eval")
-        .arg("--model")
-        .arg(out_dir.join("model.json"))
-        .arg("--groundtruth")
-        .arg(out_dir.join("groundtruth.json"))
-        .output()
-        .unwrap();
-    assert!(eval.status.success(), "{}", stderr(&eval));
-    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let m = eval(&out_dir, &[]);
+    for (b, name) in [(0, "static"), (1, "door"), (2, "drawer")] {
+        let body = &m["bodies"][b];
+        assert_eq!(body["name"], name);
+        assert_eq!(body["matched"].as_array().unwrap().len(), 1, "{m}");
+        assert!(body["pixel_agreement"].as_f64().unwrap() > 0.5, "{m}");
+    }
+    let _ = fs::remove_dir_all(&dir);
+}
+
+/// Levels 2–3 alone (the oracle tracker) on the cabinet: the door revolute and the drawer
+/// prismatic within the 2°.
+#[test]
+fn demo_cabinet_with_the_oracle_tracker_finds_both_joints() {
+    let dir = scratch("demo-cabinet-oracle");
+    let (_, _) = demo(&dir, &["cabinet", "--tracker", "oracle"]);
+    let m = eval(&dir, &[]);
     for (j, kind) in [(0, "revolute"), (1, "prismatic")] {
         let joint = &m["joints"][j];
         assert_eq!(joint["estimated_type"], kind, "{m}");
         assert!(joint["axis_error_deg"].as_f64().unwrap() < 2.0, "{m}");
     }
     let _ = fs::remove_dir_all(&dir);
+}
+
+/// The whole pipeline (rendered images, KLT, depth, levels 2–3) on the drawer: prismatic within
+/// 2°, joint value RMS within 5 mm after convergence.
+#[test]
+fn demo_drawer_with_klt_is_prismatic_and_accurate() {
+    let dir = scratch("demo-drawer-klt");
+    let (_, _) = demo(&dir, &["drawer"]);
+    let m = eval(&dir, &[]);
+    let joint = &m["joints"][0];
+    assert_eq!(joint["estimated_type"], "prismatic", "{m}");
+    assert!(joint["axis_error_deg"].as_f64().unwrap() < 2.0, "{m}");
+    assert!(joint["value_rms"].as_f64().unwrap() < 0.005, "{m}");
+    let _ = fs::remove_dir_all(&dir);
+}
+
+/// `ipercept eval` of DIR/model.json against DIR/groundtruth.json.
+fn eval(dir: &Path, extra: &[&str]) -> Value {
+    let out = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(dir.join("model.json"))
+        .arg("--groundtruth")
+        .arg(dir.join("groundtruth.json"))
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    serde_json::from_slice(&out.stdout).unwrap()
 }
 
 #[test]
