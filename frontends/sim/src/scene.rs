@@ -1096,10 +1096,11 @@ fn cabinet_scene(
         cell_m: 0.02,
         octaves: 2,
     };
-    let door_tex = Texture::Blobs {
-        a: [40, 90, 50],
-        b: [200, 230, 170],
-        cell_m: 0.03,
+    let door_tex = Texture::Noise {
+        a: [20, 60, 25],
+        b: [190, 230, 170],
+        cell_m: 0.02,
+        octaves: 3,
     };
     let drawer_tex = Texture::Checker {
         a: [200, 60, 40],
