@@ -58,6 +58,24 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
+    /// Run the online estimator over a TUM RGB-D recording and write model.json.
+    Run {
+        /// The recording folder (rgb.txt, depth.txt or associations.txt, rgb/, depth/).
+        #[arg(long, value_name = "DIR")]
+        input: PathBuf,
+        /// ROS camera_info YAML (default: INPUT/camera.yaml).
+        #[arg(long, value_name = "FILE", conflicts_with = "intrinsics")]
+        camera: Option<PathBuf>,
+        /// Pinhole intrinsics instead of a camera file: fx,fy,cx,cy (px).
+        #[arg(long, value_name = "FX,FY,CX,CY")]
+        intrinsics: Option<String>,
+        /// Features kept alive.
+        #[arg(long, default_value_t = 150)]
+        features: usize,
+        /// Directory for model.json (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
+        out: PathBuf,
+    },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
     #[command(long_about = EVAL_HELP)]
     Eval {
@@ -225,6 +243,27 @@ fn run(command: Command) -> anyhow::Result<()> {
                 )
             }
         },
+        Command::Run {
+            input,
+            camera,
+            intrinsics,
+            features,
+            out,
+        } => {
+            let pinhole = match (intrinsics, camera) {
+                (Some(text), _) => ipercept_rgbd::parse_intrinsics(&text)
+                    .map_err(|e| anyhow::anyhow!("--intrinsics {text}: {e}"))?,
+                (None, Some(file)) => ipercept_rgbd::CameraInfo::read(&file)?.camera,
+                (None, None) => {
+                    ipercept_rgbd::CameraInfo::read(input.join("camera.yaml"))
+                        .map_err(|e| {
+                            anyhow::anyhow!("{e} (give --camera FILE or --intrinsics fx,fy,cx,cy)")
+                        })?
+                        .camera
+                }
+            };
+            online::run_recording(&input, pinhole, &online::RunOptions { features }, &out)
+        }
         Command::Eval {
             model,
             groundtruth,

@@ -118,6 +118,20 @@ impl Level1 for KltLevel1 {
                 .chunks_exact(3)
                 .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
         );
+        self.track(t, w, h, &frame.depth_m, est)
+    }
+}
+
+impl KltLevel1 {
+    /// Level 1 on the gray image already in `self.gray` and its depth image.
+    fn track(
+        &mut self,
+        t: f64,
+        w: usize,
+        h: usize,
+        depth_m: &[f32],
+        est: &OnlineEstimator,
+    ) -> anyhow::Result<Vec<PointObservation>> {
         let gray = ImageView::new(w, h, w, &self.gray)?;
         self.tracker
             .push_frame(gray)
@@ -137,17 +151,13 @@ impl Level1 for KltLevel1 {
         self.last_t = Some(t);
         // New corners only where there is depth.
         self.valid.clear();
-        self.valid.extend(
-            frame
-                .depth_m
-                .iter()
-                .map(|z| u8::from(z.is_finite() && *z > 0.0)),
-        );
+        self.valid
+            .extend(depth_m.iter().map(|z| u8::from(z.is_finite() && *z > 0.0)));
         let valid = ImageView::new(w, h, w, &self.valid)?;
         self.set
             .replenish(gray, Some(valid))
             .map_err(|e| anyhow!("{e}"))?;
-        let depth = ImageView::new(w, h, w, &frame.depth_m)?;
+        let depth = ImageView::new(w, h, w, depth_m)?;
         Ok(self
             .set
             .features()
@@ -537,4 +547,117 @@ fn summary(
         }
     }
     s
+}
+
+/// Options of [`run_recording`].
+#[derive(Debug, Clone)]
+pub struct RunOptions {
+    /// Features kept alive.
+    pub features: usize,
+}
+
+/// `ipercept run`: the online estimator over a TUM RGB-D recording with KLT features; writes
+/// `OUT/model.json`. A frame that cannot be read ends the run with an error naming it, after the
+/// model estimated so far has been written.
+///
+/// # Errors
+/// The recording or the camera cannot be read, a frame is bad, or the output cannot be written.
+pub fn run_recording(
+    input: &Path,
+    camera: Pinhole,
+    opts: &RunOptions,
+    out: &Path,
+) -> anyhow::Result<()> {
+    use vision_core::source::FrameSource as _;
+    let mut reader = ipercept_rgbd::TumReader::open(input, camera)?;
+    for w in reader.warnings() {
+        eprintln!("warning: {w}");
+    }
+    let total = reader.len();
+    if total == 0 {
+        bail!("{}: the recording has no frames", input.display());
+    }
+    std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
+    let mut level1 = KltLevel1::new(opts.features, camera)?;
+    let mut est = OnlineEstimator::new(OnlineParams::default());
+    let mut rec = Recorder::default();
+    let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
+    let tty = std::io::stderr().is_terminal();
+    let mut failure = None;
+    let mut k = 0;
+    loop {
+        let start = Instant::now();
+        let Some(next) = reader.next_frame() else {
+            break;
+        };
+        io_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        let frame = match next {
+            Ok(f) => f,
+            Err(e) => {
+                failure = Some(anyhow!("frame {k}: {e}"));
+                break;
+            }
+        };
+        let start = Instant::now();
+        let (w, h) = (frame.rgb.width(), frame.rgb.height());
+        level1.gray.clear();
+        level1
+            .gray
+            .extend(frame.rgb.data().iter().map(|&p| gray_from_rgb_pixel(p)));
+        let obs = match level1.track(frame.t_secs, w, h, frame.depth_m.data(), &est) {
+            Ok(o) => o,
+            Err(e) => {
+                failure = Some(e.context(format!("frame {k}")));
+                break;
+            }
+        };
+        if let Err(e) = est.step(frame.t_secs, &obs) {
+            // A timestamp out of order: skip the frame, as the reader skips bad list lines.
+            eprintln!("warning: frame {k} skipped: {e}");
+        }
+        pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
+        rec.record(frame.t_secs, &est);
+        k += 1;
+        if tty && (k % 10 == 0 || k == total) {
+            eprint!("\rframe {k}/{total}");
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let timing = Timing {
+        frames: k,
+        pipeline_ms_median: percentile(&mut pipeline_ms.clone(), 0.5),
+        pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
+        io_ms_median: percentile(&mut io_ms, 0.5),
+    };
+    let model = model_from(&est, &rec, timing);
+    let model_path = out.join("model.json");
+    write_json_atomic(&model_path, &model)?;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{}: {k} frames, {} bodies; pipeline {:.2} ms/frame median",
+        input.display(),
+        model.bodies.len(),
+        timing.pipeline_ms_median
+    );
+    for j in &model.joints {
+        let _ = writeln!(s, "joint {} -> {}: {}", j.parent, j.child, j.kind);
+        if let Some(a) = j.axis {
+            let _ = writeln!(s, "  axis   {}", fmt_vec(a));
+        }
+        if let Some(p) = j.point {
+            let _ = writeln!(s, "  point  {} m", fmt_vec(p));
+        }
+    }
+    print!("{s}");
+    println!("wrote {}", model_path.display());
+    failure.map_or(Ok(()), |e| {
+        Err(e.context(format!(
+            "{}: the recording went bad; the model of the {k} frames before was written to {}",
+            input.display(),
+            model_path.display()
+        )))
+    })
 }

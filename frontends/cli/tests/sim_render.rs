@@ -228,3 +228,86 @@ fn eval_matches_bodies_through_pixels_and_scores_masks() {
     assert!(String::from_utf8_lossy(&run.stderr).contains("none of the 60 frames"));
     let _ = fs::remove_dir_all(&out);
 }
+
+/// `ipercept run` on a rendered drawer recording finds the prismatic joint that `eval` scores
+/// against the recording's ground truth; a frame that goes bad midway ends the run with exit 2
+/// naming it, after the model of the frames before has been written.
+#[test]
+fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corrupt() {
+    use serde_json::Value;
+
+    let rec = scratch("run-rec");
+    let status = ipercept()
+        .args(["sim", "render", "drawer", "--out"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    let out = rec.join("est");
+    let run = ipercept()
+        .arg("run")
+        .arg("--input")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let eval = ipercept()
+        .arg("eval")
+        .arg("--model")
+        .arg(out.join("model.json"))
+        .arg("--groundtruth")
+        .arg(rec.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    assert_eq!(m["joints"][0]["estimated_type"], "prismatic", "{m}");
+    assert!(
+        m["joints"][0]["axis_error_deg"].as_f64().unwrap() < 2.0,
+        "{m}"
+    );
+    // Frame 100's colour image truncated: the run stops there with a clear error.
+    let gt: Value =
+        serde_json::from_str(&fs::read_to_string(rec.join("groundtruth.json")).unwrap()).unwrap();
+    let bad = rec.join(gt["frames"][100]["rgb"].as_str().unwrap());
+    fs::write(&bad, b"\x89PNG\r\n\x1a\n truncated").unwrap();
+    let out2 = rec.join("est2");
+    let run = ipercept()
+        .arg("run")
+        .arg("--input")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&out2)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(
+        err.contains("frame 100") && err.contains("was written"),
+        "{err}"
+    );
+    let model: Value =
+        serde_json::from_str(&fs::read_to_string(out2.join("model.json")).unwrap()).unwrap();
+    assert_eq!(model["frames"], 100);
+    // No camera: a clear error.
+    fs::remove_file(rec.join("camera.yaml")).unwrap();
+    let run = ipercept()
+        .arg("run")
+        .arg("--input")
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert_eq!(run.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("--intrinsics"));
+    let _ = fs::remove_dir_all(&rec);
+}
