@@ -1,6 +1,7 @@
 //! `ipercept`: interactive perception of articulated objects from the command line.
 
 mod bench;
+mod config;
 mod demo;
 mod eval;
 mod formats;
@@ -54,6 +55,9 @@ enum Command {
         /// Features kept alive.
         #[arg(long, default_value_t = 150)]
         features: usize,
+        /// Estimator parameters from a TOML file (keys: see `ipercept_cli` config docs).
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
         /// Directory for model.json and groundtruth.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -72,6 +76,9 @@ enum Command {
         /// Features kept alive.
         #[arg(long, default_value_t = 150)]
         features: usize,
+        /// Estimator parameters from a TOML file.
+        #[arg(long, value_name = "FILE")]
+        config: Option<PathBuf>,
         /// Directory for model.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -218,6 +225,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             rate,
             tracker,
             features,
+            config,
             out,
         } => match points {
             Some(kind) => demo::run(kind, seed.unwrap_or(0), &out),
@@ -238,6 +246,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                         rate,
                         tracker,
                         features,
+                        params: config::online_params(config.as_deref())?,
                     },
                     &out,
                 )
@@ -248,6 +257,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             camera,
             intrinsics,
             features,
+            config,
             out,
         } => {
             let pinhole = match (intrinsics, camera) {
@@ -262,7 +272,13 @@ fn run(command: Command) -> anyhow::Result<()> {
                         .camera
                 }
             };
-            online::run_recording(&input, pinhole, &online::RunOptions { features }, &out)
+            let params = config::online_params(config.as_deref())?;
+            online::run_recording(
+                &input,
+                pinhole,
+                &online::RunOptions { features, params },
+                &out,
+            )
         }
         Command::Eval {
             model,

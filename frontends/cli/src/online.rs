@@ -55,6 +55,8 @@ pub struct SceneOptions {
     pub tracker: Tracker,
     /// Features kept alive.
     pub features: usize,
+    /// Estimator parameters.
+    pub params: OnlineParams,
 }
 
 /// Level 1: features with 3-D positions for one frame; `est` gives the predictions that seed the
@@ -370,8 +372,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             noise: FeatureNoise::default(),
         }),
     };
-    let params = OnlineParams::default();
-    let mut est = OnlineEstimator::new(params);
+    let mut est = OnlineEstimator::new(opts.params);
     let mut rec = Recorder::default();
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
@@ -554,6 +555,8 @@ fn summary(
 pub struct RunOptions {
     /// Features kept alive.
     pub features: usize,
+    /// Estimator parameters.
+    pub params: OnlineParams,
 }
 
 /// `ipercept run`: the online estimator over a TUM RGB-D recording with KLT features; writes
@@ -579,7 +582,7 @@ pub fn run_recording(
     }
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
     let mut level1 = KltLevel1::new(opts.features, camera)?;
-    let mut est = OnlineEstimator::new(OnlineParams::default());
+    let mut est = OnlineEstimator::new(opts.params);
     let mut rec = Recorder::default();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();

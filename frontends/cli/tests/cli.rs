@@ -414,3 +414,28 @@ fn rotate_orthogonally(axis: [f64; 3], angle: f64) -> [f64; 3] {
         z * co + kxa[2] * s,
     ]
 }
+
+/// Static scenes and sensor noise alone never produce a moving body: the cabinet with its door
+/// and drawer held shut, at high noise, through the whole KLT pipeline.
+#[test]
+fn a_static_cabinet_at_high_noise_has_only_the_environment() {
+    let dir = scratch("demo-static");
+    fs::create_dir_all(&dir).unwrap();
+    let mut scene = ipercept_sim::scene::Scene::cabinet();
+    for b in &mut scene.bodies {
+        b.keyframes.clear();
+    }
+    let file = dir.join("still.toml");
+    fs::write(&file, scene.to_toml_string().unwrap()).unwrap();
+    let out = ipercept()
+        .arg("demo")
+        .arg(&file)
+        .args(["--noise", "high", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", stderr(&out));
+    let model = read_json(&dir.join("model.json"));
+    assert_eq!(model["bodies"].as_array().unwrap().len(), 1, "{model}");
+    let _ = fs::remove_dir_all(&dir);
+}
