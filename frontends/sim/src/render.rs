@@ -50,6 +50,12 @@ const GAUSS_TABLE_BITS: u32 = 12;
 /// Fixed seed of that table (the scene seed picks the draws, not the table).
 const GAUSS_TABLE_SEED: u64 = 0x6a09_e667_f3bc_c908;
 
+/// Entries of the RGB noise table (a power of two, larger than a 640×480 RGB frame).
+const RGB_NOISE_LEN: usize = 1 << 21;
+
+/// Seed of the RGB noise table.
+const RGB_NOISE_SEED: u64 = 0xbb67_ae85_84ca_a73b;
+
 /// Standard-normal deviates at ~1 ns each: indices into a fixed table of samples, 5 per `u64`
 /// from the seeded generator. Per-pixel ziggurat sampling cost more than rendering the frame.
 struct GaussDraws<'a> {
@@ -234,6 +240,10 @@ pub struct Renderer {
     to_light_world: Vector3<f64>,
     prepared_t: Option<f64>,
     gauss: Vec<f32>,
+    /// RGB noise in whole grey levels, `round(σ g)` for Gaussian `g`, for [`RGB_NOISE_LEN`]
+    /// values; a frame adds a stretch of it from a random offset. Built for `rgb_noise_std`.
+    rgb_noise: Vec<i8>,
+    rgb_noise_std: f32,
     /// Primitives `0..static_prims` belong to a fixed body 0; 0 disables the static layer.
     static_prims: u16,
     use_static_layer: bool,
@@ -511,6 +521,8 @@ impl Renderer {
             },
             use_static_layer: true,
             layer: None,
+            rgb_noise: Vec::new(),
+            rgb_noise_std: 0.0,
             gauss: {
                 let mut rng = Pcg64::seed_from_u64(GAUSS_TABLE_SEED);
                 (0..1usize << GAUSS_TABLE_BITS)
@@ -844,24 +856,31 @@ impl Renderer {
         };
         self.depth_scratch.copy_from_slice(&frame.depth_m);
         let clean = &self.depth_scratch;
+        let lim = nz.edge_jump_m;
+        let check_edges = lim.is_finite();
+        // A neighbour without depth (NaN) is a jump too.
+        let jump = |a: f32, b: f32| {
+            let d = (a - b).abs();
+            d.is_nan() || d > lim
+        };
         for y in 0..h {
+            let row = &clean[y * w..(y + 1) * w];
+            let up = (y > 0).then(|| &clean[(y - 1) * w..y * w]);
+            let down = (y + 1 < h).then(|| &clean[(y + 1) * w..(y + 2) * w]);
+            let cos = &self.cos_buf[y * w..(y + 1) * w];
+            let out = &mut frame.depth_m[y * w..(y + 1) * w];
             for x in 0..w {
-                let i = y * w + x;
-                let z = clean[i];
+                let z = row[x];
                 if z.is_nan() {
                     continue;
                 }
-                let jump = |j: usize| {
-                    let zj = clean[j];
-                    zj.is_nan() || (zj - z).abs() > nz.edge_jump_m
-                };
-                let edge = nz.edge_jump_m.is_finite()
-                    && ((x > 0 && jump(i - 1))
-                        || (x + 1 < w && jump(i + 1))
-                        || (y > 0 && jump(i - w))
-                        || (y + 1 < h && jump(i + w)));
-                if edge || self.cos_buf[i] < nz.grazing_cos {
-                    frame.depth_m[i] = f32::NAN;
+                let edge = check_edges
+                    && ((x > 0 && jump(row[x - 1], z))
+                        || (x + 1 < w && jump(row[x + 1], z))
+                        || up.is_some_and(|r| jump(r[x], z))
+                        || down.is_some_and(|r| jump(r[x], z)));
+                if edge || cos[x] < nz.grazing_cos {
+                    out[x] = f32::NAN;
                     continue;
                 }
                 let mut zn = z;
@@ -869,16 +888,43 @@ impl Renderer {
                     let g = gauss.next();
                     zn += g * nz.depth_std_scale * kinect_depth_std_m(z);
                 }
-                if nz.quantise_depth {
-                    zn = (zn / TUM_DEPTH_STEP_M).round() * TUM_DEPTH_STEP_M;
+                if nz.quantise_depth && zn > 0.0 {
+                    // Positive, so truncating q + 0.5 is rounding (no libm call per pixel).
+                    zn = ((zn / TUM_DEPTH_STEP_M + 0.5) as u32) as f32 * TUM_DEPTH_STEP_M;
                 }
-                frame.depth_m[i] = if zn > 0.0 { zn } else { f32::NAN };
+                out[x] = if zn > 0.0 { zn } else { f32::NAN };
             }
         }
         if nz.rgb_std > 0.0 {
-            for c in &mut frame.rgb {
-                // `as u8` saturates; +0.5 rounds.
-                *c = (f32::from(*c) + gauss.next() * nz.rgb_std + 0.5) as u8;
+            if self.rgb_noise_std.to_bits() != nz.rgb_std.to_bits() || self.rgb_noise.is_empty() {
+                // floor(c + σg + 0.5) = c + floor(σg + 0.5) for an integer c: the table holds the
+                // rounded deltas, the frame adds them with saturation.
+                let mut draws = GaussDraws {
+                    table: &self.gauss,
+                    rng: Pcg64::seed_from_u64(RGB_NOISE_SEED),
+                    bits: 0,
+                    left: 0,
+                };
+                self.rgb_noise = (0..RGB_NOISE_LEN)
+                    .map(|_| {
+                        (draws.next() * nz.rgb_std + 0.5)
+                            .floor()
+                            .clamp(-127.0, 127.0) as i8
+                    })
+                    .collect();
+                self.rgb_noise_std = nz.rgb_std;
+            }
+            // The table from a random offset, wrapping round as often as the frame needs.
+            let mut at = (rand::RngCore::next_u64(&mut gauss.rng) as usize) & (RGB_NOISE_LEN - 1);
+            let mut rest = &mut frame.rgb[..];
+            while !rest.is_empty() {
+                let run = (RGB_NOISE_LEN - at).min(rest.len());
+                let (now, later) = rest.split_at_mut(run);
+                for (c, d) in now.iter_mut().zip(&self.rgb_noise[at..at + run]) {
+                    *c = c.saturating_add_signed(*d);
+                }
+                rest = later;
+                at = 0;
             }
         }
     }
