@@ -18,5 +18,7 @@ pub mod klt;
 mod math;
 #[cfg(feature = "alloc")]
 pub mod online;
+#[cfg(feature = "alloc")]
+pub mod pipeline;
 pub mod pyramid;
 pub mod source;

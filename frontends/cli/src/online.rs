@@ -11,18 +11,15 @@ use std::time::Instant;
 use anyhow::{anyhow, bail, Context};
 use ipercept_sim::groundtruth::{frame_time, GroundTruth};
 use ipercept_sim::oracle::{OracleParams, OracleTracker};
-use ipercept_sim::render::{RenderedFrame, Renderer, NO_BODY};
+use ipercept_sim::render::{Renderer, NO_BODY};
 use ipercept_sim::scene::{NoiseLevel, Scene};
 use kinematics_core::joints::{JointEstimate, JointKind};
 use kinematics_core::rigid_body::FeatureNoise;
 use nalgebra::Vector3;
 use vision_core::camera::Pinhole;
-use vision_core::corners::CornerParams;
-use vision_core::depth_features::{feature_from_depth, DepthParams};
-use vision_core::features::FeatureSet;
 use vision_core::image::{gray_from_rgb_pixel, ImageView};
-use vision_core::klt::{KltParams, KltTracker};
 use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
+use vision_core::pipeline::{Pipeline, PipelineParams};
 
 use crate::demo::{fmt_value, fmt_vec, summarise_errors};
 use crate::eval::{axis_sign, evaluate_with, match_bodies, read_truth_masks, BodyMatch};
@@ -59,150 +56,85 @@ pub struct SceneOptions {
     pub params: OnlineParams,
 }
 
-/// Level 1: features with 3-D positions for one frame; `est` gives the predictions that seed the
-/// tracker.
-trait Level1 {
-    fn observe(
-        &mut self,
-        t: f64,
-        frame: &RenderedFrame,
-        est: &OnlineEstimator,
-    ) -> anyhow::Result<Vec<PointObservation>>;
+/// Level 1 with levels 2–3 behind it: the KLT pipeline of `vision_core`, or the sim's oracle
+/// tracker feeding the estimator directly.
+enum Level {
+    Klt {
+        pipeline: Box<Pipeline>,
+        gray: Vec<u8>,
+    },
+    Oracle {
+        oracle: Box<OracleTracker>,
+        noise: FeatureNoise,
+        est: Box<OnlineEstimator>,
+        last: Vec<PointObservation>,
+    },
 }
 
-/// KLT features with depth: the real level 1.
-struct KltLevel1 {
-    tracker: KltTracker,
-    set: FeatureSet,
-    camera: Pinhole,
-    depth: DepthParams,
-    gray: Vec<u8>,
-    valid: Vec<u8>,
-    guesses: Vec<[f32; 2]>,
-    last_t: Option<f64>,
-}
-
-impl KltLevel1 {
-    fn new(features: usize, camera: Pinhole) -> anyhow::Result<Self> {
-        Ok(Self {
-            tracker: KltTracker::new(KltParams::default())
-                .map_err(|e| anyhow!("KLT parameters: {e}"))?,
-            set: FeatureSet::new(features, CornerParams::default()),
-            camera,
-            depth: DepthParams::default(),
-            gray: Vec::new(),
-            valid: Vec::new(),
-            guesses: Vec::new(),
-            last_t: None,
-        })
-    }
-
-    /// Where the estimator predicts feature `id` at time `t`, in pixels.
-    fn guess(&self, est: &OnlineEstimator, id: u64, dt: f64) -> Option<[f32; 2]> {
-        let p = est.predict_feature(id, dt)?;
-        let (u, v) = self.camera.project([p.x, p.y, p.z]).ok()?;
-        (u.is_finite() && v.is_finite()).then_some([u as f32, v as f32])
-    }
-}
-
-impl Level1 for KltLevel1 {
-    fn observe(
-        &mut self,
-        t: f64,
-        frame: &RenderedFrame,
-        est: &OnlineEstimator,
-    ) -> anyhow::Result<Vec<PointObservation>> {
-        let (w, h) = (frame.width as usize, frame.height as usize);
-        self.gray.clear();
-        self.gray.extend(
-            frame
-                .rgb
-                .chunks_exact(3)
-                .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
-        );
-        self.track(t, w, h, &frame.depth_m, est)
-    }
-}
-
-impl KltLevel1 {
-    /// Level 1 on the gray image already in `self.gray` and its depth image.
-    fn track(
-        &mut self,
-        t: f64,
-        w: usize,
-        h: usize,
-        depth_m: &[f32],
-        est: &OnlineEstimator,
-    ) -> anyhow::Result<Vec<PointObservation>> {
-        let gray = ImageView::new(w, h, w, &self.gray)?;
-        self.tracker
-            .push_frame(gray)
-            .map_err(|e| anyhow!("KLT: {e}"))?;
-        if let Some(last) = self.last_t {
-            let dt = t - last;
-            self.guesses.clear();
-            for f in self.set.features() {
-                let g = self.guess(est, f.id, dt).unwrap_or(f.pos);
-                self.guesses.push(g);
-            }
-            let guesses = std::mem::take(&mut self.guesses);
-            let tracked = self.set.track(&self.tracker, Some(&guesses));
-            self.guesses = guesses;
-            tracked.map_err(|e| anyhow!("{e}"))?;
+impl Level {
+    fn estimator(&self) -> &OnlineEstimator {
+        match self {
+            Self::Klt { pipeline, .. } => pipeline.estimator(),
+            Self::Oracle { est, .. } => est,
         }
-        self.last_t = Some(t);
-        // New corners only where there is depth.
-        self.valid.clear();
-        self.valid
-            .extend(depth_m.iter().map(|z| u8::from(z.is_finite() && *z > 0.0)));
-        let valid = ImageView::new(w, h, w, &self.valid)?;
-        self.set
-            .replenish(gray, Some(valid))
-            .map_err(|e| anyhow!("{e}"))?;
-        let depth = ImageView::new(w, h, w, depth_m)?;
-        Ok(self
-            .set
-            .features()
-            .iter()
-            .filter_map(|f| {
-                let (u, v) = (f64::from(f.pos[0]), f64::from(f.pos[1]));
-                let (position, cov) =
-                    feature_from_depth(u, v, 1.0, &depth, &self.camera, &self.depth).ok()?;
-                Some(PointObservation {
-                    id: f.id,
-                    position,
-                    cov,
-                    pixel: [u, v],
-                })
-            })
-            .collect())
     }
-}
 
-struct OracleLevel1 {
-    oracle: OracleTracker,
-    noise: FeatureNoise,
-}
+    fn observations(&self) -> &[PointObservation] {
+        match self {
+            Self::Klt { pipeline, .. } => pipeline.observations(),
+            Self::Oracle { last, .. } => last,
+        }
+    }
 
-impl Level1 for OracleLevel1 {
-    fn observe(
+    /// One frame: `fill_gray` writes the gray image (KLT only); `depth` is the depth image.
+    fn process(
         &mut self,
         t: f64,
-        _frame: &RenderedFrame,
-        _est: &OnlineEstimator,
-    ) -> anyhow::Result<Vec<PointObservation>> {
-        Ok(self
-            .oracle
-            .frame(t)
-            .iter()
-            .map(|p| PointObservation {
-                id: p.id,
-                position: p.position,
-                cov: self.noise.covariance(p.position.z, 1.0),
-                pixel: [p.u, p.v],
-            })
-            .collect())
+        (w, h): (usize, usize),
+        fill_gray: impl FnOnce(&mut Vec<u8>),
+        depth_m: &[f32],
+    ) -> anyhow::Result<()> {
+        match self {
+            Self::Klt { pipeline, gray } => {
+                gray.clear();
+                fill_gray(gray);
+                let g = ImageView::new(w, h, w, gray)?;
+                let d = ImageView::new(w, h, w, depth_m)?;
+                pipeline.process(t, g, d).map_err(|e| anyhow!("{e}"))?;
+            }
+            Self::Oracle {
+                oracle,
+                noise,
+                est,
+                last,
+            } => {
+                *last = oracle
+                    .frame(t)
+                    .iter()
+                    .map(|p| PointObservation {
+                        id: p.id,
+                        position: p.position,
+                        cov: noise.covariance(p.position.z, 1.0),
+                        pixel: [p.u, p.v],
+                    })
+                    .collect();
+                est.step(t, last).map_err(|e| anyhow!("{e}"))?;
+            }
+        }
+        Ok(())
     }
+}
+
+fn klt_level(features: usize, params: OnlineParams, camera: Pinhole) -> anyhow::Result<Level> {
+    let p = PipelineParams {
+        features,
+        online: params,
+        ..PipelineParams::default()
+    };
+    Ok(Level::Klt {
+        pipeline: Box::new(Pipeline::new(&p, camera).map_err(|e| anyhow!("{e}"))?),
+        gray: Vec::new(),
+    })
 }
 
 /// The frame a pair appeared in and its estimates of every joint type from then on.
@@ -358,21 +290,22 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
     let c = scene.camera;
     let camera = Pinhole::new(c.fx, c.fy, c.cx, c.cy).map_err(|e| anyhow!("camera: {e}"))?;
-    let mut level1: Box<dyn Level1> = match opts.tracker {
-        Tracker::Klt => Box::new(KltLevel1::new(opts.features, camera)?),
-        Tracker::Oracle => Box::new(OracleLevel1 {
-            oracle: OracleTracker::new(
+    let mut level = match opts.tracker {
+        Tracker::Klt => klt_level(opts.features, opts.params, camera)?,
+        Tracker::Oracle => Level::Oracle {
+            oracle: Box::new(OracleTracker::new(
                 scene.clone(),
                 OracleParams {
                     features: opts.features,
                     seed: scene.seed,
                     ..OracleParams::default()
                 },
-            )?,
+            )?),
             noise: FeatureNoise::default(),
-        }),
+            est: Box::new(OnlineEstimator::new(opts.params)),
+            last: Vec::new(),
+        },
     };
-    let mut est = OnlineEstimator::new(opts.params);
     let mut rec = Recorder::default();
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
@@ -392,16 +325,28 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .map_err(|e| anyhow!("mask of frame {k}: {e}"))?;
         ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask)?;
         let start = Instant::now();
-        let obs = level1.observe(t, &frame, &est)?;
-        // Frame times increase by construction, so a step cannot fail.
-        let _ = est.step(t, &obs);
+        let size = (frame.width as usize, frame.height as usize);
+        let rgb = &frame.rgb;
+        level.process(
+            t,
+            size,
+            |g| {
+                g.extend(
+                    rgb.chunks_exact(3)
+                        .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
+                );
+            },
+            &frame.depth_m,
+        )?;
+        let est = level.estimator();
+        let obs = level.observations();
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        rec.record(t, &est);
+        rec.record(t, est);
         if debug && k % 15 == 0 {
             // Per estimated body: the true bodies under its observed features.
             let mut per: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
             let w = frame.width as usize;
-            for o in &obs {
+            for o in obs {
                 let b = est.feature_body(o.id).unwrap_or(usize::MAX);
                 let i = o.pixel[1].round() as usize * w + o.pixel[0].round() as usize;
                 let m = frame.mask.get(i).copied().unwrap_or(NO_BODY);
@@ -448,7 +393,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
         io_ms_median: percentile(&mut io_ms, 0.5),
     };
-    let model = model_from(&est, &rec, timing);
+    let model = model_from(level.estimator(), &rec, timing);
     // Estimated bodies to true ones through the true masks under their pixel samples, as
     // `ipercept eval` does.
     let sampled = model
@@ -581,8 +526,7 @@ pub fn run_recording(
         bail!("{}: the recording has no frames", input.display());
     }
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
-    let mut level1 = KltLevel1::new(opts.features, camera)?;
-    let mut est = OnlineEstimator::new(opts.params);
+    let mut level = klt_level(opts.features, opts.params, camera)?;
     let mut rec = Recorder::default();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();
@@ -602,24 +546,21 @@ pub fn run_recording(
             }
         };
         let start = Instant::now();
-        let (w, h) = (frame.rgb.width(), frame.rgb.height());
-        level1.gray.clear();
-        level1
-            .gray
-            .extend(frame.rgb.data().iter().map(|&p| gray_from_rgb_pixel(p)));
-        let obs = match level1.track(frame.t_secs, w, h, frame.depth_m.data(), &est) {
-            Ok(o) => o,
-            Err(e) => {
+        let size = (frame.rgb.width(), frame.rgb.height());
+        let rgb = frame.rgb.data();
+        let fill = |g: &mut Vec<u8>| g.extend(rgb.iter().map(|&p| gray_from_rgb_pixel(p)));
+        if let Err(e) = level.process(frame.t_secs, size, fill, frame.depth_m.data()) {
+            // A timestamp out of order is skipped, as the reader skips bad list lines; other
+            // failures end the run.
+            if e.to_string().contains("comes before") {
+                eprintln!("warning: frame {k} skipped: {e}");
+            } else {
                 failure = Some(e.context(format!("frame {k}")));
                 break;
             }
-        };
-        if let Err(e) = est.step(frame.t_secs, &obs) {
-            // A timestamp out of order: skip the frame, as the reader skips bad list lines.
-            eprintln!("warning: frame {k} skipped: {e}");
         }
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
-        rec.record(frame.t_secs, &est);
+        rec.record(frame.t_secs, level.estimator());
         k += 1;
         if tty && (k % 10 == 0 || k == total) {
             eprint!("\rframe {k}/{total}");
@@ -634,7 +575,7 @@ pub fn run_recording(
         pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
         io_ms_median: percentile(&mut io_ms, 0.5),
     };
-    let model = model_from(&est, &rec, timing);
+    let model = model_from(level.estimator(), &rec, timing);
     let model_path = out.join("model.json");
     write_json_atomic(&model_path, &model)?;
     let mut s = String::new();

@@ -1,0 +1,195 @@
+//! The whole online pipeline of paper 004 for one RGB-D stream: level 1 (Shi–Tomasi corners
+//! kept alive by pyramidal KLT, seeded with the positions the estimator predicts, made 3-D with
+//! the depth image) feeding levels 2–3 ([`crate::online`]).
+//!
+//! Frontends give it a gray image and a depth image per frame; everything else is here, so the
+//! CLI, a robot's firmware and the benches run the same code.
+
+use alloc::vec::Vec;
+use core::fmt;
+
+use crate::camera::Pinhole;
+use crate::corners::CornerParams;
+use crate::depth_features::{feature_from_depth, DepthParams};
+use crate::features::{FeatureError, FeatureSet};
+use crate::image::{ImageError, ImageView};
+use crate::klt::{KltError, KltParams, KltTracker};
+use crate::online::{FrameReport, OnlineError, OnlineEstimator, OnlineParams, PointObservation};
+
+/// Parameters of the pipeline.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PipelineParams {
+    /// Features kept alive (paper: 150).
+    pub features: usize,
+    /// KLT.
+    pub klt: KltParams,
+    /// Corner detection for new features.
+    pub corners: CornerParams,
+    /// Depth sampling and rejection.
+    pub depth: DepthParams,
+    /// Levels 2–3.
+    pub online: OnlineParams,
+}
+
+impl Default for PipelineParams {
+    fn default() -> Self {
+        Self {
+            features: 150,
+            klt: KltParams::default(),
+            corners: CornerParams::default(),
+            depth: DepthParams::default(),
+            online: OnlineParams::default(),
+        }
+    }
+}
+
+/// Why a frame could not be processed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum PipelineError {
+    /// The gray and depth images differ in size.
+    SizeMismatch {
+        /// Gray image size.
+        gray: (usize, usize),
+        /// Depth image size.
+        depth: (usize, usize),
+    },
+    /// Tracking failed (e.g. invalid parameters).
+    Klt(KltError),
+    /// Feature upkeep failed.
+    Features(FeatureError),
+    /// A scratch image could not be formed.
+    Image(ImageError),
+    /// The estimator refused the frame (a timestamp out of order); nothing changed.
+    Online(OnlineError),
+}
+
+impl fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::SizeMismatch { gray, depth } => write!(
+                f,
+                "gray image is {}x{} but depth is {}x{}",
+                gray.0, gray.1, depth.0, depth.1
+            ),
+            Self::Klt(e) => write!(f, "{e}"),
+            Self::Features(e) => write!(f, "{e}"),
+            Self::Image(e) => write!(f, "{e}"),
+            Self::Online(e) => write!(f, "{e}"),
+        }
+    }
+}
+
+impl core::error::Error for PipelineError {}
+
+/// Levels 1–3 for one camera; see the module docs.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    tracker: KltTracker,
+    set: FeatureSet,
+    camera: Pinhole,
+    depth: DepthParams,
+    est: OnlineEstimator,
+    valid: Vec<u8>,
+    guesses: Vec<[f32; 2]>,
+    observations: Vec<PointObservation>,
+    last_t: Option<f64>,
+}
+
+impl Pipeline {
+    /// A pipeline for `camera`.
+    ///
+    /// # Errors
+    /// [`PipelineError::Klt`] for invalid KLT parameters.
+    pub fn new(params: &PipelineParams, camera: Pinhole) -> Result<Self, PipelineError> {
+        Ok(Self {
+            tracker: KltTracker::new(params.klt).map_err(PipelineError::Klt)?,
+            set: FeatureSet::new(params.features, params.corners),
+            camera,
+            depth: params.depth,
+            est: OnlineEstimator::new(params.online),
+            valid: Vec::new(),
+            guesses: Vec::with_capacity(params.features),
+            observations: Vec::with_capacity(params.features),
+            last_t: None,
+        })
+    }
+
+    /// Levels 2–3.
+    #[must_use]
+    pub fn estimator(&self) -> &OnlineEstimator {
+        &self.est
+    }
+
+    /// The 3-D observations of the last frame.
+    #[must_use]
+    pub fn observations(&self) -> &[PointObservation] {
+        &self.observations
+    }
+
+    /// One frame at time `t`: track, replenish (only where there is depth), make 3-D, estimate.
+    ///
+    /// # Errors
+    /// [`PipelineError`]; after a tracking or estimator error the estimator is unchanged.
+    pub fn process(
+        &mut self,
+        t: f64,
+        gray: ImageView<'_, u8>,
+        depth_m: ImageView<'_, f32>,
+    ) -> Result<FrameReport, PipelineError> {
+        let (w, h) = (gray.width(), gray.height());
+        if (depth_m.width(), depth_m.height()) != (w, h) {
+            return Err(PipelineError::SizeMismatch {
+                gray: (w, h),
+                depth: (depth_m.width(), depth_m.height()),
+            });
+        }
+        self.tracker.push_frame(gray).map_err(PipelineError::Klt)?;
+        if let Some(last) = self.last_t {
+            let dt = t - last;
+            self.guesses.clear();
+            for f in self.set.features() {
+                let g = predicted_pixel(&self.est, &self.camera, f.id, dt).unwrap_or(f.pos);
+                self.guesses.push(g);
+            }
+            self.set
+                .track(&self.tracker, Some(&self.guesses))
+                .map_err(PipelineError::Features)?;
+        }
+        self.last_t = Some(t);
+        self.valid.clear();
+        self.valid.extend(
+            depth_m
+                .rows()
+                .flat_map(|r| r.iter().map(|z| u8::from(z.is_finite() && *z > 0.0))),
+        );
+        let valid = ImageView::new(w, h, w, &self.valid).map_err(PipelineError::Image)?;
+        self.set
+            .replenish(gray, Some(valid))
+            .map_err(PipelineError::Features)?;
+        self.observations.clear();
+        for f in self.set.features() {
+            let (u, v) = (f64::from(f.pos[0]), f64::from(f.pos[1]));
+            if let Ok((position, cov)) =
+                feature_from_depth(u, v, 1.0, &depth_m, &self.camera, &self.depth)
+            {
+                self.observations.push(PointObservation {
+                    id: f.id,
+                    position,
+                    cov,
+                    pixel: [u, v],
+                });
+            }
+        }
+        self.est
+            .step(t, &self.observations)
+            .map_err(PipelineError::Online)
+    }
+}
+
+/// Where the estimator predicts feature `id` `dt` seconds after its last frame, in pixels.
+fn predicted_pixel(est: &OnlineEstimator, camera: &Pinhole, id: u64, dt: f64) -> Option<[f32; 2]> {
+    let p = est.predict_feature(id, dt)?;
+    let (u, v) = camera.project([p.x, p.y, p.z]).ok()?;
+    (u.is_finite() && v.is_finite()).then_some([u as f32, v as f32])
+}
