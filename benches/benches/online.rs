@@ -34,12 +34,7 @@ fn recording(features: usize) -> Option<Vec<(f64, Vec<PointObservation>)>> {
                 let obs = oracle
                     .frame(t)
                     .iter()
-                    .map(|p| PointObservation {
-                        id: p.id,
-                        position: p.position,
-                        cov: noise.covariance(p.position.z, 1.0),
-                        pixel: [p.u, p.v],
-                    })
+                    .map(|p| p.observation(&noise))
                     .collect();
                 (t, obs)
             })

@@ -46,15 +46,7 @@ fn run(scene: Scene, seed: u64) -> Run {
     for k in 0..frames {
         let t = frame_time(k, RATE);
         let points = oracle.frame(t);
-        let obs: Vec<PointObservation> = points
-            .iter()
-            .map(|p| PointObservation {
-                id: p.id,
-                position: p.position,
-                cov: noise.covariance(p.position.z, 1.0),
-                pixel: [p.u, p.v],
-            })
-            .collect();
+        let obs: Vec<PointObservation> = points.iter().map(|p| p.observation(&noise)).collect();
         let rep = est.step(t, &obs).unwrap();
         if k == 0 {
             let mut sums: BTreeMap<u8, (Vector3<f64>, f64)> = BTreeMap::new();

@@ -326,32 +326,7 @@ fn summary(scene: &PairScene, run: &Run, model: &Model, gt: &GroundTruth) -> Str
         );
     }
     for j in &model.joints {
-        let p = &j.probabilities;
-        let _ = writeln!(
-            s,
-            "joint {} -> {}: {}  (p revolute {:.3}, prismatic {:.3}, rigid {:.3}, disconnected {:.3})",
-            j.parent, j.child, j.kind, p.revolute, p.prismatic, p.rigid, p.disconnected
-        );
-        if let Some(a) = j.axis {
-            let std = j
-                .axis_std_deg
-                .map_or(String::new(), |d| format!("  ± {d:.3}°"));
-            let _ = writeln!(s, "  axis   {}{std}", fmt_vec(a));
-        }
-        if let Some(pt) = j.point {
-            let std = j
-                .point_std_m
-                .map_or(String::new(), |d| format!("  ± {:.2} mm", d * 1000.0));
-            let _ = writeln!(s, "  point  {} m{std}", fmt_vec(pt));
-        }
-        if j.kind.has_axis() {
-            let _ = writeln!(
-                s,
-                "  value  {}  ± {:.4}",
-                fmt_value(j.kind, j.value),
-                j.value_std
-            );
-        }
+        write_joint(&mut s, j);
         if let Some(m) = metrics
             .joints
             .iter()
@@ -371,6 +346,36 @@ fn summary(scene: &PairScene, run: &Run, model: &Model, gt: &GroundTruth) -> Str
         );
     }
     s
+}
+
+/// A model joint's type, probabilities, axis, point and value with their standard deviations.
+pub(crate) fn write_joint(s: &mut String, j: &ModelJoint) {
+    let p = &j.probabilities;
+    let _ = writeln!(
+        s,
+        "joint {} -> {}: {}  (p revolute {:.3}, prismatic {:.3}, rigid {:.3}, disconnected {:.3})",
+        j.parent, j.child, j.kind, p.revolute, p.prismatic, p.rigid, p.disconnected
+    );
+    if let Some(a) = j.axis {
+        let std = j
+            .axis_std_deg
+            .map_or(String::new(), |d| format!("  ± {d:.3}°"));
+        let _ = writeln!(s, "  axis   {}{std}", fmt_vec(a));
+    }
+    if let Some(pt) = j.point {
+        let std = j
+            .point_std_m
+            .map_or(String::new(), |d| format!("  ± {:.2} mm", d * 1000.0));
+        let _ = writeln!(s, "  point  {} m{std}", fmt_vec(pt));
+    }
+    if j.kind.has_axis() {
+        let _ = writeln!(
+            s,
+            "  value  {}  ± {:.4}",
+            fmt_value(j.kind, j.value),
+            j.value_std
+        );
+    }
 }
 
 pub(crate) fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint, gt: &GroundTruth) {

@@ -21,7 +21,7 @@ use vision_core::image::{gray_from_rgb_pixel, ImageView};
 use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
 use vision_core::pipeline::{Pipeline, PipelineParams};
 
-use crate::demo::{fmt_value, fmt_vec, summarise_errors};
+use crate::demo::{fmt_vec, summarise_errors, write_joint};
 use crate::eval::{axis_sign, evaluate_with, match_bodies, read_truth_masks, BodyMatch};
 use crate::formats::{
     write_json_atomic, Model, ModelBody, ModelJoint, Probabilities, Timing, MODEL_FORMAT,
@@ -111,12 +111,7 @@ impl Level {
                 *last = oracle
                     .frame(t)
                     .iter()
-                    .map(|p| PointObservation {
-                        id: p.id,
-                        position: p.position,
-                        cov: noise.covariance(p.position.z, 1.0),
-                        pixel: [p.u, p.v],
-                    })
+                    .map(|p| p.observation(noise))
                     .collect();
                 est.step(t, last).map_err(|e| anyhow!("{e}"))?;
             }
@@ -237,20 +232,6 @@ fn percentile(values: &mut [f64], q: f64) -> f64 {
     values[i.min(values.len() - 1)]
 }
 
-fn load_scene(arg: &str) -> anyhow::Result<Scene> {
-    if let Some(s) = Scene::builtin(arg) {
-        return Ok(s);
-    }
-    let path = Path::new(arg);
-    if !path.exists() {
-        bail!(
-            "{arg}: no such scene file, and not a built-in scene ({})",
-            ipercept_sim::scene::BUILTIN_NAMES.join(", ")
-        );
-    }
-    Scene::from_toml_file(path).with_context(|| format!("{arg}: invalid scene"))
-}
-
 /// Renders `scene_arg`, runs level 1 and the online estimator frame by frame, writes
 /// `OUT/model.json` and `OUT/groundtruth.json` and prints the bodies and joints with their
 /// errors against the ground truth.
@@ -258,7 +239,7 @@ fn load_scene(arg: &str) -> anyhow::Result<Scene> {
 /// # Errors
 /// An unknown scene, bad options, or an output that cannot be written.
 pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Result<()> {
-    let mut scene = load_scene(scene_arg)?;
+    let mut scene = crate::sim::load_scene(scene_arg)?;
     if let Some(seed) = opts.seed {
         scene.seed = seed;
     }
@@ -451,32 +432,7 @@ fn summary(
         let _ = writeln!(s, "body {}: {} features, {truth}", b.id, b.features);
     }
     for j in &model.joints {
-        let p = &j.probabilities;
-        let _ = writeln!(
-            s,
-            "joint {} -> {}: {}  (p revolute {:.3}, prismatic {:.3}, rigid {:.3}, disconnected {:.3})",
-            j.parent, j.child, j.kind, p.revolute, p.prismatic, p.rigid, p.disconnected
-        );
-        if let Some(a) = j.axis {
-            let std = j
-                .axis_std_deg
-                .map_or(String::new(), |d| format!("  ± {d:.3}°"));
-            let _ = writeln!(s, "  axis   {}{std}", fmt_vec(a));
-        }
-        if let Some(pt) = j.point {
-            let std = j
-                .point_std_m
-                .map_or(String::new(), |d| format!("  ± {:.2} mm", d * 1000.0));
-            let _ = writeln!(s, "  point  {} m{std}", fmt_vec(pt));
-        }
-        if j.kind.has_axis() {
-            let _ = writeln!(
-                s,
-                "  value  {}  ± {:.4}",
-                fmt_value(j.kind, j.value),
-                j.value_std
-            );
-        }
+        write_joint(&mut s, j);
     }
     for m in &metrics.joints {
         let est = model.joints.iter().find(|j| {

@@ -22,7 +22,7 @@ pub struct RenderArgs {
 }
 
 /// A built-in scene by name, else a TOML file.
-fn load_scene(arg: &str) -> anyhow::Result<Scene> {
+pub(crate) fn load_scene(arg: &str) -> anyhow::Result<Scene> {
     if let Some(scene) = Scene::builtin(arg) {
         return Ok(scene);
     }

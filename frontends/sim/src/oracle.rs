@@ -11,7 +11,9 @@ use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_pcg::Pcg64;
 
+use kinematics_core::rigid_body::FeatureNoise;
 use kinematics_core::se3::Se3;
+use vision_core::online::PointObservation;
 
 use crate::render::{kinect_depth_std_m, Renderer};
 use crate::scene::{Scene, SceneError};
@@ -61,6 +63,20 @@ pub struct OraclePoint {
     pub position: Vector3<f64>,
     /// True 3-D position (camera frame, m).
     pub truth: Vector3<f64>,
+}
+
+impl OraclePoint {
+    /// The point as level 1's output for the online estimator, with `noise`'s covariance at its
+    /// depth (tracking quality 1).
+    #[must_use]
+    pub fn observation(&self, noise: &FeatureNoise) -> PointObservation {
+        PointObservation {
+            id: self.id,
+            position: self.position,
+            cov: noise.covariance(self.position.z, 1.0),
+            pixel: [self.u, self.v],
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
