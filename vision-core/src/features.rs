@@ -102,6 +102,9 @@ pub struct FeatureSet {
     points: Vec<[f32; 2]>,
     tracks: Vec<Track>,
     new_corners: Vec<[f32; 2]>,
+    /// Buckets `(columns, rows)` for [`FeatureSet::set_grid`]; `(0, 0)` = off.
+    grid: (usize, usize),
+    cell_counts: Vec<usize>,
 }
 
 impl FeatureSet {
@@ -117,7 +120,22 @@ impl FeatureSet {
             points: Vec::with_capacity(target),
             tracks: Vec::with_capacity(target),
             new_corners: Vec::with_capacity(target),
+            grid: (0, 0),
+            cell_counts: Vec::new(),
         }
+    }
+
+    /// Spreads new features over a `columns × rows` grid: [`FeatureSet::replenish`] first fills
+    /// each cell up to its share of the target (strongest corners first), and only then takes
+    /// the remaining strongest corners anywhere. Without it (the default, or `(0, 0)`) corners
+    /// are taken strongest first over the whole image, as OpenCV does, and crowd onto the most
+    /// textured surfaces.
+    pub fn set_grid(&mut self, columns: usize, rows: usize) {
+        self.grid = if columns == 0 || rows == 0 {
+            (0, 0)
+        } else {
+            (columns, rows)
+        };
     }
 
     /// The live features.
@@ -219,21 +237,125 @@ impl FeatureSet {
                 }
             }
         }
+        let (cols, rows) = self.grid;
+        // With a grid, look at more candidates than needed so weak cells have some to take.
+        let candidates = if cols > 0 { 10 * missing } else { missing };
         self.new_corners.clear();
-        self.new_corners.resize(missing, [0.0; 2]);
+        self.new_corners.resize(candidates, [0.0; 2]);
         let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
         let n = self
             .detector
             .detect(image, Some(mask_view), &mut self.new_corners)?;
-        for &pos in &self.new_corners[..n] {
-            self.features.push(Feature {
-                id: self.next_id,
-                pos,
-                age: 0,
-                error: 0.0,
-            });
-            self.next_id += 1;
+        if cols == 0 {
+            for i in 0..n {
+                let pos = self.new_corners[i];
+                self.push_new(pos);
+            }
+            return Ok(n);
         }
-        Ok(n)
+        let cell = |p: [f32; 2]| {
+            let cx = ((p[0].max(0.0) as usize) * cols / w.max(1)).min(cols - 1);
+            let cy = ((p[1].max(0.0) as usize) * rows / h.max(1)).min(rows - 1);
+            cy * cols + cx
+        };
+        self.cell_counts.clear();
+        self.cell_counts.resize(cols * rows, 0);
+        for f in &self.features {
+            self.cell_counts[cell(f.pos)] += 1;
+        }
+        let quota = self.target.div_ceil(cols * rows);
+        let mut added = 0;
+        // First each cell up to its quota, then the strongest of the rest; a taken candidate is
+        // marked by a NaN so the second pass skips it.
+        for i in 0..n {
+            if added == missing {
+                break;
+            }
+            let pos = self.new_corners[i];
+            let c = cell(pos);
+            if self.cell_counts[c] < quota {
+                self.cell_counts[c] += 1;
+                self.push_new(pos);
+                self.new_corners[i] = [f32::NAN; 2];
+                added += 1;
+            }
+        }
+        for i in 0..n {
+            if added == missing {
+                break;
+            }
+            let pos = self.new_corners[i];
+            if !pos[0].is_nan() {
+                self.push_new(pos);
+                added += 1;
+            }
+        }
+        Ok(added)
+    }
+
+    fn push_new(&mut self, pos: [f32; 2]) {
+        self.features.push(Feature {
+            id: self.next_id,
+            pos,
+            age: 0,
+            error: 0.0,
+        });
+        self.next_id += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::vec::Vec;
+
+    /// 320×80: a strong checker (contrast 200) on the left half, a weak one (contrast 30) on the
+    /// right; 10 px cells.
+    fn two_textures() -> Vec<u8> {
+        (0..320 * 80)
+            .map(|i| {
+                let (x, y) = (i % 320, i / 320);
+                let on = ((x / 10) + (y / 10)) % 2 == 0;
+                match (x < 160, on) {
+                    (true, true) => 228,
+                    (true, false) => 28,
+                    (false, true) => 143,
+                    (false, false) => 113,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_grid_spreads_new_features_over_weak_texture_too() {
+        let img = two_textures();
+        let view = ImageView::new(320, 80, 320, &img).unwrap();
+        let right = |set: &FeatureSet| set.features().iter().filter(|f| f.pos[0] > 165.0).count();
+        let mut plain = FeatureSet::new(40, CornerParams::default());
+        plain.replenish(view, None).unwrap();
+        assert_eq!(plain.features().len(), 40);
+        assert_eq!(
+            right(&plain),
+            0,
+            "strongest first: all on the strong texture"
+        );
+        let mut spread = FeatureSet::new(40, CornerParams::default());
+        spread.set_grid(4, 2);
+        assert_eq!(spread.replenish(view, None).unwrap(), 40);
+        assert!(
+            right(&spread) >= 15,
+            "{} on the weak texture",
+            right(&spread)
+        );
+        // Ids stay unique and the minimum distance holds between the new features.
+        let min_d = CornerParams::default().min_distance_px;
+        let f = spread.features();
+        for (i, a) in f.iter().enumerate() {
+            for b in &f[i + 1..] {
+                assert_ne!(a.id, b.id);
+                let d = ((a.pos[0] - b.pos[0]).powi(2) + (a.pos[1] - b.pos[1]).powi(2)).sqrt();
+                assert!(d >= min_d - 1e-3, "{d}");
+            }
+        }
     }
 }

@@ -175,6 +175,9 @@ pub struct BodySummary {
     pub born_frame: usize,
 }
 
+/// Velocity standard deviation (rad/s and m/s) of a fixed camera's environment.
+const ENVIRONMENT_VELOCITY_STD: f64 = 1e-4;
+
 /// Frames of body pose history kept for assigning new features.
 const POSE_HISTORY: usize = 32;
 
@@ -462,16 +465,18 @@ impl OnlineEstimator {
         let cov = self.features[&seen[0]].cov;
         // A fixed camera's environment is at rest and stays so.
         let velocity_std = match self.params.environment_accel_psd {
-            Some(_) => [1e-4, 1e-4],
+            Some(_) => [ENVIRONMENT_VELOCITY_STD; 2],
             None => self.params.birth_velocity_std,
         };
         if self.est.add_body(0, &births, cov, velocity_std).is_err() {
             return;
         }
         if let Some([angular, linear]) = self.params.environment_accel_psd {
+            // Its "sudden stop" must not hand it a moving body's velocity uncertainty either.
             let env = RigidBodyParams {
                 angular_accel_psd: angular,
                 linear_accel_psd: linear,
+                stop_velocity_std: [ENVIRONMENT_VELOCITY_STD; 2],
                 ..self.params.rigid
             };
             let _ = self.est.set_body_params(0, env);

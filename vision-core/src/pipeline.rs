@@ -25,6 +25,9 @@ pub struct PipelineParams {
     pub klt: KltParams,
     /// Corner detection for new features.
     pub corners: CornerParams,
+    /// New features are spread over this grid `(columns, rows)` ([`FeatureSet::set_grid`];
+    /// default 8×6, `(0, 0)` = strongest first anywhere, as OpenCV).
+    pub grid: (usize, usize),
     /// Depth sampling and rejection.
     pub depth: DepthParams,
     /// Levels 2–3.
@@ -37,6 +40,7 @@ impl Default for PipelineParams {
             features: 150,
             klt: KltParams::default(),
             corners: CornerParams::default(),
+            grid: (8, 6),
             depth: DepthParams::default(),
             online: OnlineParams::default(),
         }
@@ -102,9 +106,11 @@ impl Pipeline {
     /// # Errors
     /// [`PipelineError::Klt`] for invalid KLT parameters.
     pub fn new(params: &PipelineParams, camera: Pinhole) -> Result<Self, PipelineError> {
+        let mut set = FeatureSet::new(params.features, params.corners);
+        set.set_grid(params.grid.0, params.grid.1);
         Ok(Self {
             tracker: KltTracker::new(params.klt).map_err(PipelineError::Klt)?,
-            set: FeatureSet::new(params.features, params.corners),
+            set,
             camera,
             depth: params.depth,
             est: OnlineEstimator::new(params.online),

@@ -333,7 +333,11 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
                 let m = frame.mask.get(i).copied().unwrap_or(NO_BODY);
                 *per.entry(b).or_default().entry(m).or_default() += 1;
             }
-            eprintln!("t {t:.2}: {} observations {per:?}", obs.len());
+            eprintln!(
+                "t {t:.2}: {} observations {per:?} body0 moved {:.4} m",
+                obs.len(),
+                est.body_state(0).map_or(0.0, |s| s.pose.translation.norm())
+            );
             let (now, then) = (scene.cam_from_bodies(t), scene.cam_from_bodies(0.0));
             for b in est.bodies().filter(|b| b.id > 0) {
                 // Compared with the true body that most of its features are on.

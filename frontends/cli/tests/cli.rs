@@ -150,8 +150,8 @@ fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
 
 /// `ipercept demo` with no arguments: the cabinet scene online with KLT features, into
 /// `./ipercept-out`, with timing; `eval` of what it wrote matches an estimated body to the drawer
-/// through its pixel samples. (With 150 KLT features the corners crowd onto the drawer's checker
-/// and the environment keeps too few for its joints to be scored: see the issue notes.)
+/// through its pixel samples and finds it prismatic within 2° and 5 mm. (The door's smooth
+/// texture gets too few corners for it to be found yet: see the issue notes.)
 #[test]
 fn demo_defaults_to_the_cabinet_with_klt() {
     let dir = scratch("demo-cabinet");
@@ -169,6 +169,10 @@ fn demo_defaults_to_the_cabinet_with_klt() {
     let drawer = &m["bodies"][2];
     assert!(!drawer["matched"].as_array().unwrap().is_empty(), "{m}");
     assert!(drawer["pixel_agreement"].as_f64().unwrap() > 0.9, "{m}");
+    let joint = &m["joints"][1];
+    assert_eq!(joint["estimated_type"], "prismatic", "{m}");
+    assert!(joint["axis_error_deg"].as_f64().unwrap() < 2.0, "{m}");
+    assert!(joint["value_rms"].as_f64().unwrap() < 0.005, "{m}");
     let _ = fs::remove_dir_all(&dir);
 }
 
@@ -188,8 +192,7 @@ fn demo_cabinet_with_the_oracle_tracker_finds_both_joints() {
 }
 
 /// The whole pipeline (rendered images, KLT, depth, levels 2–3) on the drawer: prismatic within
-/// the issue's 2°. (The joint value RMS, 5.5 mm here, does not yet meet the issue's 5 mm: the
-/// issue stays open on it.)
+/// the issue's 2°, joint value RMS within 5 mm after convergence.
 #[test]
 fn demo_drawer_with_klt_is_prismatic_and_accurate() {
     let dir = scratch("demo-drawer-klt");
@@ -198,6 +201,7 @@ fn demo_drawer_with_klt_is_prismatic_and_accurate() {
     let joint = &m["joints"][0];
     assert_eq!(joint["estimated_type"], "prismatic", "{m}");
     assert!(joint["axis_error_deg"].as_f64().unwrap() < 2.0, "{m}");
+    assert!(joint["value_rms"].as_f64().unwrap() < 0.005, "{m}");
     let _ = fs::remove_dir_all(&dir);
 }
 
