@@ -380,11 +380,7 @@ impl MultiBodyEstimator {
         birth: Vector3<f64>,
         birth_cov: Matrix3<f64>,
     ) -> Result<usize, MultiBodyError> {
-        let body = self
-            .bodies
-            .iter_mut()
-            .find(|b| b.id == id)
-            .ok_or(MultiBodyError::UnknownBody { id })?;
+        let body = self.body_mut(id)?;
         body.features.push(FeatureObservation {
             birth,
             birth_cov,
@@ -407,11 +403,7 @@ impl MultiBodyEstimator {
         birth: Vector3<f64>,
         birth_cov: Matrix3<f64>,
     ) -> Result<(), MultiBodyError> {
-        let body = self
-            .bodies
-            .iter_mut()
-            .find(|b| b.id == id)
-            .ok_or(MultiBodyError::UnknownBody { id })?;
+        let body = self.body_mut(id)?;
         let expected = body.features.len();
         let f = body
             .features
@@ -439,13 +431,16 @@ impl MultiBodyEstimator {
         id: usize,
         params: RigidBodyParams,
     ) -> Result<(), MultiBodyError> {
-        let body = self
-            .bodies
-            .iter_mut()
-            .find(|b| b.id == id)
-            .ok_or(MultiBodyError::UnknownBody { id })?;
+        let body = self.body_mut(id)?;
         body.filter.set_params(params);
         Ok(())
+    }
+
+    fn body_mut(&mut self, id: usize) -> Result<&mut TrackedBody, MultiBodyError> {
+        self.bodies
+            .iter_mut()
+            .find(|b| b.id == id)
+            .ok_or(MultiBodyError::UnknownBody { id })
     }
 
     /// Number of feature slots of body `id`.

@@ -192,14 +192,10 @@ const GATE_SIGMAS: f64 = 4.0;
 fn sigma(cov: &Matrix3<f64>) -> f64 {
     let v = cov.trace() / 3.0;
     if v.is_finite() && v > 0.0 {
-        libm_sqrt(v)
+        kinematics_core::math::sqrt(v)
     } else {
         0.0
     }
-}
-
-fn libm_sqrt(x: f64) -> f64 {
-    kinematics_core::math::sqrt(x)
 }
 
 #[derive(Debug, Clone)]

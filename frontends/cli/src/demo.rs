@@ -10,7 +10,7 @@ use anyhow::anyhow;
 use clap::ValueEnum;
 use ipercept_sim::harness::{CHILD, PARENT};
 use ipercept_sim::points::{PairScene, SceneKind, Trajectory};
-use kinematics_core::joints::{JointEstimate, JointKind, JointParams, SelectionParams};
+use kinematics_core::joints::{JointEstimate, JointKind, JointPair, JointParams, SelectionParams};
 use kinematics_core::multi_body::{FeatureSample, MultiBodyError, MultiBodyEstimator};
 use kinematics_core::rigid_body::RigidBodyParams;
 use kinematics_core::se3::Se3;
@@ -176,8 +176,48 @@ fn track(scene: &PairScene, traj: &Trajectory) -> anyhow::Result<Run> {
     Ok(run)
 }
 
-fn arr(v: &Vector3<f64>) -> [f64; 3] {
+pub(crate) fn arr(v: &Vector3<f64>) -> [f64; 3] {
     [v.x, v.y, v.z]
+}
+
+/// A pair's `model.json` joint: its most likely type's estimate, and the trajectory of that type's
+/// values at `timestamps` (with `per_frame[k]` the estimates of every type at `timestamps[k]`),
+/// all measured along the final axis.
+pub(crate) fn model_joint(
+    parent: usize,
+    child: usize,
+    pair: &JointPair,
+    timestamps: &[f64],
+    per_frame: &[[JointEstimate; 4]],
+) -> ModelJoint {
+    let kind = pair.most_likely();
+    let e = pair.estimate(kind);
+    let trajectory = timestamps
+        .iter()
+        .zip(per_frame)
+        .map(|(t, per_kind)| {
+            let f = &per_kind[kind.index()];
+            let sign = match (f.axis, e.axis) {
+                (Some(a), Some(b)) => axis_sign(arr(&a), arr(&b)),
+                _ => 1.0,
+            };
+            // `+ 0.0` turns the -0.0 of a flipped zero into 0.0 in the file.
+            (*t, sign * f.value + 0.0)
+        })
+        .collect();
+    ModelJoint {
+        parent,
+        child,
+        kind: kind.into(),
+        axis: e.axis.map(|a| arr(&a)),
+        point: e.point.map(|p| arr(&p)),
+        axis_std_deg: e.axis_std_deg(),
+        point_std_m: e.point_std_m(),
+        probabilities: Probabilities::from_core(pair.probabilities()),
+        value: e.value,
+        value_std: e.value_std,
+        trajectory,
+    }
 }
 
 fn model_from_run(run: &Run) -> Model {
@@ -197,37 +237,13 @@ fn model_from_run(run: &Run) -> Model {
         .iter()
         .filter_map(|track| {
             let pair = run.estimator.model().pair(track.parent, track.child)?;
-            let kind = pair.most_likely();
-            let e = pair.estimate(kind);
-            // Joint values are measured along the filter's axis at that frame; report them all
-            // along the final axis.
-            let trajectory = run
-                .timestamps
-                .iter()
-                .zip(&track.per_frame)
-                .map(|(t, per_kind)| {
-                    let f = &per_kind[kind.index()];
-                    let sign = match (f.axis, e.axis) {
-                        (Some(a), Some(b)) => axis_sign(arr(&a), arr(&b)),
-                        _ => 1.0,
-                    };
-                    // `+ 0.0` turns the -0.0 of a flipped zero into 0.0 in the file.
-                    (*t, sign * f.value + 0.0)
-                })
-                .collect();
-            Some(ModelJoint {
-                parent: track.parent,
-                child: track.child,
-                kind: kind.into(),
-                axis: e.axis.map(|a| arr(&a)),
-                point: e.point.map(|p| arr(&p)),
-                axis_std_deg: e.axis_std_deg(),
-                point_std_m: e.point_std_m(),
-                probabilities: Probabilities::from_core(pair.probabilities()),
-                value: e.value,
-                value_std: e.value_std,
-                trajectory,
-            })
+            Some(model_joint(
+                track.parent,
+                track.child,
+                pair,
+                &run.timestamps,
+                &track.per_frame,
+            ))
         })
         .collect();
     Model {

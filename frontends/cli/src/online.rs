@@ -15,17 +15,14 @@ use ipercept_sim::render::{Renderer, NO_BODY};
 use ipercept_sim::scene::{NoiseLevel, Scene};
 use kinematics_core::joints::{JointEstimate, JointKind};
 use kinematics_core::rigid_body::FeatureNoise;
-use nalgebra::Vector3;
 use vision_core::camera::Pinhole;
 use vision_core::image::{gray_from_rgb_pixel, ImageView};
-use vision_core::online::{OnlineEstimator, OnlineParams, PointObservation};
-use vision_core::pipeline::{Pipeline, PipelineParams};
+use vision_core::online::{OnlineError, OnlineEstimator, OnlineParams, PointObservation};
+use vision_core::pipeline::{Pipeline, PipelineError, PipelineParams};
 
-use crate::demo::{fmt_vec, summarise_errors, write_joint};
-use crate::eval::{axis_sign, evaluate_with, match_bodies, read_truth_masks, BodyMatch};
-use crate::formats::{
-    write_json_atomic, Model, ModelBody, ModelJoint, Probabilities, Timing, MODEL_FORMAT,
-};
+use crate::demo::{model_joint, summarise_errors, write_joint};
+use crate::eval::{evaluate_with, match_bodies, read_truth_masks, BodyMatch};
+use crate::formats::{write_json_atomic, Model, ModelBody, Timing, MODEL_FORMAT};
 
 /// How level 1 gets its features.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -100,7 +97,7 @@ impl Level {
                 fill_gray(gray);
                 let g = ImageView::new(w, h, w, gray)?;
                 let d = ImageView::new(w, h, w, depth_m)?;
-                pipeline.process(t, g, d).map_err(|e| anyhow!("{e}"))?;
+                pipeline.process(t, g, d)?;
             }
             Self::Oracle {
                 oracle,
@@ -113,7 +110,7 @@ impl Level {
                     .iter()
                     .map(|p| p.observation(noise))
                     .collect();
-                est.step(t, last).map_err(|e| anyhow!("{e}"))?;
+                est.step(t, last)?;
             }
         }
         Ok(())
@@ -160,10 +157,6 @@ impl Recorder {
     }
 }
 
-fn arr(v: &Vector3<f64>) -> [f64; 3] {
-    [v.x, v.y, v.z]
-}
-
 fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
     let bodies = est
         .bodies()
@@ -179,39 +172,17 @@ fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
         .joints()
         .filter_map(|j| {
             let pair = est.model().pair(j.parent, j.child)?;
-            let kind = pair.most_likely();
-            let e = pair.estimate(kind);
-            let trajectory = rec
+            let (first, per_frame) = rec
                 .pairs
                 .get(&(j.parent, j.child))
-                .map(|(first, per_frame)| {
-                    rec.timestamps[*first..]
-                        .iter()
-                        .zip(per_frame)
-                        .map(|(t, per_kind)| {
-                            let f = &per_kind[kind.index()];
-                            let sign = match (f.axis, e.axis) {
-                                (Some(a), Some(b)) => axis_sign(arr(&a), arr(&b)),
-                                _ => 1.0,
-                            };
-                            (*t, sign * f.value + 0.0)
-                        })
-                        .collect()
-                })
-                .unwrap_or_default();
-            Some(ModelJoint {
-                parent: j.parent,
-                child: j.child,
-                kind: kind.into(),
-                axis: e.axis.map(|a| arr(&a)),
-                point: e.point.map(|p| arr(&p)),
-                axis_std_deg: e.axis_std_deg(),
-                point_std_m: e.point_std_m(),
-                probabilities: Probabilities::from_core(pair.probabilities()),
-                value: e.value,
-                value_std: e.value_std,
-                trajectory,
-            })
+                .map_or((0, &[][..]), |(first, f)| (*first, f.as_slice()));
+            Some(model_joint(
+                j.parent,
+                j.child,
+                pair,
+                &rec.timestamps[first.min(rec.timestamps.len())..],
+                per_frame,
+            ))
         })
         .collect();
     Model {
@@ -220,6 +191,16 @@ fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
         bodies,
         joints,
         timing: Some(timing),
+    }
+}
+
+/// The rates of a run from its per-frame times (ms).
+fn timing(frames: usize, mut pipeline_ms: Vec<f64>, mut io_ms: Vec<f64>) -> Timing {
+    Timing {
+        frames,
+        pipeline_ms_median: percentile(&mut pipeline_ms, 0.5),
+        pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
+        io_ms_median: percentile(&mut io_ms, 0.5),
     }
 }
 
@@ -372,12 +353,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     if tty {
         eprintln!();
     }
-    let timing = Timing {
-        frames,
-        pipeline_ms_median: percentile(&mut pipeline_ms.clone(), 0.5),
-        pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
-        io_ms_median: percentile(&mut io_ms, 0.5),
-    };
+    let timing = timing(frames, pipeline_ms, io_ms);
     let model = model_from(level.estimator(), &rec, timing);
     // Estimated bodies to true ones through the true masks under their pixel samples, as
     // `ipercept eval` does.
@@ -510,9 +486,13 @@ pub fn run_recording(
         let rgb = frame.rgb.data();
         let fill = |g: &mut Vec<u8>| g.extend(rgb.iter().map(|&p| gray_from_rgb_pixel(p)));
         if let Err(e) = level.process(frame.t_secs, size, fill, frame.depth_m.data()) {
-            // A timestamp out of order is skipped, as the reader skips bad list lines; other
-            // failures end the run.
-            if e.to_string().contains("comes before") {
+            // A timestamp out of order is skipped, as the reader skips bad list lines (the
+            // estimator is unchanged then); other failures end the run.
+            let out_of_order = matches!(
+                e.downcast_ref::<PipelineError>(),
+                Some(PipelineError::Online(OnlineError::TimeBackwards { .. }))
+            );
+            if out_of_order {
                 eprintln!("warning: frame {k} skipped: {e}");
             } else {
                 failure = Some(e.context(format!("frame {k}")));
@@ -529,12 +509,7 @@ pub fn run_recording(
     if tty {
         eprintln!();
     }
-    let timing = Timing {
-        frames: k,
-        pipeline_ms_median: percentile(&mut pipeline_ms.clone(), 0.5),
-        pipeline_ms_p95: percentile(&mut pipeline_ms, 0.95),
-        io_ms_median: percentile(&mut io_ms, 0.5),
-    };
+    let timing = timing(k, pipeline_ms, io_ms);
     let model = model_from(level.estimator(), &rec, timing);
     let model_path = out.join("model.json");
     write_json_atomic(&model_path, &model)?;
@@ -547,13 +522,7 @@ pub fn run_recording(
         timing.pipeline_ms_median
     );
     for j in &model.joints {
-        let _ = writeln!(s, "joint {} -> {}: {}", j.parent, j.child, j.kind);
-        if let Some(a) = j.axis {
-            let _ = writeln!(s, "  axis   {}", fmt_vec(a));
-        }
-        if let Some(p) = j.point {
-            let _ = writeln!(s, "  point  {} m", fmt_vec(p));
-        }
+        write_joint(&mut s, j);
     }
     print!("{s}");
     println!("wrote {}", model_path.display());

@@ -17,7 +17,7 @@ use nalgebra::Vector3;
 
 use kinematics_core::se3::Se3;
 
-use crate::scene::{Body, Joint, Pose, Primitive, Scene, Shape, Texture};
+use crate::scene::{free_keyframe, Body, Joint, Pose, Primitive, Scene, Shape, Texture};
 
 /// Largest distance (m) between the hand and a handle for [`SimArm::grasp`] to succeed.
 pub const GRASP_TOL_M: f64 = 0.01;
@@ -281,15 +281,7 @@ impl SimArm {
         let xi = (self.world_from_hand * self.rest.inverse()).log();
         if let Some(hand) = scene.bodies.get_mut(self.hand) {
             hand.free_keyframes.retain(|k| k[0] < t);
-            hand.free_keyframes.push([
-                t,
-                xi.angular.x,
-                xi.angular.y,
-                xi.angular.z,
-                xi.linear.x,
-                xi.linear.y,
-                xi.linear.z,
-            ]);
+            hand.free_keyframes.push(free_keyframe(t, &xi));
         }
         self.t = t;
         Ok(ArmStep {
@@ -342,24 +334,8 @@ fn drive(
             let xi = (d * body.pose.to_se3().inverse()).log();
             body.free_keyframes.retain(|k| k[0] < t0);
             let now = body.free_twist(t0);
-            body.free_keyframes.push([
-                t0,
-                now.angular.x,
-                now.angular.y,
-                now.angular.z,
-                now.linear.x,
-                now.linear.y,
-                now.linear.z,
-            ]);
-            body.free_keyframes.push([
-                t,
-                xi.angular.x,
-                xi.angular.y,
-                xi.angular.z,
-                xi.linear.x,
-                xi.linear.y,
-                xi.linear.z,
-            ]);
+            body.free_keyframes.push(free_keyframe(t0, &now));
+            body.free_keyframes.push(free_keyframe(t, &xi));
             return (world_from_parent * d, None, false);
         }
         Joint::Fixed => None,

@@ -536,6 +536,21 @@ pub fn interpolate_keyframes<const N: usize>(keys: &[[f64; N]], t: f64) -> [f64;
     out
 }
 
+/// A free joint's keyframe `[t, ωx, ωy, ωz, vx, vy, vz]` for twist `xi` at `t` (the inverse of
+/// [`Body::free_twist`] at a keyframe).
+#[must_use]
+pub fn free_keyframe(t: f64, xi: &Twist) -> [f64; 7] {
+    [
+        t,
+        xi.angular.x,
+        xi.angular.y,
+        xi.angular.z,
+        xi.linear.x,
+        xi.linear.y,
+        xi.linear.z,
+    ]
+}
+
 impl Body {
     /// Joint value at `t` (rad or m; 0 for fixed and free joints).
     #[must_use]
@@ -932,16 +947,7 @@ fn pushed(name: &str, pose: Pose, poses: &[(f64, Se3)], shapes: Vec<Shape>) -> B
         .iter()
         .map(|(t, d)| {
             // `parent_from_body = exp(ξ) · pose`, so ξ = log(D) for a displacement D of the body.
-            let xi = d.log();
-            [
-                *t,
-                xi.angular.x,
-                xi.angular.y,
-                xi.angular.z,
-                xi.linear.x,
-                xi.linear.y,
-                xi.linear.z,
-            ]
+            free_keyframe(*t, &d.log())
         })
         .collect();
     Body {
