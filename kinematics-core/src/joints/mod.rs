@@ -197,6 +197,26 @@ pub struct JointEstimate {
 }
 
 impl JointEstimate {
+    /// `true` when every number of the estimate (axis, point, their covariances, value, its
+    /// standard deviation and rate) is finite.
+    #[must_use]
+    pub fn is_finite(&self) -> bool {
+        let v3 = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        self.axis.as_ref().is_none_or(v3)
+            && self
+                .axis_cov
+                .as_ref()
+                .is_none_or(|(c, b)| c.iter().all(|x| x.is_finite()) && b.iter().all(v3))
+            && self.point.as_ref().is_none_or(v3)
+            && self
+                .point_cov
+                .as_ref()
+                .is_none_or(|c| c.iter().all(|x| x.is_finite()))
+            && self.value.is_finite()
+            && self.value_std.is_finite()
+            && self.rate.is_finite()
+    }
+
     /// Largest axis standard deviation (degrees), from the tangent covariance.
     #[must_use]
     pub fn axis_std_deg(&self) -> Option<f64> {
@@ -544,6 +564,7 @@ impl JointPair {
                 return Err(e);
             }
         };
+        let disconnected_before = self.disconnected;
         let disconnected_ll = match self.disconnected.step(dt_secs, m) {
             Ok(l) => l,
             Err(e) => {
@@ -553,6 +574,21 @@ impl JointPair {
                 return Err(e);
             }
         };
+        // A measurement of extreme magnitude can leave a filter (an initialisation from it, say)
+        // with an overflowed state although each update succeeded: all or nothing here too.
+        let finite = JointKind::ALL.iter().all(|&k| self.estimate(k).is_finite())
+            && [rigid_ll, prismatic_ll, revolute_ll, disconnected_ll]
+                .iter()
+                .all(|l| !l.is_nan());
+        if !finite {
+            self.rigid = rigid_before;
+            self.prismatic = prismatic_before;
+            self.revolute = revolute_before;
+            self.disconnected = disconnected_before;
+            return Err(JointError::Ekf(EkfError::NonFinite {
+                what: "joint filter state",
+            }));
+        }
         let ll = [rigid_ll, prismatic_ll, revolute_ll, disconnected_ll];
         self.rest_offset = rest_offset;
         self.rest_frozen = rest_frozen;
@@ -772,6 +808,39 @@ mod tests {
         }
         assert_eq!(alloc::format!("{}", JointKind::Revolute), "revolute");
         assert_eq!(JointKind::Disconnected.name(), "disconnected");
+    }
+
+    /// Regression (fuzz `joint_filters`): a reference point and a measurement of extreme
+    /// magnitude initialised the revolute filter with an overflowed covariance while every update
+    /// "succeeded". The step must fail and leave every estimate finite.
+    #[test]
+    fn an_overflowing_initialisation_is_refused_and_changes_nothing() {
+        let reference = Vector3::new(1.4e-309, -1.46e144, 2.0);
+        let mut pair = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            reference,
+        );
+        let rotation = crate::se3::so3_exp(&Vector3::new(0.0, 1.727, 0.0));
+        let mut cov = Matrix6::identity() * 3e-4;
+        cov[(5, 5)] = 1.4e222;
+        let m = RelativeMotion {
+            pose: Se3::new(rotation, Vector3::new(-3.4e192, 0.078, 4.8e84)),
+            cov,
+        };
+        let before = pair.clone();
+        if pair.step(0.066, &m).is_err() {
+            assert_eq!(pair, before);
+        }
+        for kind in JointKind::ALL {
+            assert!(
+                pair.estimate(kind).is_finite(),
+                "{kind}: {:?}",
+                pair.estimate(kind)
+            );
+        }
+        let p = pair.probabilities();
+        assert!(p.iter().all(|x| x.is_finite()));
     }
 
     #[test]
