@@ -828,7 +828,7 @@ mod tests {
             pose: Se3::new(rotation, Vector3::new(-3.4e192, 0.078, 4.8e84)),
             cov,
         };
-        let before = pair.clone();
+        let before = pair;
         if pair.step(0.066, &m).is_err() {
             assert_eq!(pair, before);
         }
