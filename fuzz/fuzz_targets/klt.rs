@@ -94,6 +94,7 @@ fn run(data: &[u8]) {
     let corner_params = CornerParams {
         quality_level: b.f64_in(0.0, 1.0) as f32,
         min_distance_px: b.f64_in(0.0, 20.0) as f32,
+        ..CornerParams::default()
     };
     let max_corners = b.below_or_eq(MAX_CORNERS);
     let masked = b.bool();

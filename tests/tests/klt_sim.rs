@@ -114,6 +114,7 @@ fn evaluate(scene: &Scene, times: &[f64], dt: f64) -> Errors {
     let mut detector = CornerDetector::new(CornerParams {
         quality_level: 0.005,
         min_distance_px: 8.0,
+        ..CornerParams::default()
     });
     let mut tracker = KltTracker::new(KltParams::default()).unwrap();
     let mut e = Errors::default();

@@ -7,6 +7,10 @@
 //! mask (when given) is non-zero there. Corners are taken strongest first; a corner closer than
 //! `min_distance_px` to one already taken is skipped; at most `out.len()` are returned.
 //!
+//! Beyond OpenCV, [`CornerParams::cells`] makes the quality level local: each pixel is compared
+//! with the best score of its grid cell (and ranked by that ratio), above a global floor, so
+//! weakly textured surfaces get corners beside strongly textured ones.
+//!
 //! Gradients, products and box sums are exact integers; only the eigenvalue is `f32` (exact up
 //! to its rounding, since box sums stay below 2²⁴).
 //!
@@ -44,6 +48,14 @@ pub struct CornerParams {
     /// Minimum Euclidean distance between returned corners, px (default 10; values below 1 turn
     /// the check off, as OpenCV).
     pub min_distance_px: f32,
+    /// Local quality `(columns, rows)`: with a grid, the image is cut into these cells and a
+    /// corner's score is compared with the best score *of its cell* (and corners are ranked by
+    /// that relative score), so a weakly textured surface next to a checkerboard still gets
+    /// corners. Default `(0, 0)`: one global best, exactly OpenCV's semantics.
+    pub cells: (usize, usize),
+    /// With cells, a corner must also score at least this fraction of the global best, so flat
+    /// cells (sensor noise only) give none (default 0.0005; ignored without cells).
+    pub floor_level: f32,
 }
 
 impl Default for CornerParams {
@@ -51,6 +63,8 @@ impl Default for CornerParams {
         Self {
             quality_level: 0.01,
             min_distance_px: 10.0,
+            cells: (0, 0),
+            floor_level: 0.0005,
         }
     }
 }
@@ -110,9 +124,20 @@ impl CornerParams {
                 field: "min_distance_px",
             });
         }
+        if !(self.floor_level >= 0.0 && self.floor_level <= 1.0) {
+            return Err(CornerError::BadParams {
+                field: "floor_level",
+            });
+        }
+        if self.cells.0.saturating_mul(self.cells.1) > MAX_CELLS {
+            return Err(CornerError::BadParams { field: "cells" });
+        }
         Ok(())
     }
 }
+
+/// Most quality cells (a grid finer than this is no longer "local quality" but noise).
+const MAX_CELLS: usize = 1 << 16;
 
 /// Candidates sorted per round: a multiple of the requested count, so that most calls sort only
 /// a small part of all local maxima.
@@ -140,6 +165,7 @@ pub struct CornerDetector {
     candidates: Vec<u64>,
     cell_head: Vec<u32>,
     cell_next: Vec<u32>,
+    quality_best: Vec<f32>,
 }
 
 /// Reflect-101 row/column index for `i ∈ [-1, n]`.
@@ -350,12 +376,40 @@ impl CornerDetector {
                 }
             }
         }
-        let thresh = max * self.params.quality_level;
         if max <= 0.0 {
             return Ok(0);
         }
-        // Local maxima above the threshold, keyed by score (positive f32 bits sort as integers)
-        // and index, so that sorting keys sorts by score.
+        let (cols, rows) = self.params.cells;
+        let local = cols > 0 && rows > 0;
+        let (cols, rows) = if local { (cols, rows) } else { (1, 1) };
+        let cell_of = |x: usize, y: usize| (y * rows / h) * cols + x * cols / w;
+        // Best score per quality cell (one cell = the global best without local quality).
+        self.quality_best.clear();
+        self.quality_best.resize(cols * rows, 0.0);
+        if local {
+            for y in 0..h {
+                let row = &self.eig[y * w..y * w + w];
+                let mrow = mask.as_ref().and_then(|m| m.row(y));
+                for (x, &v) in row.iter().enumerate() {
+                    if mrow.is_some_and(|m| m[x] == 0) {
+                        continue;
+                    }
+                    let c = cell_of(x, y);
+                    if v > self.quality_best[c] {
+                        self.quality_best[c] = v;
+                    }
+                }
+            }
+        } else {
+            self.quality_best[0] = max;
+        }
+        let floor = if local {
+            max * self.params.floor_level
+        } else {
+            0.0
+        };
+        // Local maxima above the threshold, keyed by score relative to their cell's best
+        // (positive f32 bits sort as integers) and index, so that sorting keys sorts by score.
         self.candidates.clear();
         for y in 1..h - 1 {
             let (r0, r1, r2) = (
@@ -366,8 +420,9 @@ impl CornerDetector {
             let mrow = mask.as_ref().and_then(|m| m.row(y));
             for x in 1..w - 1 {
                 let v = r1[x];
+                let best = self.quality_best[if local { cell_of(x, y) } else { 0 }];
                 // Scores come from integers and are never NaN.
-                if v <= thresh {
+                if v <= best * self.params.quality_level || v <= floor {
                     continue;
                 }
                 if v < r1[x - 1]
@@ -387,9 +442,10 @@ impl CornerDetector {
                     }
                 }
                 let idx = (y * w + x) as u32;
+                let key = if local { v / best } else { v };
                 // Ties: the lower index first (the inverted index sorts descending with the score).
                 self.candidates
-                    .push((u64::from(v.to_bits()) << 32) | u64::from(!idx));
+                    .push((u64::from(key.to_bits()) << 32) | u64::from(!idx));
             }
         }
         Ok(self.select(w, h, out))
@@ -454,5 +510,92 @@ impl CornerDetector {
             start += take;
         }
         n
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use alloc::vec;
+
+    /// 240×80: a strong checker (contrast 200) left, a faint one (contrast 12, below 1 % of the
+    /// strong score) in the middle, and flat gray with ±1 dither right; 10 px squares.
+    fn three_surfaces() -> Vec<u8> {
+        (0..240 * 80)
+            .map(|i| {
+                let (x, y) = (i % 240, i / 240);
+                let on = ((x / 10) + (y / 10)) % 2 == 0;
+                match (x / 80, on) {
+                    (0, true) => 228,
+                    (0, false) => 28,
+                    (1, true) => 134,
+                    (1, false) => 122,
+                    _ => 128 + ((x * 7 + y * 13) % 3) as u8 - 1,
+                }
+            })
+            .collect()
+    }
+
+    fn count(params: CornerParams, img: &[u8]) -> [usize; 3] {
+        let mut det = CornerDetector::new(params);
+        let mut out = vec![[0.0f32; 2]; 200];
+        let n = det
+            .detect(ImageView::new(240, 80, 240, img).unwrap(), None, &mut out)
+            .unwrap();
+        let mut per = [0; 3];
+        for p in &out[..n] {
+            per[(p[0] as usize / 80).min(2)] += 1;
+        }
+        per
+    }
+
+    #[test]
+    fn local_quality_finds_faint_texture_but_not_flat_noise() {
+        let img = three_surfaces();
+        let global = count(CornerParams::default(), &img);
+        assert!(global[0] > 0);
+        assert_eq!(global[1], 0, "globally the faint checker is below 1 %");
+        let local = count(
+            CornerParams {
+                cells: (3, 1),
+                ..CornerParams::default()
+            },
+            &img,
+        );
+        assert!(local[0] > 0);
+        assert!(
+            local[1] >= 10,
+            "local quality: {} on the faint checker",
+            local[1]
+        );
+        assert_eq!(local[2], 0, "the floor keeps dithered flat gray out");
+        let no_floor = count(
+            CornerParams {
+                cells: (3, 1),
+                floor_level: 0.0,
+                ..CornerParams::default()
+            },
+            &img,
+        );
+        assert!(
+            no_floor[2] > 0,
+            "without the floor the dither makes corners"
+        );
+    }
+
+    #[test]
+    fn too_many_cells_or_a_bad_floor_are_refused() {
+        for p in [
+            CornerParams {
+                cells: (1 << 9, 1 << 9),
+                ..CornerParams::default()
+            },
+            CornerParams {
+                floor_level: f32::NAN,
+                ..CornerParams::default()
+            },
+        ] {
+            assert!(matches!(p.validate(), Err(CornerError::BadParams { .. })));
+        }
     }
 }

@@ -130,12 +130,18 @@ impl FeatureSet {
     /// the remaining strongest corners anywhere. Without it (the default, or `(0, 0)`) corners
     /// are taken strongest first over the whole image, as OpenCV does, and crowd onto the most
     /// textured surfaces.
+    ///
+    /// The grid also makes the detector's quality level local to each cell
+    /// ([`CornerParams::cells`]), so a cell of weak texture has candidates of its own.
     pub fn set_grid(&mut self, columns: usize, rows: usize) {
         self.grid = if columns == 0 || rows == 0 {
             (0, 0)
         } else {
             (columns, rows)
         };
+        let mut p = *self.detector.params();
+        p.cells = self.grid;
+        self.detector.set_params(p);
     }
 
     /// The live features.

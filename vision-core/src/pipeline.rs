@@ -26,7 +26,7 @@ pub struct PipelineParams {
     /// Corner detection for new features.
     pub corners: CornerParams,
     /// New features are spread over this grid `(columns, rows)` ([`FeatureSet::set_grid`];
-    /// default 8×6, `(0, 0)` = strongest first anywhere, as OpenCV).
+    /// default 16×12, `(0, 0)` = strongest first anywhere, as OpenCV).
     pub grid: (usize, usize),
     /// Depth sampling and rejection.
     pub depth: DepthParams,
@@ -40,7 +40,7 @@ impl Default for PipelineParams {
             features: 150,
             klt: KltParams::default(),
             corners: CornerParams::default(),
-            grid: (8, 6),
+            grid: (16, 12),
             depth: DepthParams::default(),
             online: OnlineParams::default(),
         }

@@ -18,6 +18,7 @@ fn ids_are_stable_and_replenishment_respects_distance_and_mask() {
     let params = CornerParams {
         quality_level: 0.01,
         min_distance_px: 9.0,
+        ..CornerParams::default()
     };
     let mut set = FeatureSet::new(150, params);
     let mut tracker = KltTracker::new(KltParams::default()).unwrap();

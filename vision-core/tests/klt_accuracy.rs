@@ -25,6 +25,7 @@ fn detect(img: &[u8], n: usize) -> Vec<[f32; 2]> {
     let mut det = CornerDetector::new(CornerParams {
         quality_level: 0.01,
         min_distance_px: 8.0,
+        ..CornerParams::default()
     });
     let mut out = vec![[0.0f32; 2]; n];
     let k = det

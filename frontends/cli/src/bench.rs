@@ -63,6 +63,7 @@ fn klt_json(args: &KltBenchArgs) -> anyhow::Result<serde_json::Value> {
     let corner_params = CornerParams {
         quality_level: args.quality,
         min_distance_px: args.min_distance,
+        ..CornerParams::default()
     };
     corner_params.validate()?;
     let klt_params = KltParams {
