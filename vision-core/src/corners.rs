@@ -87,6 +87,8 @@ pub enum CornerError {
     },
     /// The image is too large to index with `u32`.
     TooLarge,
+    /// [`CornerDetector::detect_again`] before any image was scored.
+    NotScored,
     /// An image error.
     Image(ImageError),
 }
@@ -101,6 +103,7 @@ impl fmt::Display for CornerError {
                 mask.0, mask.1, image.0, image.1
             ),
             Self::TooLarge => write!(f, "image too large for the corner detector"),
+            Self::NotScored => write!(f, "corners: no image scored yet"),
             Self::Image(e) => write!(f, "corners: {e}"),
         }
     }
@@ -166,6 +169,8 @@ pub struct CornerDetector {
     cell_head: Vec<u32>,
     cell_next: Vec<u32>,
     quality_best: Vec<f32>,
+    /// Size of the image the scores are of (`(0, 0)` before the first detection).
+    scored: (usize, usize),
 }
 
 /// Reflect-101 row/column index for `i ∈ [-1, n]`.
@@ -357,6 +362,48 @@ impl CornerDetector {
             }
             self.eig_row(y, h);
         }
+        self.scored = (w, h);
+        self.pick(w, h, mask, out)
+    }
+
+    /// Detects again in the image of the last [`detect`](Self::detect), with another mask
+    /// (say, after taking some corners), without recomputing the scores.
+    ///
+    /// # Errors
+    /// [`CornerError::BadParams`], [`CornerError::MaskSize`]; [`CornerError::NotScored`] when
+    /// no image has been scored yet.
+    pub fn detect_again(
+        &mut self,
+        mask: Option<ImageView<'_, u8>>,
+        out: &mut [[f32; 2]],
+    ) -> Result<usize, CornerError> {
+        self.params.validate()?;
+        let (w, h) = self.scored;
+        if w < 3 || h < 3 {
+            return Err(CornerError::NotScored);
+        }
+        if let Some(m) = &mask {
+            if m.width() != w || m.height() != h {
+                return Err(CornerError::MaskSize {
+                    image: (w, h),
+                    mask: (m.width(), m.height()),
+                });
+            }
+        }
+        if out.is_empty() {
+            return Ok(0);
+        }
+        self.pick(w, h, mask, out)
+    }
+
+    /// Selection from the score image: thresholds, local maxima, minimum distance.
+    fn pick(
+        &mut self,
+        w: usize,
+        h: usize,
+        mask: Option<ImageView<'_, u8>>,
+        out: &mut [[f32; 2]],
+    ) -> Result<usize, CornerError> {
         // Best score inside the mask.
         let mut max = 0.0f32;
         for y in 0..h {
@@ -597,5 +644,36 @@ mod tests {
         ] {
             assert!(matches!(p.validate(), Err(CornerError::BadParams { .. })));
         }
+    }
+
+    #[test]
+    fn detecting_again_with_another_mask_equals_detecting_afresh() {
+        let img = three_surfaces();
+        let view = ImageView::new(240, 80, 240, &img).unwrap();
+        let mut det = CornerDetector::new(CornerParams::default());
+        let mut out = vec![[0.0f32; 2]; 50];
+        assert_eq!(
+            det.detect_again(None, &mut out),
+            Err(CornerError::NotScored)
+        );
+        det.detect(view, None, &mut out).unwrap();
+        let mask: Vec<u8> = (0..240 * 80).map(|i| u8::from(i % 240 >= 40)).collect();
+        let mask_view = ImageView::new(240, 80, 240, &mask).unwrap();
+        let mut again = vec![[0.0f32; 2]; 50];
+        let n = det.detect_again(Some(mask_view), &mut again).unwrap();
+        let mut fresh = vec![[0.0f32; 2]; 50];
+        let m = CornerDetector::new(CornerParams::default())
+            .detect(view, Some(mask_view), &mut fresh)
+            .unwrap();
+        assert!(n > 0);
+        assert_eq!(&again[..n], &fresh[..m]);
+        let small = vec![1u8; 10 * 10];
+        assert!(matches!(
+            det.detect_again(
+                Some(ImageView::new(10, 10, 10, &small).unwrap()),
+                &mut again
+            ),
+            Err(CornerError::MaskSize { .. })
+        ));
     }
 }

@@ -126,6 +126,98 @@ pub fn feature_from_depth(
     Ok((Vector3::from(p), params.noise.covariance(z, quality)))
 }
 
+/// Marks in `out` (resized to the image, row-major) the pixels with valid depth that are at
+/// least `margin` pixels (Chebyshev distance) from every depth edge: 1 = allowed, 0 = not. An
+/// edge is a pixel without valid depth or one whose right or lower neighbour differs by more
+/// than the discontinuity limit of [`DepthParams`]. `scratch` is reused between calls.
+///
+/// New features go only where this allows, and tracked features that come this close to an
+/// edge are dropped: a tracking window that straddles an object's silhouette follows the
+/// silhouette, which barely moves, not the surface, which does (a turning globe).
+#[cfg(feature = "alloc")]
+pub fn edge_free_mask(
+    depth: &ImageView<'_, f32>,
+    params: &DepthParams,
+    margin: usize,
+    out: &mut alloc::vec::Vec<u8>,
+    scratch: &mut alloc::vec::Vec<u16>,
+) {
+    let (w, h) = (depth.width(), depth.height());
+    out.clear();
+    out.resize(w * h, 0);
+    scratch.clear();
+    scratch.resize(w * h, 0);
+    let valid = |z: f32| z.is_finite() && z > 0.0;
+    let jump = |a: f32, b: f32| {
+        let z = f64::from(a.max(b));
+        f64::from((a - b).abs()) > params.discontinuity_m + params.discontinuity_per_m2 * z * z
+    };
+    // Edge pixels (1 = edge), both sides of a jump.
+    for y in 0..h {
+        let Some(row) = depth.row(y) else { continue };
+        let below = depth.row(y + 1);
+        for x in 0..w {
+            let z = row[x];
+            if !valid(z) {
+                out[y * w + x] = 1;
+                continue;
+            }
+            if x + 1 < w && (!valid(row[x + 1]) || jump(z, row[x + 1])) {
+                out[y * w + x] = 1;
+                out[y * w + x + 1] = 1;
+            }
+            if let Some(b) = below {
+                if !valid(b[x]) || jump(z, b[x]) {
+                    out[y * w + x] = 1;
+                    out[(y + 1) * w + x] = 1;
+                }
+            }
+        }
+    }
+    // Horizontal then vertical distance-limited dilation: `scratch` = 1 where an edge is within
+    // `margin` along the row; then `out` = 1 where such a pixel is within `margin` along the
+    // column. Two scans per direction, each keeping the distance to the last edge seen.
+    let m = margin.min(u16::MAX as usize - 1) as u16;
+    let far = u16::MAX;
+    for y in 0..h {
+        let (src, dst) = (&out[y * w..y * w + w], &mut scratch[y * w..y * w + w]);
+        let mut d = far;
+        for x in 0..w {
+            d = if src[x] != 0 { 0 } else { d.saturating_add(1) };
+            dst[x] = u16::from(d <= m);
+        }
+        d = far;
+        for x in (0..w).rev() {
+            d = if src[x] != 0 { 0 } else { d.saturating_add(1) };
+            dst[x] |= u16::from(d <= m);
+        }
+    }
+    for x in 0..w {
+        let mut d = far;
+        for y in 0..h {
+            d = if scratch[y * w + x] != 0 {
+                0
+            } else {
+                d.saturating_add(1)
+            };
+            out[y * w + x] = u8::from(d <= m);
+        }
+        d = far;
+        for y in (0..h).rev() {
+            d = if scratch[y * w + x] != 0 {
+                0
+            } else {
+                d.saturating_add(1)
+            };
+            out[y * w + x] |= u8::from(d <= m);
+        }
+    }
+    // Invert: 1 = allowed.
+    for v in out.iter_mut() {
+        *v = u8::from(*v == 0);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -184,5 +276,47 @@ mod tests {
         }
         let (q, _) = f(&slope, 10.5, 10.0).unwrap();
         assert!((q.z - 1.0105).abs() < 1e-6, "{}", q.z);
+    }
+
+    #[test]
+    fn the_edge_free_mask_keeps_a_margin_from_edges_and_holes() {
+        let mut d = step_depth();
+        d.data_mut()[5 * 40 + 5] = f32::NAN;
+        let (mut out, mut scratch) = (alloc::vec::Vec::new(), alloc::vec::Vec::new());
+        edge_free_mask(
+            &d.view(),
+            &DepthParams::default(),
+            3,
+            &mut out,
+            &mut scratch,
+        );
+        assert_eq!(out.len(), 40 * 30);
+        let at = |x: usize, y: usize| out[y * 40 + x];
+        // The step is between x = 19 and 20: both sides are edges, 3 more pixels are kept free.
+        for y in 0..30 {
+            for x in 16..=23 {
+                assert_eq!(at(x, y), 0, "({x}, {y}) is within the margin");
+            }
+            assert_eq!(at(12, y), 1);
+            assert_eq!(at(27, y), 1);
+        }
+        assert_eq!(at(15, 20), 1);
+        assert_eq!(at(24, 20), 1);
+        // The hole at (5, 5) clears a 7×7 square around it (Chebyshev margin 3).
+        for (x, y) in [(2, 2), (8, 8), (5, 8), (2, 5)] {
+            assert_eq!(at(x, y), 0, "({x}, {y}) near the hole");
+        }
+        assert_eq!(at(9, 5), 1);
+        assert_eq!(at(5, 9), 1);
+        // A gentle slope has no edges.
+        let slope = Image::new(40, 30, 1.0f32).unwrap();
+        edge_free_mask(
+            &slope.view(),
+            &DepthParams::default(),
+            3,
+            &mut out,
+            &mut scratch,
+        );
+        assert!(out.iter().all(|&v| v == 1));
     }
 }

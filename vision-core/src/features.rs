@@ -46,6 +46,96 @@ pub struct Feature {
     pub age: u32,
     /// KLT error score of the last tracking step (0 when just detected).
     pub error: f32,
+    /// Appearance at the last drift checkpoint ([`FeatureSet::check_drift`]).
+    reference: Patch,
+}
+
+/// Side of the patch compared by the drift check (px).
+const PATCH_SIDE: usize = 9;
+/// Pixels of a drift-check patch.
+const PATCH_LEN: usize = PATCH_SIDE * PATCH_SIDE;
+
+/// A gray patch around a feature, bilinearly sampled (u8 after rounding).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Patch([u8; PATCH_LEN]);
+
+impl Default for Patch {
+    fn default() -> Self {
+        Self([0; PATCH_LEN])
+    }
+}
+
+impl Patch {
+    /// The patch centred on `pos`, or `None` when it does not fit in `image`.
+    fn sample(image: &ImageView<'_, u8>, pos: [f32; 2]) -> Option<Self> {
+        let half = (PATCH_SIDE / 2) as f32;
+        let (x0, y0) = (pos[0] - half, pos[1] - half);
+        if !(x0.is_finite() && y0.is_finite()) || x0 < 0.0 || y0 < 0.0 {
+            return None;
+        }
+        let (w, h) = (image.width() as f32, image.height() as f32);
+        if x0 + PATCH_SIDE as f32 >= w || y0 + PATCH_SIDE as f32 >= h {
+            return None;
+        }
+        // Non-negative here, so truncation is floor.
+        let (ix, iy) = (x0 as usize, y0 as usize);
+        let (fx, fy) = (x0 - ix as f32, y0 - iy as f32);
+        let mut out = [0u8; PATCH_LEN];
+        for r in 0..PATCH_SIDE {
+            let (a, b) = (image.row(iy + r)?, image.row(iy + r + 1)?);
+            for c in 0..PATCH_SIDE {
+                let x = ix + c;
+                let top = f32::from(a[x]) * (1.0 - fx) + f32::from(a[x + 1]) * fx;
+                let bottom = f32::from(b[x]) * (1.0 - fx) + f32::from(b[x + 1]) * fx;
+                out[r * PATCH_SIDE + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
+            }
+        }
+        Some(Self(out))
+    }
+
+    /// Zero-mean normalised cross-correlation in `[-1, 1]`; 0 when either patch is flat.
+    fn zncc(&self, other: &Self) -> f32 {
+        let n = PATCH_LEN as f32;
+        let (mut sa, mut sb) = (0.0f32, 0.0f32);
+        for (a, b) in self.0.iter().zip(&other.0) {
+            sa += f32::from(*a);
+            sb += f32::from(*b);
+        }
+        let (ma, mb) = (sa / n, sb / n);
+        let (mut ab, mut aa, mut bb) = (0.0f32, 0.0f32, 0.0f32);
+        for (a, b) in self.0.iter().zip(&other.0) {
+            let (da, db) = (f32::from(*a) - ma, f32::from(*b) - mb);
+            ab += da * db;
+            aa += da * da;
+            bb += db * db;
+        }
+        if aa <= f32::EPSILON || bb <= f32::EPSILON {
+            return 0.0;
+        }
+        ab / crate::math::sqrtf(aa * bb)
+    }
+}
+
+/// The appearance-drift test (paper 004 compares SURF descriptors over 15 frames and drops a
+/// feature whose descriptor changed by more than 0.1; ipercept compares 9×9 gray patches by
+/// zero-mean normalised cross-correlation, which is cheaper and as blind to brightness and
+/// contrast changes).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriftParams {
+    /// Frames between checkpoints (paper: 15).
+    pub frames: u32,
+    /// A feature whose patch correlates less than this with its patch at the previous
+    /// checkpoint has drifted off what it was tracking (default 0.7).
+    pub min_zncc: f32,
+}
+
+impl Default for DriftParams {
+    fn default() -> Self {
+        Self {
+            frames: 15,
+            min_zncc: 0.7,
+        }
+    }
 }
 
 /// Why the feature set could not be updated.
@@ -102,6 +192,7 @@ pub struct FeatureSet {
     points: Vec<[f32; 2]>,
     tracks: Vec<Track>,
     new_corners: Vec<[f32; 2]>,
+    pass_mask: Vec<u8>,
     /// Buckets `(columns, rows)` for [`FeatureSet::set_grid`]; `(0, 0)` = off.
     grid: (usize, usize),
     cell_counts: Vec<usize>,
@@ -120,6 +211,7 @@ impl FeatureSet {
             points: Vec::with_capacity(target),
             tracks: Vec::with_capacity(target),
             new_corners: Vec::with_capacity(target),
+            pass_mask: Vec::new(),
             grid: (0, 0),
             cell_counts: Vec::new(),
         }
@@ -154,6 +246,35 @@ impl FeatureSet {
     #[must_use]
     pub fn target(&self) -> usize {
         self.target
+    }
+
+    /// The appearance-drift test of paper 004: every `params.frames` frames of its age, a
+    /// feature's patch in `image` (the frame it was last tracked into) is compared with its
+    /// patch at the previous checkpoint (its first frame at first), and the feature is dropped
+    /// when they correlate less than `params.min_zncc`, or the patch leaves the image. Returns
+    /// how many were dropped. A tracker window that slid off its surface (onto a silhouette, a
+    /// specular highlight, a texture streaming past a grazing view) is caught this way.
+    pub fn check_drift(&mut self, image: ImageView<'_, u8>, params: &DriftParams) -> usize {
+        let before = self.features.len();
+        let every = params.frames.max(1);
+        self.features.retain_mut(|f| {
+            if f.age % every != 0 {
+                return true;
+            }
+            let Some(now) = Patch::sample(&image, f.pos) else {
+                return false;
+            };
+            let keep = f.age == 0 || f.reference.zncc(&now) >= params.min_zncc;
+            f.reference = now;
+            keep
+        });
+        before - self.features.len()
+    }
+
+    /// Drops the features for which `keep` is false (the survivors keep their order and ids;
+    /// [`FeatureSet::replenish`] refills).
+    pub fn retain(&mut self, keep: impl FnMut(&Feature) -> bool) {
+        self.features.retain(keep);
     }
 
     /// Tracks every feature from the tracker's previous frame into its current one and drops the
@@ -230,73 +351,95 @@ impl FeatureSet {
         }
         // Clear a disc of the minimum distance around each live feature.
         let r = self.detector.params().min_distance_px.max(0.0);
-        let r2 = r * r;
-        let ri = r as isize + 1;
         for f in &self.features {
-            let (cx, cy) = (f.pos[0] as isize, f.pos[1] as isize);
-            for y in (cy - ri).max(0)..(cy + ri + 1).min(h as isize) {
-                for x in (cx - ri).max(0)..(cx + ri + 1).min(w as isize) {
-                    let (dx, dy) = (x as f32 - f.pos[0], y as f32 - f.pos[1]);
-                    if dx * dx + dy * dy < r2 {
-                        self.mask[y as usize * w + x as usize] = 0;
-                    }
-                }
-            }
+            clear_disc(&mut self.mask, w, h, f.pos, r);
         }
         let (cols, rows) = self.grid;
-        // With a grid, look at more candidates than needed so weak cells have some to take.
-        let candidates = if cols > 0 { 10 * missing } else { missing };
-        self.new_corners.clear();
-        self.new_corners.resize(candidates, [0.0; 2]);
-        let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
-        let n = self
-            .detector
-            .detect(image, Some(mask_view), &mut self.new_corners)?;
         if cols == 0 {
+            self.new_corners.clear();
+            self.new_corners.resize(missing, [0.0; 2]);
+            let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
+            let n = self
+                .detector
+                .detect(image, Some(mask_view), &mut self.new_corners)?;
             for i in 0..n {
                 let pos = self.new_corners[i];
                 self.push_new(pos);
             }
             return Ok(n);
         }
-        let cell = |p: [f32; 2]| {
-            let cx = ((p[0].max(0.0) as usize) * cols / w.max(1)).min(cols - 1);
-            let cy = ((p[1].max(0.0) as usize) * rows / h.max(1)).min(rows - 1);
-            cy * cols + cx
+        let cell = |x: usize, y: usize| {
+            (y * rows / h.max(1)).min(rows - 1) * cols + (x * cols / w.max(1)).min(cols - 1)
         };
+        let cell_of = |p: [f32; 2]| cell(p[0].max(0.0) as usize, p[1].max(0.0) as usize);
         self.cell_counts.clear();
         self.cell_counts.resize(cols * rows, 0);
         for f in &self.features {
-            self.cell_counts[cell(f.pos)] += 1;
+            self.cell_counts[cell_of(f.pos)] += 1;
         }
         let quota = self.target.div_ceil(cols * rows);
+        // First pass: only the cells below their quota, each up to it (the detector's quality
+        // is local to the same cells, so a weakly textured cell competes on equal terms).
+        for y in 0..h {
+            let row_cells = &self.cell_counts[(y * rows / h).min(rows - 1) * cols..][..cols];
+            let row = &mut self.mask[y * w..y * w + w];
+            // Cell columns are contiguous runs of x.
+            for (cx, &count) in row_cells.iter().enumerate() {
+                let (x0, x1) = ((cx * w).div_ceil(cols), ((cx + 1) * w).div_ceil(cols));
+                let needy = count < quota;
+                for m in &mut row[x0.min(w)..x1.min(w)] {
+                    if needy && *m != 0 {
+                        *m = 0b11;
+                    }
+                }
+            }
+        }
+        // Bit 1 marks "allowed in the first pass"; the detector reads any non-zero as allowed,
+        // so the first pass uses a copy of just that bit.
+        self.pass_mask.clear();
+        self.pass_mask.extend(self.mask.iter().map(|m| m >> 1));
+        let candidates = 10 * missing;
+        self.new_corners.clear();
+        self.new_corners.resize(candidates, [0.0; 2]);
+        let pass_view = ImageView::new(w, h, w, &self.pass_mask).map_err(CornerError::Image)?;
+        let n = self
+            .detector
+            .detect(image, Some(pass_view), &mut self.new_corners)?;
         let mut added = 0;
-        // First each cell up to its quota, then the strongest of the rest; a taken candidate is
-        // marked by a NaN so the second pass skips it.
         for i in 0..n {
             if added == missing {
                 break;
             }
             let pos = self.new_corners[i];
-            let c = cell(pos);
+            let c = cell_of(pos);
             if self.cell_counts[c] < quota {
                 self.cell_counts[c] += 1;
                 self.push_new(pos);
-                self.new_corners[i] = [f32::NAN; 2];
                 added += 1;
             }
         }
+        if added == missing {
+            return Ok(added);
+        }
+        // Second pass: the strongest anywhere else, away from the features just added too.
+        let r = self.detector.params().min_distance_px.max(0.0);
+        let first_new = self.features.len() - added;
+        for k in first_new..self.features.len() {
+            let p = self.features[k].pos;
+            clear_disc(&mut self.mask, w, h, p, r);
+        }
+        let rest = missing - added;
+        self.new_corners.clear();
+        self.new_corners.resize(rest, [0.0; 2]);
+        let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
+        let n = self
+            .detector
+            .detect_again(Some(mask_view), &mut self.new_corners)?;
         for i in 0..n {
-            if added == missing {
-                break;
-            }
             let pos = self.new_corners[i];
-            if !pos[0].is_nan() {
-                self.push_new(pos);
-                added += 1;
-            }
+            self.push_new(pos);
         }
-        Ok(added)
+        Ok(added + n)
     }
 
     fn push_new(&mut self, pos: [f32; 2]) {
@@ -305,8 +448,24 @@ impl FeatureSet {
             pos,
             age: 0,
             error: 0.0,
+            reference: Patch::default(),
         });
         self.next_id += 1;
+    }
+}
+
+/// Zeroes `mask` (`w × h`) within distance `r` of `pos`.
+fn clear_disc(mask: &mut [u8], w: usize, h: usize, pos: [f32; 2], r: f32) {
+    let r2 = r * r;
+    let ri = r as isize + 1;
+    let (cx, cy) = (pos[0] as isize, pos[1] as isize);
+    for y in (cy - ri).max(0)..(cy + ri + 1).min(h as isize) {
+        for x in (cx - ri).max(0)..(cx + ri + 1).min(w as isize) {
+            let (dx, dy) = (x as f32 - pos[0], y as f32 - pos[1]);
+            if dx * dx + dy * dy < r2 {
+                mask[y as usize * w + x as usize] = 0;
+            }
+        }
     }
 }
 
@@ -363,5 +522,53 @@ mod tests {
                 assert!(d >= min_d - 1e-3, "{d}");
             }
         }
+    }
+
+    #[test]
+    fn the_drift_check_drops_features_whose_patch_changed_and_keeps_the_rest() {
+        let img = two_textures();
+        let view = ImageView::new(320, 80, 320, &img).unwrap();
+        let mut set = FeatureSet::new(30, CornerParams::default());
+        set.set_grid(4, 2);
+        set.replenish(view, None).unwrap();
+        let params = DriftParams {
+            frames: 2,
+            min_zncc: 0.7,
+        };
+        // Age 0: the reference is taken, nothing is dropped.
+        assert_eq!(set.check_drift(view, &params), 0);
+        let n = set.features().len();
+        // Two frames later the left half's texture is replaced by its own shift by half a
+        // square (the "tracker" stayed put while the surface slid), the right half is unchanged.
+        let slid: Vec<u8> = (0..320 * 80)
+            .map(|i| {
+                let (x, y) = (i % 320, i / 320);
+                if x < 160 {
+                    img[y * 320 + (x + 5) % 160]
+                } else {
+                    img[i]
+                }
+            })
+            .collect();
+        for f in &mut set.features {
+            f.age = 2;
+        }
+        let left = set.features().iter().filter(|f| f.pos[0] < 150.0).count();
+        let dropped = set.check_drift(ImageView::new(320, 80, 320, &slid).unwrap(), &params);
+        assert!(left > 0);
+        assert!(
+            dropped >= left,
+            "{dropped} dropped of {left} on the slid half"
+        );
+        assert_eq!(set.features().len(), n - dropped);
+        assert!(set.features().iter().all(|f| f.pos[0] >= 150.0));
+        // Off-checkpoint frames check nothing.
+        for f in &mut set.features {
+            f.age = 3;
+        }
+        assert_eq!(
+            set.check_drift(ImageView::new(320, 80, 320, &slid).unwrap(), &params),
+            0
+        );
     }
 }

@@ -707,9 +707,16 @@ impl OnlineEstimator {
                 }
             }
             // Two bodies that both explain the feature (say a closed door and the wall) are told
-            // apart only by later motion: meanwhile the feature goes to the larger one.
+            // apart only by later motion: the feature waits for the longest window, then goes to
+            // the larger one.
+
             let chosen = match (best, runner_up) {
                 (Some(b), Some(r)) if r.0 <= 1.5 * b.0 + AMBIGUOUS_M => {
+                    // A slow part (a globe turning, near its axis) needs a longer window than
+                    // a fast one: wait while the pose history can still lengthen it.
+                    if frame + 1 < first_frame + POSE_HISTORY {
+                        continue;
+                    }
                     if r.2 > b.2 {
                         r
                     } else {

@@ -10,8 +10,8 @@ use core::fmt;
 
 use crate::camera::Pinhole;
 use crate::corners::CornerParams;
-use crate::depth_features::{feature_from_depth, DepthParams};
-use crate::features::{FeatureError, FeatureSet};
+use crate::depth_features::{edge_free_mask, feature_from_depth, DepthParams};
+use crate::features::{DriftParams, FeatureError, FeatureSet};
 use crate::image::{ImageError, ImageView};
 use crate::klt::{KltError, KltParams, KltTracker};
 use crate::online::{FrameReport, OnlineError, OnlineEstimator, OnlineParams, PointObservation};
@@ -30,6 +30,12 @@ pub struct PipelineParams {
     pub grid: (usize, usize),
     /// Depth sampling and rejection.
     pub depth: DepthParams,
+    /// Features stay at least this far from depth edges and holes (px, default 6;
+    /// [`edge_free_mask`]): new ones are not placed closer, tracked ones that come closer are
+    /// dropped.
+    pub edge_margin_px: usize,
+    /// The appearance-drift test ([`FeatureSet::check_drift`]); `None` turns it off.
+    pub drift: Option<DriftParams>,
     /// Levels 2–3.
     pub online: OnlineParams,
 }
@@ -42,6 +48,8 @@ impl Default for PipelineParams {
             corners: CornerParams::default(),
             grid: (16, 12),
             depth: DepthParams::default(),
+            edge_margin_px: 6,
+            drift: Some(DriftParams::default()),
             online: OnlineParams::default(),
         }
     }
@@ -93,8 +101,11 @@ pub struct Pipeline {
     set: FeatureSet,
     camera: Pinhole,
     depth: DepthParams,
+    edge_margin: usize,
+    drift: Option<DriftParams>,
     est: OnlineEstimator,
     valid: Vec<u8>,
+    edge_scratch: Vec<u16>,
     guesses: Vec<[f32; 2]>,
     observations: Vec<PointObservation>,
     last_t: Option<f64>,
@@ -113,8 +124,11 @@ impl Pipeline {
             set,
             camera,
             depth: params.depth,
+            edge_margin: params.edge_margin_px,
+            drift: params.drift,
             est: OnlineEstimator::new(params.online),
             valid: Vec::new(),
+            edge_scratch: Vec::new(),
             guesses: Vec::with_capacity(params.features),
             observations: Vec::with_capacity(params.features),
             last_t: None,
@@ -133,7 +147,8 @@ impl Pipeline {
         &self.observations
     }
 
-    /// One frame at time `t`: track, replenish (only where there is depth), make 3-D, estimate.
+    /// One frame at time `t`: track, drop features near depth edges, replenish (only where there
+    /// is depth, away from edges), make 3-D, estimate.
     ///
     /// # Errors
     /// [`PipelineError`]; after a tracking or estimator error the estimator is unchanged.
@@ -163,16 +178,31 @@ impl Pipeline {
                 .map_err(PipelineError::Features)?;
         }
         self.last_t = Some(t);
-        self.valid.clear();
-        self.valid.extend(
-            depth_m
-                .rows()
-                .flat_map(|r| r.iter().map(|z| u8::from(z.is_finite() && *z > 0.0))),
+        edge_free_mask(
+            &depth_m,
+            &self.depth,
+            self.edge_margin,
+            &mut self.valid,
+            &mut self.edge_scratch,
         );
+        // Features that came too close to a depth edge go (they follow the silhouette).
+        let allowed = &self.valid;
+        self.set.retain(|f| {
+            // Non-negative here, so truncation after +0.5 rounds.
+            let (x, y) = (f.pos[0] + 0.5, f.pos[1] + 0.5);
+            x >= 0.0
+                && y >= 0.0
+                && (x as usize) < w
+                && (y as usize) < h
+                && allowed[y as usize * w + x as usize] != 0
+        });
         let valid = ImageView::new(w, h, w, &self.valid).map_err(PipelineError::Image)?;
         self.set
             .replenish(gray, Some(valid))
             .map_err(PipelineError::Features)?;
+        if let Some(drift) = &self.drift {
+            self.set.check_drift(gray, drift);
+        }
         self.observations.clear();
         for f in self.set.features() {
             let (u, v) = (f64::from(f.pos[0]), f64::from(f.pos[1]));
