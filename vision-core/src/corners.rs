@@ -169,6 +169,7 @@ pub struct CornerDetector {
     cell_head: Vec<u32>,
     cell_next: Vec<u32>,
     quality_best: Vec<f32>,
+    col_cell: Vec<u32>,
     /// Size of the image the scores are of (`(0, 0)` before the first detection).
     scored: (usize, usize),
 }
@@ -429,7 +430,14 @@ impl CornerDetector {
         let (cols, rows) = self.params.cells;
         let local = cols > 0 && rows > 0;
         let (cols, rows) = if local { (cols, rows) } else { (1, 1) };
-        let cell_of = |x: usize, y: usize| (y * rows / h) * cols + x * cols / w;
+        // Cell of (x, y) = row base + column cell, with no division per pixel.
+        self.col_cell.clear();
+        if local {
+            self.col_cell.extend((0..w).map(|x| (x * cols / w) as u32));
+        } else {
+            self.col_cell.resize(w, 0);
+        }
+        let row_base = |y: usize| if local { (y * rows / h) * cols } else { 0 };
         // Best score per quality cell (one cell = the global best without local quality).
         self.quality_best.clear();
         self.quality_best.resize(cols * rows, 0.0);
@@ -437,13 +445,14 @@ impl CornerDetector {
             for y in 0..h {
                 let row = &self.eig[y * w..y * w + w];
                 let mrow = mask.as_ref().and_then(|m| m.row(y));
-                for (x, &v) in row.iter().enumerate() {
+                let best = &mut self.quality_best[row_base(y)..row_base(y) + cols];
+                for (x, (&v, &c)) in row.iter().zip(&self.col_cell).enumerate() {
                     if mrow.is_some_and(|m| m[x] == 0) {
                         continue;
                     }
-                    let c = cell_of(x, y);
-                    if v > self.quality_best[c] {
-                        self.quality_best[c] = v;
+                    let b = &mut best[c as usize];
+                    if v > *b {
+                        *b = v;
                     }
                 }
             }
@@ -465,9 +474,10 @@ impl CornerDetector {
                 &self.eig[(y + 1) * w..(y + 2) * w],
             );
             let mrow = mask.as_ref().and_then(|m| m.row(y));
+            let bests = &self.quality_best[row_base(y)..];
             for x in 1..w - 1 {
                 let v = r1[x];
-                let best = self.quality_best[if local { cell_of(x, y) } else { 0 }];
+                let best = bests[self.col_cell[x] as usize];
                 // Scores come from integers and are never NaN.
                 if v <= best * self.params.quality_level || v <= floor {
                     continue;

@@ -126,10 +126,16 @@ pub fn feature_from_depth(
     Ok((Vector3::from(p), params.noise.covariance(z, quality)))
 }
 
-/// Marks in `out` (resized to the image, row-major) the pixels with valid depth that are at
-/// least `margin` pixels (Chebyshev distance) from every depth edge: 1 = allowed, 0 = not. An
-/// edge is a pixel without valid depth or one whose right or lower neighbour differs by more
-/// than the discontinuity limit of [`DepthParams`]. `scratch` is reused between calls.
+/// Marks in `out` (resized to the image, row-major) where features may be: 1 = at least
+/// `margin` pixels (Chebyshev, to within one pixel) from every depth edge or hole, 0 = not.
+/// `scratch` is reused between calls, so steady-state calls allocate nothing.
+///
+/// The test runs on 2×2 blocks, sampling depth every second pixel: a block is an edge when its
+/// sample has no valid depth, or differs from the next sample right or below by more than the
+/// discontinuity limit of [`DepthParams`] (once and a half, for the double spacing); edge
+/// blocks are dilated by `margin / 2` blocks (rounded up) and every pixel takes its block's
+/// value. That is a quarter of the work of a full-resolution test, for a margin of a pixel
+/// more at worst.
 ///
 /// New features go only where this allows, and tracked features that come this close to an
 /// edge are dropped: a tracking window that straddles an object's silhouette follows the
@@ -143,78 +149,98 @@ pub fn edge_free_mask(
     scratch: &mut alloc::vec::Vec<u16>,
 ) {
     let (w, h) = (depth.width(), depth.height());
+    let (bw, bh) = (w.div_ceil(2), h.div_ceil(2));
     out.clear();
     out.resize(w * h, 0);
+    // scratch = [edge blocks | horizontal dilation | running column distances]
     scratch.clear();
-    scratch.resize(w * h, 0);
-    let valid = |z: f32| z.is_finite() && z > 0.0;
-    let jump = |a: f32, b: f32| {
-        let z = f64::from(a.max(b));
-        f64::from((a - b).abs()) > params.discontinuity_m + params.discontinuity_per_m2 * z * z
+    scratch.resize(2 * bw * bh + bw, 0);
+    let (edges, rest) = scratch.split_at_mut(bw * bh);
+    let (horizontal, dist) = rest.split_at_mut(bw * bh);
+    let (c0, c1) = (
+        1.5 * params.discontinuity_m as f32,
+        1.5 * params.discontinuity_per_m2 as f32,
+    );
+    // Both valid and no jump apart (NaN compares false).
+    let smooth = |a: f32, b: f32| {
+        let z = a.max(b);
+        a > 0.0 && b > 0.0 && z < f32::INFINITY && (a - b).abs() <= c0 + c1 * z * z
     };
-    // Edge pixels (1 = edge), both sides of a jump.
-    for y in 0..h {
-        let Some(row) = depth.row(y) else { continue };
-        let below = depth.row(y + 1);
-        for x in 0..w {
-            let z = row[x];
-            if !valid(z) {
-                out[y * w + x] = 1;
+    for by in 0..bh {
+        let Some(row) = depth.row(2 * by) else {
+            continue;
+        };
+        let below = depth.row(2 * by + 2);
+        for bx in 0..bw {
+            let z = row[2 * bx];
+            let i = by * bw + bx;
+            if !(z > 0.0 && z < f32::INFINITY) {
+                edges[i] = 1;
                 continue;
             }
-            if x + 1 < w && (!valid(row[x + 1]) || jump(z, row[x + 1])) {
-                out[y * w + x] = 1;
-                out[y * w + x + 1] = 1;
+            if let Some(&r) = row.get(2 * bx + 2) {
+                if !smooth(z, r) {
+                    edges[i] = 1;
+                    edges[i + 1] = 1;
+                }
             }
             if let Some(b) = below {
-                if !valid(b[x]) || jump(z, b[x]) {
-                    out[y * w + x] = 1;
-                    out[(y + 1) * w + x] = 1;
+                if !smooth(z, b[2 * bx]) {
+                    edges[i] = 1;
+                    edges[i + bw] = 1;
                 }
             }
         }
     }
-    // Horizontal then vertical distance-limited dilation: `scratch` = 1 where an edge is within
-    // `margin` along the row; then `out` = 1 where such a pixel is within `margin` along the
-    // column. Two scans per direction, each keeping the distance to the last edge seen.
-    let m = margin.min(u16::MAX as usize - 1) as u16;
+    let m = margin.div_ceil(2).min(u16::MAX as usize - 1) as u16;
     let far = u16::MAX;
+    // Along rows: a running distance to the last edge, right then left.
+    for by in 0..bh {
+        let (src, dst) = (
+            &edges[by * bw..by * bw + bw],
+            &mut horizontal[by * bw..by * bw + bw],
+        );
+        let mut d = far;
+        for (s, o) in src.iter().zip(dst.iter_mut()) {
+            d = if *s != 0 { 0 } else { d.saturating_add(1) };
+            *o = u16::from(d <= m);
+        }
+        d = far;
+        for (s, o) in src.iter().zip(dst.iter_mut()).rev() {
+            d = if *s != 0 { 0 } else { d.saturating_add(1) };
+            *o |= u16::from(d <= m);
+        }
+    }
+    // Along columns, row by row (one running distance per column), down then up; the result
+    // goes back into `edges`, now meaning "within the margin".
+    dist.fill(far);
+    for by in 0..bh {
+        let (src, dst) = (
+            &horizontal[by * bw..by * bw + bw],
+            &mut edges[by * bw..by * bw + bw],
+        );
+        for ((d, &s), o) in dist.iter_mut().zip(src).zip(dst.iter_mut()) {
+            *d = if s != 0 { 0 } else { d.saturating_add(1) };
+            *o = u16::from(*d <= m);
+        }
+    }
+    dist.fill(far);
+    for by in (0..bh).rev() {
+        let (src, dst) = (
+            &horizontal[by * bw..by * bw + bw],
+            &mut edges[by * bw..by * bw + bw],
+        );
+        for ((d, &s), o) in dist.iter_mut().zip(src).zip(dst.iter_mut()) {
+            *d = if s != 0 { 0 } else { d.saturating_add(1) };
+            *o |= u16::from(*d <= m);
+        }
+    }
+    // Every pixel takes its block's value, inverted: 1 = allowed.
     for y in 0..h {
-        let (src, dst) = (&out[y * w..y * w + w], &mut scratch[y * w..y * w + w]);
-        let mut d = far;
-        for x in 0..w {
-            d = if src[x] != 0 { 0 } else { d.saturating_add(1) };
-            dst[x] = u16::from(d <= m);
+        let blocks = &edges[(y / 2) * bw..(y / 2) * bw + bw];
+        for (x, o) in out[y * w..y * w + w].iter_mut().enumerate() {
+            *o = u8::from(blocks[x / 2] == 0);
         }
-        d = far;
-        for x in (0..w).rev() {
-            d = if src[x] != 0 { 0 } else { d.saturating_add(1) };
-            dst[x] |= u16::from(d <= m);
-        }
-    }
-    for x in 0..w {
-        let mut d = far;
-        for y in 0..h {
-            d = if scratch[y * w + x] != 0 {
-                0
-            } else {
-                d.saturating_add(1)
-            };
-            out[y * w + x] = u8::from(d <= m);
-        }
-        d = far;
-        for y in (0..h).rev() {
-            d = if scratch[y * w + x] != 0 {
-                0
-            } else {
-                d.saturating_add(1)
-            };
-            out[y * w + x] |= u8::from(d <= m);
-        }
-    }
-    // Invert: 1 = allowed.
-    for v in out.iter_mut() {
-        *v = u8::from(*v == 0);
     }
 }
 
@@ -281,39 +307,39 @@ mod tests {
     #[test]
     fn the_edge_free_mask_keeps_a_margin_from_edges_and_holes() {
         let mut d = step_depth();
-        d.data_mut()[5 * 40 + 5] = f32::NAN;
+        d.data_mut()[10 * 40 + 10] = f32::NAN;
         let (mut out, mut scratch) = (alloc::vec::Vec::new(), alloc::vec::Vec::new());
         edge_free_mask(
             &d.view(),
             &DepthParams::default(),
-            3,
+            4,
             &mut out,
             &mut scratch,
         );
         assert_eq!(out.len(), 40 * 30);
         let at = |x: usize, y: usize| out[y * 40 + x];
-        // The step is between x = 19 and 20: both sides are edges, 3 more pixels are kept free.
+        // The step is between x = 19 and 20: at least 4 pixels either side are kept free, at
+        // most 6 (block rounding).
         for y in 0..30 {
-            for x in 16..=23 {
+            for x in 15..=24 {
                 assert_eq!(at(x, y), 0, "({x}, {y}) is within the margin");
             }
-            assert_eq!(at(12, y), 1);
-            assert_eq!(at(27, y), 1);
+            assert_eq!(at(27, y), 1, "(27, {y})");
         }
-        assert_eq!(at(15, 20), 1);
-        assert_eq!(at(24, 20), 1);
-        // The hole at (5, 5) clears a 7×7 square around it (Chebyshev margin 3).
-        for (x, y) in [(2, 2), (8, 8), (5, 8), (2, 5)] {
+        assert_eq!(at(12, 25), 1);
+        // The hole at (10, 10) clears at least the square of margin 4 around it.
+        for (x, y) in [(6, 6), (14, 14), (10, 14), (6, 10)] {
             assert_eq!(at(x, y), 0, "({x}, {y}) near the hole");
         }
-        assert_eq!(at(9, 5), 1);
-        assert_eq!(at(5, 9), 1);
-        // A gentle slope has no edges.
+        assert_eq!(at(2, 10), 1);
+        assert_eq!(at(10, 2), 1);
+        assert_eq!(at(10, 18), 1);
+        // A gentle slope has no edges; a second call reuses the buffers.
         let slope = Image::new(40, 30, 1.0f32).unwrap();
         edge_free_mask(
             &slope.view(),
             &DepthParams::default(),
-            3,
+            4,
             &mut out,
             &mut scratch,
         );
