@@ -50,14 +50,16 @@ pub struct OnlineParams {
     pub joints: JointParams,
     /// Joint model selection.
     pub selection: SelectionParams,
-    /// A feature further than this from where its body predicts it is unexplained (m; paper:
-    /// 2 cm).
+    /// A feature further than this from where its body predicts it, and further than 4σ of
+    /// its own noise, is unexplained (m; paper: 2 cm; default 1 cm: with the noise gate beside
+    /// it, a part is found twice as early without noise making bodies).
     pub unexplained_m: f64,
     /// Consecutive unexplained frames before a feature leaves its body (default 3).
     pub miss_frames: usize,
     /// Agreeing features needed for a new body (paper: f_min = 15).
     pub min_new_body_features: usize,
-    /// A new body must have moved its features at least this far from rest (m; default 0.02).
+    /// A new body must have moved its features at least this far from rest, on average (m;
+    /// default 0.01).
     pub min_motion_m: f64,
     /// RANSAC for new bodies (threshold default 1 cm).
     pub ransac: RansacParams,
@@ -89,10 +91,10 @@ impl Default for OnlineParams {
                 ..JointParams::default()
             },
             selection: SelectionParams::default(),
-            unexplained_m: 0.02,
+            unexplained_m: 0.01,
             miss_frames: 3,
             min_new_body_features: 15,
-            min_motion_m: 0.02,
+            min_motion_m: 0.01,
             ransac: RansacParams::default(),
             assign_frames: 5,
             lost_frames: 5,

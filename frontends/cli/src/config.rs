@@ -3,10 +3,10 @@
 //! keys are errors.
 //!
 //! ```toml
-//! unexplained_m = 0.02          # a feature further than this from its body's prediction ...
+//! unexplained_m = 0.01          # a feature further than this (and 4σ) from its body's prediction ...
 //! miss_frames = 3               # ... for this many frames leaves the body
 //! min_new_body_features = 15    # f_min: agreeing features for a new body
-//! min_motion_m = 0.02           # a new body must have moved its features this far
+//! min_motion_m = 0.01           # a new body must have moved its features this far
 //! ransac_threshold_m = 0.01     # RANSAC inlier distance
 //! assign_frames = 5             # frames a new feature is tracked before it is assigned
 //! lost_frames = 5               # frames unseen before a feature is forgotten
