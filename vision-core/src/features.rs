@@ -196,6 +196,9 @@ pub struct FeatureSet {
     /// Buckets `(columns, rows)` for [`FeatureSet::set_grid`]; `(0, 0)` = off.
     grid: (usize, usize),
     cell_counts: Vec<usize>,
+    cell_quota: Vec<u16>,
+    /// Features allowed beyond the target in cells above the even share.
+    extra: usize,
 }
 
 impl FeatureSet {
@@ -214,6 +217,8 @@ impl FeatureSet {
             pass_mask: Vec::new(),
             grid: (0, 0),
             cell_counts: Vec::new(),
+            cell_quota: Vec::new(),
+            extra: 0,
         }
     }
 
@@ -329,7 +334,12 @@ impl FeatureSet {
         mask: Option<ImageView<'_, u8>>,
     ) -> Result<usize, FeatureError> {
         let missing = self.target.saturating_sub(self.features.len());
-        if missing == 0 {
+        let extra = if self.grid.0 > 0 && self.cell_quota.len() == self.grid.0 * self.grid.1 {
+            self.extra
+        } else {
+            0
+        };
+        if missing == 0 && self.features.len() >= self.target + extra {
             return Ok(0);
         }
         let (w, h) = (image.width(), image.height());
@@ -377,69 +387,122 @@ impl FeatureSet {
         for f in &self.features {
             self.cell_counts[cell_of(f.pos)] += 1;
         }
-        let quota = self.target.div_ceil(cols * rows);
-        // First pass: only the cells below their quota, each up to it (the detector's quality
-        // is local to the same cells, so a weakly textured cell competes on equal terms).
-        for y in 0..h {
-            let row_cells = &self.cell_counts[(y * rows / h).min(rows - 1) * cols..][..cols];
-            let row = &mut self.mask[y * w..y * w + w];
-            // Cell columns are contiguous runs of x.
-            for (cx, &count) in row_cells.iter().enumerate() {
-                let (x0, x1) = ((cx * w).div_ceil(cols), ((cx + 1) * w).div_ceil(cols));
-                let needy = count < quota;
-                for m in &mut row[x0.min(w)..x1.min(w)] {
-                    if needy && *m != 0 {
-                        *m = 0b11;
+        let cells = cols * rows;
+        let base = self.target.div_ceil(cells);
+        if self.cell_quota.len() != cells {
+            self.cell_quota.clear();
+            self.cell_quota.resize(cells, base as u16);
+        }
+        let r = self.detector.params().min_distance_px.max(0.0);
+        let mut added = 0;
+        let mut scored = false;
+        // Pass 0: the cells given more than the even share (where parts move), up to their
+        // quota; pass 1: every cell below its quota (the detector's quality is local to the
+        // same cells, so a weakly textured cell competes on equal terms); pass 2: the strongest
+        // anywhere.
+        for pass in 0..3 {
+            // Pass 0 may use the extra features; the others fill up to the target.
+            let budget = if pass == 0 {
+                self.target + extra
+            } else {
+                self.target
+            };
+            let rest = budget.saturating_sub(self.features.len());
+            if rest == 0 {
+                continue;
+            }
+            let quota = &self.cell_quota;
+            let counts = &self.cell_counts;
+            let wanted = |c: usize| {
+                let q = usize::from(quota[c]);
+                match pass {
+                    0 => q > base && counts[c] < q,
+                    1 => counts[c] < q,
+                    _ => true,
+                }
+            };
+            if pass == 0 && !(0..cells).any(wanted) {
+                continue;
+            }
+            self.pass_mask.clear();
+            self.pass_mask.resize(w * h, 0);
+            for y in 0..h {
+                let row_cells = (y * rows / h).min(rows - 1) * cols;
+                let (src, dst) = (
+                    &self.mask[y * w..y * w + w],
+                    &mut self.pass_mask[y * w..y * w + w],
+                );
+                // Cell columns are contiguous runs of x.
+                for cx in 0..cols {
+                    if !wanted(row_cells + cx) {
+                        continue;
                     }
+                    let (x0, x1) = ((cx * w).div_ceil(cols), ((cx + 1) * w).div_ceil(cols));
+                    let (x0, x1) = (x0.min(w), x1.min(w));
+                    dst[x0..x1].copy_from_slice(&src[x0..x1]);
                 }
             }
-        }
-        // Bit 1 marks "allowed in the first pass"; the detector reads any non-zero as allowed,
-        // so the first pass uses a copy of just that bit.
-        self.pass_mask.clear();
-        self.pass_mask.extend(self.mask.iter().map(|m| m >> 1));
-        let candidates = 10 * missing;
-        self.new_corners.clear();
-        self.new_corners.resize(candidates, [0.0; 2]);
-        let pass_view = ImageView::new(w, h, w, &self.pass_mask).map_err(CornerError::Image)?;
-        let n = self
-            .detector
-            .detect(image, Some(pass_view), &mut self.new_corners)?;
-        let mut added = 0;
-        for i in 0..n {
-            if added == missing {
-                break;
+            let candidates = if pass < 2 { 10 * rest } else { rest };
+            self.new_corners.clear();
+            self.new_corners.resize(candidates, [0.0; 2]);
+            let view = ImageView::new(w, h, w, &self.pass_mask).map_err(CornerError::Image)?;
+            let n = if scored {
+                self.detector
+                    .detect_again(Some(view), &mut self.new_corners)?
+            } else {
+                scored = true;
+                self.detector
+                    .detect(image, Some(view), &mut self.new_corners)?
+            };
+            let first_new = self.features.len();
+            for i in 0..n {
+                if self.features.len() - first_new == rest {
+                    break;
+                }
+                let pos = self.new_corners[i];
+                let c = cell_of(pos);
+                if pass == 2 || self.cell_counts[c] < usize::from(self.cell_quota[c]) {
+                    self.cell_counts[c] += 1;
+                    self.push_new(pos);
+                    added += 1;
+                }
             }
-            let pos = self.new_corners[i];
-            let c = cell_of(pos);
-            if self.cell_counts[c] < quota {
-                self.cell_counts[c] += 1;
-                self.push_new(pos);
-                added += 1;
+            // Later passes keep the minimum distance to the features just added too.
+            for k in first_new..self.features.len() {
+                let p = self.features[k].pos;
+                clear_disc(&mut self.mask, w, h, p, r);
             }
         }
-        if added == missing {
-            return Ok(added);
+        Ok(added)
+    }
+
+    /// The grid cell of pixel `pos` in a `width × height` image (`None` without a grid).
+    #[must_use]
+    pub fn cell_of(&self, pos: [f32; 2], width: usize, height: usize) -> Option<usize> {
+        let (cols, rows) = self.grid;
+        if cols == 0 || width == 0 || height == 0 {
+            return None;
         }
-        // Second pass: the strongest anywhere else, away from the features just added too.
-        let r = self.detector.params().min_distance_px.max(0.0);
-        let first_new = self.features.len() - added;
-        for k in first_new..self.features.len() {
-            let p = self.features[k].pos;
-            clear_disc(&mut self.mask, w, h, p, r);
-        }
-        let rest = missing - added;
-        self.new_corners.clear();
-        self.new_corners.resize(rest, [0.0; 2]);
-        let mask_view = ImageView::new(w, h, w, &self.mask).map_err(CornerError::Image)?;
-        let n = self
-            .detector
-            .detect_again(Some(mask_view), &mut self.new_corners)?;
-        for i in 0..n {
-            let pos = self.new_corners[i];
-            self.push_new(pos);
-        }
-        Ok(added + n)
+        let (x, y) = (pos[0].max(0.0) as usize, pos[1].max(0.0) as usize);
+        Some((y * rows / height).min(rows - 1) * cols + (x * cols / width).min(cols - 1))
+    }
+
+    /// The grid `(columns, rows)` (`(0, 0)` without one).
+    #[must_use]
+    pub fn grid(&self) -> (usize, usize) {
+        self.grid
+    }
+
+    /// Per-cell quotas for the next [`FeatureSet::replenish`] (row-major, one per grid cell):
+    /// cells given more than the even share `target / cells` are filled first. Quotas of the
+    /// wrong length are ignored (every cell gets the even share).
+    ///
+    /// Up to `extra` features beyond the target may be added to those cells (so a small moving
+    /// part gets enough features without taking them from the rest of the view).
+    pub fn set_cell_quotas(&mut self, quotas: &[u16], extra: usize) {
+        self.cell_quota.clear();
+        self.cell_quota.extend_from_slice(quotas);
+        self.extra = extra;
     }
 
     fn push_new(&mut self, pos: [f32; 2]) {

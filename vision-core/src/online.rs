@@ -37,7 +37,7 @@ use kinematics_core::joints::{JointParams, SelectionParams};
 use kinematics_core::kinematic_model::KinematicModel;
 use kinematics_core::multi_body::{BodyReport, FeatureSample, MultiBodyError, MultiBodyEstimator};
 use kinematics_core::rigid_body::{BodyState, RigidBodyParams};
-use kinematics_core::rigid_fit::{fit_rigid, ransac_rigid, RansacParams};
+use kinematics_core::rigid_fit::{fit_rigid, ransac_rigid, RansacParams, RigidFit};
 use kinematics_core::se3::{Se3, Twist};
 use nalgebra::{Matrix3, Vector3};
 
@@ -182,6 +182,10 @@ const ENVIRONMENT_VELOCITY_STD: f64 = 1e-4;
 
 /// Frames of body pose history kept for assigning new features.
 const POSE_HISTORY: usize = 32;
+/// Frames of per-feature position history for `OnlineEstimator::discover_in_window`.
+const WINDOW_FRAMES: usize = 16;
+/// Inliers with known rest positions needed to place a window-found body at rest.
+const MIN_KNOWN_REST: usize = 4;
 
 /// Residuals within this of each other (plus 50 %) do not tell two bodies apart (m).
 const AMBIGUOUS_M: f64 = 0.002;
@@ -222,6 +226,12 @@ struct Feature {
     first: (usize, Vector3<f64>),
     /// Pixel samples taken while it was on a body it has left, for the body it joins next.
     samples: Vec<(u64, usize, f64, f64)>,
+    /// First seen on something already moving: its `left` birth is where it was first seen,
+    /// not a rest position.
+    newcomer: bool,
+    /// Positions of the last [`WINDOW_FRAMES`] frames, by `frame % WINDOW_FRAMES`, with the
+    /// frame each was seen in.
+    track: [(usize, Vector3<f64>); WINDOW_FRAMES],
 }
 
 #[derive(Debug, Clone)]
@@ -421,7 +431,10 @@ impl OnlineEstimator {
                 seen: frame,
                 first: (frame, o.position),
                 samples: Vec::new(),
+                newcomer: false,
+                track: [(usize::MAX, Vector3::zeros()); WINDOW_FRAMES],
             });
+            f.track[frame % WINDOW_FRAMES] = (frame, o.position);
             f.previous = (f.seen + 1 == frame).then_some(f.position);
             f.position = o.position;
             f.cov = o.cov;
@@ -440,6 +453,7 @@ impl OnlineEstimator {
             self.forget_lost(frame);
             self.assign_new_features(frame);
             report.new_bodies = self.discover_bodies(frame, t, dt);
+            report.new_bodies += self.discover_in_window(frame, t, dt);
         }
         self.sample_pixels(frame);
         report.bodies = self.bodies.len();
@@ -568,6 +582,7 @@ impl OnlineEstimator {
             }
             if f.misses >= self.params.miss_frames {
                 f.left = Some((body, f.birth));
+                f.newcomer = false;
                 f.assigned = None;
                 f.misses = 0;
                 // Its track restarts: another body may explain it from here on.
@@ -753,6 +768,7 @@ impl OnlineEstimator {
         for (id, env, birth) in newcomers {
             if let Some(f) = self.features.get_mut(&id) {
                 f.left = Some((env, birth));
+                f.newcomer = true;
             }
         }
         // Features that matched nobody for the whole pose history start over.
@@ -839,82 +855,247 @@ impl OnlineEstimator {
             if moved < self.params.min_motion_m {
                 continue;
             }
-            // Velocity from the inliers' motion over the last frame.
-            let previous: Vec<Vector3<f64>> = group
-                .iter()
-                .map(|id| {
-                    self.features[id]
-                        .previous
-                        .unwrap_or(Vector3::repeat(f64::NAN))
-                })
-                .collect();
-            let velocity = if dt > 0.0 {
-                fit_rigid(&previous, &now, None, |i| inliers[i])
-                    .ok()
-                    .map_or(Twist::ZERO, |step| {
-                        let xi = step.log();
-                        Twist::new(xi.angular / dt, xi.linear / dt)
-                    })
-            } else {
-                Twist::ZERO
-            };
-            let births: Vec<Vector3<f64>> = rest
-                .iter()
-                .zip(&inliers)
-                .filter(|(_, m)| **m)
-                .map(|(p, _)| *p)
-                .collect();
-            let n = births.len() as f64;
-            let centroid = births.iter().sum::<Vector3<f64>>() / n;
-            let mut body_state = BodyState::at_rest(&centroid, self.params.birth_velocity_std);
-            body_state.pose = fit.pose;
-            body_state.velocity = velocity;
-            // The fit's own uncertainty: RMS residual over the support, as a pose variance.
-            let var = (fit.rms_m * fit.rms_m / n).max(1e-8);
-            for i in 0..6 {
-                body_state.cov[(i, i)] = var;
+            if self.spawn(
+                frame,
+                t,
+                dt,
+                &group,
+                &rest,
+                &inliers,
+                &fit,
+                Some((old, state.pose)),
+            ) {
+                found += 1;
             }
-            let since = group
-                .iter()
-                .zip(&inliers)
-                .filter(|(_, m)| **m)
-                .map(|(id, _)| self.features[id].first_miss_t)
-                .fold(t, f64::min);
-            let elapsed = (t - since) + dt * self.params.miss_frames as f64;
-            let id = self.next_body;
-            let cov = self.features[&group[0]].cov;
-            if self
-                .est
-                .add_body_with_state(id, &births, cov, body_state, elapsed)
-                .is_err()
-            {
-                continue;
-            }
-            self.next_body += 1;
-            let mut track = BodyTrack::new(id, frame);
-            let mut slot = 0;
-            for (k, fid) in group.iter().enumerate() {
-                if !inliers[k] {
-                    continue;
-                }
-                if let Some(f) = self.features.get_mut(fid) {
-                    let _ = self.est.replace_feature(id, slot, rest[k], f.cov);
-                    f.assigned = Some((id, slot));
-                    f.birth = rest[k];
-                    f.left = None;
-                    f.misses = 0;
-                    track.pixels.append(&mut f.samples);
-                }
-                track.slots.push(Some(*fid));
-                slot += 1;
-            }
-            track.history.push((frame, fit.pose, true));
-            track.origin = Some((old, state.pose));
-            track.observed = slot;
-            self.bodies.push(track);
-            found += 1;
         }
         found
+    }
+
+    /// Step 3b: the features no body explains, grouped by their common rigid motion over the
+    /// last [`WINDOW_FRAMES`] frames (RANSAC on the positions then and now). This finds parts
+    /// whose features were first seen while moving, or left their body at different times (a
+    /// link that turns after its parent stopped), which the rest-to-now test cannot group. The
+    /// group must move relative to every body by [`OnlineParams::min_motion_m`] over the
+    /// window. Its rest positions come from its features that left one body (when at least
+    /// [`MIN_KNOWN_REST`] did), else the part's pose at the window start is its zero.
+    fn discover_in_window(&mut self, frame: usize, t: f64, dt: f64) -> usize {
+        let Some(then) = frame.checked_sub(WINDOW_FRAMES - 1) else {
+            return 0;
+        };
+        let slot = then % WINDOW_FRAMES;
+        let group: Vec<u64> = self
+            .features
+            .iter()
+            .filter(|(_, f)| f.assigned.is_none() && f.seen == frame && f.track[slot].0 == then)
+            .map(|(id, _)| *id)
+            .collect();
+        if group.len() < self.params.min_new_body_features {
+            return 0;
+        }
+        let before: Vec<Vector3<f64>> = group
+            .iter()
+            .map(|id| self.features[id].track[slot].1)
+            .collect();
+        let now: Vec<Vector3<f64>> = group.iter().map(|id| self.features[id].position).collect();
+        let mut inliers = vec![false; group.len()];
+        let params = RansacParams {
+            seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x5851_f42d_4c95_7f2d),
+            ..self.params.ransac
+        };
+        let Ok(fit) = ransac_rigid(&before, &now, &params, &mut inliers) else {
+            return 0;
+        };
+        if fit.inliers < self.params.min_new_body_features {
+            return 0;
+        }
+        // Not the motion of a body we have (features it has not taken yet).
+        let n = fit.inliers as f64;
+        for b in &self.bodies {
+            let (Some(p0), Some(p1)) = (b.pose_at(then), b.pose_at(frame)) else {
+                continue;
+            };
+            let motion = p1 * p0.inverse();
+            let apart = before
+                .iter()
+                .zip(&inliers)
+                .filter(|(_, m)| **m)
+                .map(|(p, _)| ((fit.pose * *p) - (motion * *p)).norm())
+                .sum::<f64>()
+                / n;
+            if apart < self.params.min_motion_m {
+                return 0;
+            }
+        }
+        // Rest positions from the features that left one body, when enough did.
+        let mut known: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
+        for (k, id) in group.iter().enumerate() {
+            let f = &self.features[id];
+            if let (true, Some((o, _)), false) = (inliers[k], f.left, f.newcomer) {
+                known.entry(o).or_default().push(k);
+            }
+        }
+        let best = known.into_iter().max_by_key(|(_, ks)| ks.len());
+        if let Some((old, ks)) = best.filter(|(_, ks)| ks.len() >= MIN_KNOWN_REST) {
+            if let Some(state) = self.est.body_state(old).copied() {
+                let rest_known: Vec<Vector3<f64>> = ks
+                    .iter()
+                    .map(|k| {
+                        let (_, birth) = self.features[&group[*k]]
+                            .left
+                            .unwrap_or((old, Vector3::zeros()));
+                        state.pose * birth
+                    })
+                    .collect();
+                let now_known: Vec<Vector3<f64>> = ks.iter().map(|k| now[*k]).collect();
+                // Some "rests" are not: features given to the old body while the part had
+                // already started to move. RANSAC keeps the consistent ones.
+                let mut agree = vec![false; ks.len()];
+                let rest_fit = ransac_rigid(&rest_known, &now_known, &params, &mut agree);
+                if let Ok(RigidFit {
+                    pose: since_rest,
+                    inliers: agreeing,
+                    ..
+                }) = rest_fit.as_ref().copied()
+                {
+                    if agreeing >= MIN_KNOWN_REST.max(ks.len() / 2) {
+                        let back = since_rest.inverse();
+                        let rest: Vec<Vector3<f64>> = now.iter().map(|p| back * *p).collect();
+                        let at_rest = RigidFit {
+                            pose: since_rest,
+                            ..fit
+                        };
+                        return usize::from(self.spawn(
+                            frame,
+                            t,
+                            dt,
+                            &group,
+                            &rest,
+                            &inliers,
+                            &at_rest,
+                            Some((old, state.pose)),
+                        ));
+                    }
+                }
+            }
+            // Rests exist but do not agree yet: wait for more of them rather than lose them.
+            return 0;
+        }
+        // Features at rest on a body are about to leave it where the group is (a door's first
+        // features miss while its newcomers already agree): wait for them and their rests.
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (k, id) in group.iter().enumerate() {
+            if inliers[k] {
+                let p = self.features[id].pixel;
+                for i in 0..2 {
+                    lo[i] = lo[i].min(p[i]);
+                    hi[i] = hi[i].max(p[i]);
+                }
+            }
+        }
+        let leaving = self
+            .features
+            .values()
+            .filter(|f| {
+                f.assigned.is_some()
+                    && f.misses > 0
+                    && (0..2).all(|i| (lo[i]..=hi[i]).contains(&f.pixel[i]))
+            })
+            .count();
+        if leaving >= MIN_KNOWN_REST {
+            return 0;
+        }
+        usize::from(self.spawn(frame, t, dt, &group, &before, &inliers, &fit, None))
+    }
+
+    /// Makes a new body of the inliers of `group` (rest positions `rest`, now at
+    /// `fit.pose · rest`), split from `origin` (the body and its pose then) when known.
+    #[allow(clippy::too_many_arguments)]
+    fn spawn(
+        &mut self,
+        frame: usize,
+        t: f64,
+        dt: f64,
+        group: &[u64],
+        rest: &[Vector3<f64>],
+        inliers: &[bool],
+        fit: &RigidFit,
+        origin: Option<(usize, Se3)>,
+    ) -> bool {
+        let now: Vec<Vector3<f64>> = group.iter().map(|id| self.features[id].position).collect();
+        // Velocity from the inliers' motion over the last frame.
+        let previous: Vec<Vector3<f64>> = group
+            .iter()
+            .map(|id| {
+                self.features[id]
+                    .previous
+                    .unwrap_or(Vector3::repeat(f64::NAN))
+            })
+            .collect();
+        let velocity = if dt > 0.0 {
+            fit_rigid(&previous, &now, None, |i| inliers[i])
+                .ok()
+                .map_or(Twist::ZERO, |step| {
+                    let xi = step.log();
+                    Twist::new(xi.angular / dt, xi.linear / dt)
+                })
+        } else {
+            Twist::ZERO
+        };
+        let births: Vec<Vector3<f64>> = rest
+            .iter()
+            .zip(inliers)
+            .filter(|(_, m)| **m)
+            .map(|(p, _)| *p)
+            .collect();
+        let n = births.len() as f64;
+        let centroid = births.iter().sum::<Vector3<f64>>() / n;
+        let mut body_state = BodyState::at_rest(&centroid, self.params.birth_velocity_std);
+        body_state.pose = fit.pose;
+        body_state.velocity = velocity;
+        // The fit's own uncertainty: RMS residual over the support, as a pose variance.
+        let var = (fit.rms_m * fit.rms_m / n).max(1e-8);
+        for i in 0..6 {
+            body_state.cov[(i, i)] = var;
+        }
+        let since = group
+            .iter()
+            .zip(inliers)
+            .filter(|(_, m)| **m)
+            .map(|(id, _)| self.features[id].first_miss_t)
+            .fold(t, f64::min);
+        let elapsed = (t - since) + dt * self.params.miss_frames as f64;
+        let id = self.next_body;
+        let cov = self.features[&group[0]].cov;
+        if self
+            .est
+            .add_body_with_state(id, &births, cov, body_state, elapsed)
+            .is_err()
+        {
+            return false;
+        }
+        self.next_body += 1;
+        let mut track = BodyTrack::new(id, frame);
+        let mut slot = 0;
+        for (k, fid) in group.iter().enumerate() {
+            if !inliers[k] {
+                continue;
+            }
+            if let Some(f) = self.features.get_mut(fid) {
+                let _ = self.est.replace_feature(id, slot, rest[k], f.cov);
+                f.assigned = Some((id, slot));
+                f.birth = rest[k];
+                f.left = None;
+                f.misses = 0;
+                track.pixels.append(&mut f.samples);
+            }
+            track.slots.push(Some(*fid));
+            slot += 1;
+        }
+        track.history.push((frame, fit.pose, true));
+        track.origin = origin;
+        track.observed = slot;
+        self.bodies.push(track);
+        true
     }
 
     fn sample_pixels(&mut self, frame: usize) {

@@ -106,6 +106,9 @@ pub struct Pipeline {
     est: OnlineEstimator,
     valid: Vec<u8>,
     edge_scratch: Vec<u16>,
+    hot: Vec<u8>,
+    counts: Vec<usize>,
+    quotas: Vec<u16>,
     guesses: Vec<[f32; 2]>,
     observations: Vec<PointObservation>,
     last_t: Option<f64>,
@@ -129,6 +132,9 @@ impl Pipeline {
             est: OnlineEstimator::new(params.online),
             valid: Vec::new(),
             edge_scratch: Vec::new(),
+            hot: Vec::new(),
+            counts: Vec::new(),
+            quotas: Vec::new(),
             guesses: Vec::with_capacity(params.features),
             observations: Vec::with_capacity(params.features),
             last_t: None,
@@ -196,6 +202,7 @@ impl Pipeline {
                 && (y as usize) < h
                 && allowed[y as usize * w + x as usize] != 0
         });
+        self.attend(w, h);
         let valid = ImageView::new(w, h, w, &self.valid).map_err(PipelineError::Image)?;
         self.set
             .replenish(gray, Some(valid))
@@ -222,6 +229,62 @@ impl Pipeline {
             .map_err(PipelineError::Online)
     }
 }
+
+impl Pipeline {
+    /// Attention: features go where parts move. Grid cells holding a feature of a moving body
+    /// get [`HOT_QUOTA`] features and their neighbours [`NEAR_HOT_QUOTA`], filled first, with
+    /// up to half the target as extra features beyond it. A small part (a link of an arm) then gets enough
+    /// features to split off and to be tracked well, without taking them from the rest of the
+    /// view (parts that have not moved yet keep theirs).
+    fn attend(&mut self, w: usize, h: usize) {
+        let (cols, rows) = self.set.grid();
+        let cells = cols * rows;
+        if cells == 0 {
+            return;
+        }
+        self.hot.clear();
+        self.hot.resize(cells, 0);
+        self.counts.clear();
+        self.counts.resize(cells, 0);
+        for f in self.set.features() {
+            let Some(c) = self.set.cell_of(f.pos, w, h) else {
+                continue;
+            };
+            self.counts[c] += 1;
+            if self.est.feature_body(f.id).is_some_and(|b| b != 0) {
+                self.hot[c] = 1;
+            }
+        }
+        // Dilate by one cell.
+        for c in 0..cells {
+            if self.hot[c] != 1 {
+                continue;
+            }
+            let (cx, cy) = (c % cols, c / cols);
+            for y in cy.saturating_sub(1)..(cy + 2).min(rows) {
+                for x in cx.saturating_sub(1)..(cx + 2).min(cols) {
+                    if self.hot[y * cols + x] == 0 {
+                        self.hot[y * cols + x] = 2;
+                    }
+                }
+            }
+        }
+        let base = self.set.target().div_ceil(cells) as u16;
+        self.quotas.clear();
+        self.quotas.extend(self.hot.iter().map(|&hot| match hot {
+            1 => HOT_QUOTA.max(base),
+            2 => NEAR_HOT_QUOTA.max(base),
+            _ => base,
+        }));
+        self.set
+            .set_cell_quotas(&self.quotas, self.set.target() / 2);
+    }
+}
+
+/// Features per grid cell where parts move ([`Pipeline::attend`]).
+const HOT_QUOTA: u16 = 6;
+/// Features per grid cell next to one where parts move (where they move next).
+const NEAR_HOT_QUOTA: u16 = 2;
 
 /// Where the estimator predicts feature `id` `dt` seconds after its last frame, in pixels.
 fn predicted_pixel(est: &OnlineEstimator, camera: &Pinhole, id: u64, dt: f64) -> Option<[f32; 2]> {
