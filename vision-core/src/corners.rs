@@ -476,6 +476,9 @@ impl CornerDetector {
             let mrow = mask.as_ref().and_then(|m| m.row(y));
             let bests = &self.quality_best[row_base(y)..];
             for x in 1..w - 1 {
+                if mrow.is_some_and(|m| m[x] == 0) {
+                    continue;
+                }
                 let v = r1[x];
                 let best = bests[self.col_cell[x] as usize];
                 // Scores come from integers and are never NaN.
@@ -492,11 +495,6 @@ impl CornerDetector {
                     || v < r2[x + 1]
                 {
                     continue;
-                }
-                if let Some(m) = mrow {
-                    if m[x] == 0 {
-                        continue;
-                    }
                 }
                 let idx = (y * w + x) as u32;
                 let key = if local { v / best } else { v };

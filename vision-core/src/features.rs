@@ -52,6 +52,14 @@ pub struct Feature {
 
 /// Side of the patch compared by the drift check (px).
 const PATCH_SIDE: usize = 9;
+/// In-plane rotations `(sin, cos)` tried by the drift check besides none: ±12° and ±24°, so a
+/// part turning in the image at up to ~50°/s keeps its features over 15 frames at 30 Hz.
+const DRIFT_ROTATIONS: [(f32, f32); 4] = [
+    (0.207_912, 0.978_148),
+    (-0.207_912, 0.978_148),
+    (0.406_737, 0.913_545),
+    (-0.406_737, 0.913_545),
+];
 /// Pixels of a drift-check patch.
 const PATCH_LEN: usize = PATCH_SIDE * PATCH_SIDE;
 
@@ -66,6 +74,42 @@ impl Default for Patch {
 }
 
 impl Patch {
+    /// The patch centred on `pos` rotated by the angle of `(sin, cos)` (sampling along the
+    /// rotated axes), or `None` when it does not fit in `image`.
+    fn sample_rotated(
+        image: &ImageView<'_, u8>,
+        pos: [f32; 2],
+        (sin, cos): (f32, f32),
+    ) -> Option<Self> {
+        let half = (PATCH_SIDE / 2) as f32;
+        // The rotated patch fits in a square of half side `half · √2`.
+        let reach = half * core::f32::consts::SQRT_2 + 1.0;
+        let (w, h) = (image.width() as f32, image.height() as f32);
+        if !(pos[0] - reach >= 0.0
+            && pos[1] - reach >= 0.0
+            && pos[0] + reach < w - 1.0
+            && pos[1] + reach < h - 1.0)
+        {
+            return None;
+        }
+        let mut out = [0u8; PATCH_LEN];
+        for r in 0..PATCH_SIDE {
+            for c in 0..PATCH_SIDE {
+                let (dx, dy) = (c as f32 - half, r as f32 - half);
+                let x = pos[0] + cos * dx - sin * dy;
+                let y = pos[1] + sin * dx + cos * dy;
+                // Inside by the check above, so truncation is floor.
+                let (ix, iy) = (x as usize, y as usize);
+                let (fx, fy) = (x - ix as f32, y - iy as f32);
+                let (a, b) = (image.row(iy)?, image.row(iy + 1)?);
+                let top = f32::from(a[ix]) * (1.0 - fx) + f32::from(a[ix + 1]) * fx;
+                let bottom = f32::from(b[ix]) * (1.0 - fx) + f32::from(b[ix + 1]) * fx;
+                out[r * PATCH_SIDE + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
+            }
+        }
+        Some(Self(out))
+    }
+
     /// The patch centred on `pos`, or `None` when it does not fit in `image`.
     fn sample(image: &ImageView<'_, u8>, pos: [f32; 2]) -> Option<Self> {
         let half = (PATCH_SIDE / 2) as f32;
@@ -269,7 +313,14 @@ impl FeatureSet {
             let Some(now) = Patch::sample(&image, f.pos) else {
                 return false;
             };
-            let keep = f.age == 0 || f.reference.zncc(&now) >= params.min_zncc;
+            // A part turning in the image plane turns its patches too (SURF, the paper's
+            // descriptor, is rotation invariant): the best of a few rotations counts.
+            let keep = f.age == 0
+                || f.reference.zncc(&now) >= params.min_zncc
+                || DRIFT_ROTATIONS.iter().any(|&a| {
+                    Patch::sample_rotated(&image, f.pos, a)
+                        .is_some_and(|p| f.reference.zncc(&p) >= params.min_zncc)
+                });
             f.reference = now;
             keep
         });
@@ -587,9 +638,32 @@ mod tests {
         }
     }
 
+    /// 320×80 of smoothed random texture (a 3×3 box over hashed noise).
+    fn random_texture(seed: u32) -> Vec<u8> {
+        let hash = |x: u32, y: u32| {
+            let mut v = x.wrapping_mul(0x9e37_79b9) ^ y.wrapping_mul(0x85eb_ca6b) ^ seed;
+            v ^= v >> 15;
+            v = v.wrapping_mul(0x2c1b_3c6d);
+            v ^= v >> 12;
+            (v & 0xff) as i32
+        };
+        (0..320i32 * 80)
+            .map(|i| {
+                let (x, y) = (i % 320, i / 320);
+                let mut sum = 0;
+                for dy in -1..=1 {
+                    for dx in -1..=1 {
+                        sum += hash((x + dx + 8) as u32, (y + dy + 8) as u32);
+                    }
+                }
+                (sum / 9) as u8
+            })
+            .collect()
+    }
+
     #[test]
     fn the_drift_check_drops_features_whose_patch_changed_and_keeps_the_rest() {
-        let img = two_textures();
+        let img = random_texture(5);
         let view = ImageView::new(320, 80, 320, &img).unwrap();
         let mut set = FeatureSet::new(30, CornerParams::default());
         set.set_grid(4, 2);
@@ -598,33 +672,59 @@ mod tests {
             frames: 2,
             min_zncc: 0.7,
         };
-        // Age 0: the reference is taken, nothing is dropped.
-        assert_eq!(set.check_drift(view, &params), 0);
-        let n = set.features().len();
-        // Two frames later the left half's texture is replaced by its own shift by half a
-        // square (the "tracker" stayed put while the surface slid), the right half is unchanged.
-        let slid: Vec<u8> = (0..320 * 80)
-            .map(|i| {
-                let (x, y) = (i % 320, i / 320);
-                if x < 160 {
-                    img[y * 320 + (x + 5) % 160]
-                } else {
-                    img[i]
-                }
+        // Age 0: the reference is taken; only features whose patch leaves the image go.
+        let at_border = set
+            .features()
+            .iter()
+            .filter(|f| {
+                f.pos
+                    .iter()
+                    .zip([320.0, 80.0])
+                    .any(|(p, m)| *p < 5.0 || *p > m - 6.0)
             })
-            .collect();
+            .count();
+        assert_eq!(set.check_drift(view, &params), at_border);
+        let n = set.features().len();
+        // Two frames later the left half's texture has slid by 4 px under features that stayed
+        // put (a tracker stuck on a silhouette); the right half is unchanged but for a turn of
+        // 20° about each feature (a part turning in the image keeps its features).
+        let turned = |x: usize, y: usize, c: [f32; 2]| {
+            let (s, co) = (0.342_020f32, 0.939_693f32);
+            let (dx, dy) = (x as f32 - c[0], y as f32 - c[1]);
+            let (sx, sy) = (c[0] + co * dx + s * dy, c[1] - s * dx + co * dy);
+            img[(sy.round().clamp(0.0, 79.0) as usize) * 320
+                + sx.round().clamp(0.0, 319.0) as usize]
+        };
+        let mut moved = img.clone();
+        for y in 0..80 {
+            for x in 0..160 {
+                moved[y * 320 + x] = img[y * 320 + (x + 4) % 320];
+            }
+        }
+        for f in set.features().iter().filter(|f| f.pos[0] >= 170.0) {
+            let (cx, cy) = (f.pos[0] as usize, f.pos[1] as usize);
+            for y in cy.saturating_sub(6)..(cy + 7).min(80) {
+                for x in cx.saturating_sub(6)..(cx + 7).min(320) {
+                    moved[y * 320 + x] = turned(x, y, f.pos);
+                }
+            }
+        }
         for f in &mut set.features {
             f.age = 2;
         }
         let left = set.features().iter().filter(|f| f.pos[0] < 150.0).count();
+        let right = set.features().iter().filter(|f| f.pos[0] >= 170.0).count();
+        let slid = moved;
         let dropped = set.check_drift(ImageView::new(320, 80, 320, &slid).unwrap(), &params);
-        assert!(left > 0);
+        assert!(left > 0 && right > 0);
         assert!(
             dropped >= left,
             "{dropped} dropped of {left} on the slid half"
         );
         assert_eq!(set.features().len(), n - dropped);
         assert!(set.features().iter().all(|f| f.pos[0] >= 150.0));
+        let kept = set.features().iter().filter(|f| f.pos[0] >= 170.0).count();
+        assert!(kept + 1 >= right, "{kept} of {right} turned features kept");
         // Off-checkpoint frames check nothing.
         for f in &mut set.features {
             f.age = 3;

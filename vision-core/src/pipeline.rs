@@ -282,7 +282,7 @@ impl Pipeline {
 }
 
 /// Features per grid cell where parts move ([`Pipeline::attend`]).
-const HOT_QUOTA: u16 = 6;
+const HOT_QUOTA: u16 = 10;
 /// Features per grid cell next to one where parts move (where they move next).
 const NEAR_HOT_QUOTA: u16 = 2;
 
