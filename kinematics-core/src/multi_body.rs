@@ -94,6 +94,9 @@ struct TrackedBody {
     last_inliers: usize,
     /// Consecutive frames without an update.
     unseen: usize,
+    /// Accumulated uncertainty of the body frame from renewed features
+    /// ([`MultiBodyEstimator::add_frame_drift`]), added to what the kinematic level is given.
+    drift_cov: Matrix6<f64>,
 }
 
 /// What one body did in a step.
@@ -213,6 +216,7 @@ impl MultiBodyEstimator {
             last_process: None,
             last_inliers: 0,
             unseen: 0,
+            drift_cov: Matrix6::zeros(),
         });
         Ok(())
     }
@@ -298,6 +302,7 @@ impl MultiBodyEstimator {
                     body.last_process = Some(rep.process);
                     body.last_inliers = rep.inliers;
                     if let Some((pose, cov)) = rep.frame_pose {
+                        let cov = cov + body.drift_cov;
                         measured.push((id, BodyMeasurement { pose, cov }));
                     }
                 }
@@ -433,6 +438,28 @@ impl MultiBodyEstimator {
     ) -> Result<(), MultiBodyError> {
         let body = self.body_mut(id)?;
         body.filter.set_params(params);
+        Ok(())
+    }
+
+    /// Adds `cov` (pose covariance, `[ω; v]`, left perturbation) to the accumulated drift of
+    /// body `id`'s frame: a feature born from the body's estimated pose inherits that pose's
+    /// error, so as features are renewed the frame's error random-walks although every
+    /// update looks precise. The drift is added to the covariance of the body's pose given to
+    /// the kinematic level (joint values then report it).
+    ///
+    /// A `cov` with a non-finite entry (or one that would make the drift overflow) changes
+    /// nothing.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::UnknownBody`].
+    pub fn add_frame_drift(&mut self, id: usize, cov: &Matrix6<f64>) -> Result<(), MultiBodyError> {
+        let body = self.body_mut(id)?;
+        if cov.iter().all(|x| x.is_finite()) {
+            let next = body.drift_cov + (cov + cov.transpose()) * 0.5;
+            if next.iter().all(|x| x.is_finite()) {
+                body.drift_cov = next;
+            }
+        }
         Ok(())
     }
 
@@ -611,5 +638,69 @@ mod tests {
             Err(MultiBodyError::Body { id: 1, .. })
         ));
         assert!(est.body_state(1).unwrap().is_finite());
+    }
+
+    /// A door's joint value with and without a drift of its frame: the drift widens the value's
+    /// reported uncertainty; unknown bodies are errors and non-finite drifts change nothing.
+    #[test]
+    fn frame_drift_widens_the_joint_value_uncertainty() {
+        let run = |drift: Option<Matrix6<f64>>| {
+            let mut rng = Pcg64::seed_from_u64(9);
+            let noise = Normal::new(0.0, SIGMA_M).unwrap();
+            let cov = Matrix3::identity() * SIGMA_M * SIGMA_M;
+            let parent = cloud(&mut rng, Vector3::new(0.0, 0.0, 1.6));
+            let child = cloud(&mut rng, Vector3::new(0.1, 0.0, 1.4));
+            let mut est = MultiBodyEstimator::new(
+                RigidBodyParams::default(),
+                JointParams::default(),
+                SelectionParams::default(),
+            );
+            est.add_body(0, &parent, cov, [0.5, 0.2]).unwrap();
+            est.add_body(1, &child, cov, [0.5, 0.2]).unwrap();
+            let axis = Vector3::new(0.0, 1.0, 0.0);
+            let hinge = Vector3::new(-0.15, 0.0, 1.4);
+            for k in 1..90 {
+                if let Some(d) = &drift {
+                    est.add_frame_drift(1, d).unwrap();
+                }
+                let w = axis * (k as f64 / 100.0);
+                let door = Se3::exp(&Twist::new(w, -w.cross(&hinge)));
+                let mut sample = |p: &Vector3<f64>, pose: &Se3| {
+                    let n = Vector3::from_fn(|_, _| noise.sample(&mut rng));
+                    Some((pose.transform_point(p) + n, cov))
+                };
+                let obs0: Vec<FeatureSample> =
+                    parent.iter().map(|p| sample(p, &Se3::IDENTITY)).collect();
+                let obs1: Vec<FeatureSample> = child.iter().map(|p| sample(p, &door)).collect();
+                est.step(DT, &[(0, &obs0), (1, &obs1)]).unwrap();
+            }
+            assert!(matches!(
+                est.add_frame_drift(5, &Matrix6::identity()),
+                Err(MultiBodyError::UnknownBody { id: 5 })
+            ));
+            let before = est
+                .model()
+                .pair(0, 1)
+                .unwrap()
+                .estimate(JointKind::Revolute);
+            est.add_frame_drift(1, &(Matrix6::identity() * f64::NAN))
+                .unwrap();
+            est.add_frame_drift(1, &(Matrix6::identity() * f64::MAX))
+                .unwrap();
+            est.add_frame_drift(1, &(Matrix6::identity() * f64::MAX))
+                .unwrap();
+            assert!(est.body_state(1).unwrap().is_finite());
+            before
+        };
+        let plain = run(None);
+        let drifting = run(Some(Matrix6::identity() * 1e-6));
+        assert!(plain.is_finite() && drifting.is_finite());
+        assert!(
+            drifting.value_std > 1.5 * plain.value_std,
+            "{} vs {}",
+            drifting.value_std,
+            plain.value_std
+        );
+        assert!((drifting.value - plain.value).abs() < 0.05);
     }
 }

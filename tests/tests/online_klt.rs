@@ -337,6 +337,8 @@ fn cabinet_door_and_drawer_are_both_found() {
     let drawer = r.check("cabinet drawer", 2, 2.0, 0.01);
     assert_value_rms("cabinet door", JointType::Revolute, &door);
     assert_value_rms("cabinet drawer", JointType::Prismatic, &drawer);
+    assert_calibrated("cabinet door", &door);
+    assert_calibrated("cabinet drawer", &drawer);
 }
 
 #[test]
@@ -348,4 +350,62 @@ fn a_static_scene_and_camera_noise_make_no_moving_body() {
     let r = run(scene);
     assert_eq!(r.features.len(), 1, "bodies {:?}", r.features);
     assert!(r.frames.iter().all(|(_, j)| j.is_empty()));
+}
+
+#[test]
+fn globe_is_revolute_though_every_first_feature_leaves_view() {
+    let r = run(Scene::globe());
+    r.check("globe", 1, 2.0, 0.01);
+}
+
+#[test]
+#[ignore = "issue 5, open: the globe's value drifts as its features are renewed (measured: RMS 6.9°)"]
+fn globe_value_stays_within_a_degree() {
+    let r = run(Scene::globe());
+    let rep = r.check("globe", 1, 2.0, 0.01);
+    assert_value_rms("globe", JointType::Revolute, &rep);
+    assert_calibrated("globe", &rep);
+}
+
+#[test]
+fn cabinet_book_door_is_found_and_kept() {
+    let r = run(Scene::cabinet_book());
+    let door = r.check("cabinet-book door", 1, 2.0, 0.01);
+    assert_value_rms("cabinet-book door", JointType::Revolute, &door);
+    assert_calibrated("cabinet-book door", &door);
+}
+
+#[test]
+#[ignore = "issue 5, open: the book that appears behind the door is not found (about 3 % of the view)"]
+fn cabinet_book_book_is_found() {
+    let r = run(Scene::cabinet_book());
+    let door = r.check("cabinet-book door", 1, 2.0, 0.01);
+    assert_value_rms("cabinet-book door", JointType::Revolute, &door);
+    assert_calibrated("cabinet-book door", &door);
+    let book = r.check("cabinet-book book", 2, 2.0, 0.01);
+    assert_value_rms("cabinet-book book", JointType::Revolute, &book);
+    assert_calibrated("cabinet-book book", &book);
+}
+
+#[test]
+fn arm2_first_joint_is_revolute_within_three_degrees_and_centimetres() {
+    let r = run(Scene::arm2());
+    r.check("arm2 link 1", 1, 3.0, 0.03);
+}
+
+#[test]
+#[ignore = "issue 5, open: link 2 is not split from link 1 (too few features agree at once); \
+            link 1's value RMS is 4.7° with 45 % coverage (its body is disturbed by link 2)"]
+fn arm2_second_joint_is_found() {
+    let r = run(Scene::arm2());
+    let first = r.check("arm2 link 1", 1, 3.0, 0.03);
+    assert_value_rms("arm2 link 1", JointType::Revolute, &first);
+    assert_calibrated("arm2 link 1", &first);
+    let (l1, l2) = (r.body_on(1), r.body_on(2));
+    assert_ne!(l1, l2, "one body for both links: {:?}", r.truth_of);
+    let (_, last) = r.frames.last().unwrap();
+    let (kind, _) = last
+        .get(&(l1.min(l2), l1.max(l2)))
+        .expect("a joint between the links");
+    assert_eq!(*kind, JointKind::Revolute);
 }

@@ -221,20 +221,55 @@ fn globe_is_revolute_though_every_first_feature_leaves() {
 }
 
 #[test]
+#[ignore = "issue 5, open: the pushed base is found but the lid is not split from it (measured with the oracle: one moving body)"]
 fn laptop_lid_is_revolute_on_the_pushed_base() {
     let r = run(Scene::laptop(), 10);
     let bodies: Vec<_> = r.est.bodies().collect();
-    eprintln!("laptop {bodies:?} {:?}", r.truth_of);
+    assert_eq!(
+        bodies.len(),
+        3,
+        "environment, base and lid: {bodies:?} {:?}",
+        r.truth_of
+    );
+    let body_on = |t: u8| {
+        r.truth_of
+            .iter()
+            .find(|(b, tb)| **tb == t && **b != 0)
+            .map(|(b, _)| *b)
+    };
+    let (base, lid) = (body_on(1).unwrap(), body_on(2).unwrap());
+    let j = r
+        .est
+        .model()
+        .joints()
+        .find(|j| (j.parent, j.child) == (base.min(lid), base.max(lid)))
+        .unwrap();
+    assert_eq!(j.kind, JointKind::Revolute, "{:?}", j.probabilities);
 }
 
 #[test]
-fn arm2_chain() {
+#[ignore = "issue 5, open: both links stay one body (measured with the oracle: one moving body, on link 2)"]
+fn arm2_has_two_revolute_joints_and_no_spurious_one() {
     let r = run(Scene::arm2(), 11);
-    let bodies: Vec<_> = r.est.bodies().collect();
-    eprintln!("arm2 {bodies:?} {:?}", r.truth_of);
-    for j in r.est.model().joints() {
-        eprintln!("  {}-{} {:?}", j.parent, j.child, j.kind);
-    }
+    check_joint(&r, 1, 3.0, 0.03);
+    let body_on = |t: u8| {
+        r.truth_of
+            .iter()
+            .find(|(b, tb)| **tb == t && **b != 0)
+            .map(|(b, _)| *b)
+    };
+    let (l1, l2) = (body_on(1).unwrap(), body_on(2).unwrap());
+    assert_ne!(l1, l2, "one body for both links: {:?}", r.truth_of);
+    let kind = |a: usize, b: usize| {
+        r.est
+            .model()
+            .joints()
+            .find(|j| (j.parent, j.child) == (a.min(b), a.max(b)))
+            .map(|j| j.kind)
+    };
+    assert_eq!(kind(l1, l2), Some(JointKind::Revolute));
+    // Base–forearm: disconnected (or not reported), not a spurious joint.
+    assert!(matches!(kind(0, l2), None | Some(JointKind::Disconnected)));
 }
 
 #[test]

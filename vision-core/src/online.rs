@@ -633,12 +633,30 @@ impl OnlineEstimator {
         let Some(f) = self.features.get(&id) else {
             return;
         };
-        // The birth position in the body: back through its displacement, covariance rotated.
+        // The birth position in the body: back through its displacement, covariance rotated,
+        // plus the body pose's own uncertainty carried to the point (left perturbation
+        // [ω; v]: δbirth = Rᵀ([p]× ω − v)). Without it a body whose features are all renewed
+        // (a turning globe) would claim the precision of its first features while drifting.
         let inv = state.pose.inverse();
         let birth = inv * f.position;
         let r = inv.rotation.matrix();
-        let cov = r * f.cov * r.transpose();
+        let p = f.position;
+        let mut j = nalgebra::Matrix3x6::<f64>::zeros();
+        let px = Matrix3::new(0.0, -p.z, p.y, p.z, 0.0, -p.x, -p.y, p.x, 0.0);
+        j.fixed_view_mut::<3, 3>(0, 0).copy_from(&(r * px));
+        j.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-r));
+        let pose_cov = state.cov.fixed_view::<6, 6>(0, 0).into_owned();
+        let cov = r * f.cov * r.transpose() + j * pose_cov * j.transpose();
+        let cov = (cov + cov.transpose()) * 0.5;
         self.attach_at(id, body, birth, cov);
+        // The new feature carries the pose error from now on: one feature's share of it.
+        let n = self
+            .bodies
+            .iter()
+            .find(|b| b.id == body)
+            .map_or(1, BodyTrack::assigned)
+            .max(1);
+        let _ = self.est.add_frame_drift(body, &(pose_cov / n as f64));
     }
 
     /// Assigns feature `id` to `body` with the given birth position in it.
