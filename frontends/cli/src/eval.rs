@@ -70,20 +70,53 @@ impl BodyMatch {
     }
 }
 
-/// Matches each model body to the ground-truth body its `pixels` samples fall on most often in
-/// the ground-truth masks (ties go to the smaller id). Samples outside the image or on no body
-/// do not vote; bodies without votes keep their id.
+/// Estimated bodies to true ones (see [`match_bodies_with`]) with the true masks in memory.
 ///
 /// # Errors
-/// A sample whose frame index is beyond the ground truth's frames.
+/// As [`match_bodies_with`].
+#[cfg(test)]
 pub fn match_bodies(
     model: &Model,
     gt: &GroundTruth,
     truth_masks: &BTreeMap<usize, Image<u8>>,
 ) -> anyhow::Result<BodyMatch> {
-    let mut out = BodyMatch::default();
-    for b in &model.bodies {
-        let mut votes: BTreeMap<usize, usize> = BTreeMap::new();
+    match_bodies_with(model, gt, |k| Ok(truth_masks.get(&k).cloned()))
+}
+
+/// Estimated bodies to true ones with the ground-truth masks read from `gt_dir` one frame at a
+/// time (a long recording's masks need not fit in memory together).
+///
+/// # Errors
+/// As [`match_bodies_with`], and a listed mask file that is missing or not a valid 8-bit mask
+/// PNG (the error names it).
+pub fn match_bodies_in(
+    model: &Model,
+    gt: &GroundTruth,
+    gt_dir: &Path,
+) -> anyhow::Result<BodyMatch> {
+    match_bodies_with(model, gt, |k| {
+        let Some(name) = gt.frames.get(k).and_then(|f| f.mask.as_ref()) else {
+            return Ok(None);
+        };
+        ipercept_rgbd::png_io::read_mask_png(&gt_dir.join(name))
+            .map(Some)
+            .map_err(|e| anyhow!("ground-truth mask of frame {k}: {e}"))
+    })
+}
+
+/// Each estimated body to the true body most of its pixel samples fall on: `mask_of(frame)`
+/// gives the true mask of a frame (`None`: no mask, its samples do not vote); each frame's mask
+/// is asked for once, frames in increasing order.
+///
+/// # Errors
+/// A pixel sample in a frame the ground truth does not have; `mask_of`'s errors.
+pub fn match_bodies_with(
+    model: &Model,
+    gt: &GroundTruth,
+    mut mask_of: impl FnMut(usize) -> anyhow::Result<Option<Image<u8>>>,
+) -> anyhow::Result<BodyMatch> {
+    let mut by_frame: BTreeMap<usize, Vec<(usize, f64, f64)>> = BTreeMap::new();
+    for (i, b) in model.bodies.iter().enumerate() {
         for &(frame, u, v) in &b.pixels {
             if frame >= gt.frames.len() {
                 return Err(anyhow!(
@@ -92,18 +125,27 @@ pub fn match_bodies(
                     gt.frames.len()
                 ));
             }
-            let Some(mask) = truth_masks.get(&frame) else {
-                continue;
-            };
+            by_frame.entry(frame).or_default().push((i, u, v));
+        }
+    }
+    let mut votes: Vec<BTreeMap<usize, usize>> = vec![BTreeMap::new(); model.bodies.len()];
+    for (frame, samples) in by_frame {
+        let Some(mask) = mask_of(frame)? else {
+            continue;
+        };
+        for (i, u, v) in samples {
             let (x, y) = (u.round(), v.round());
             if !(x >= 0.0 && y >= 0.0) {
                 continue;
             }
             match mask.get(x as usize, y as usize) {
-                Some(id) if id != NO_BODY => *votes.entry(usize::from(id)).or_default() += 1,
+                Some(id) if id != NO_BODY => *votes[i].entry(usize::from(id)).or_default() += 1,
                 _ => {}
             }
         }
+    }
+    let mut out = BodyMatch::default();
+    for (b, votes) in model.bodies.iter().zip(&votes) {
         let total = votes.values().sum();
         // max_by_key keeps the last maximum; iterate in reverse so ties go to the smaller id.
         if let Some((&id, &n)) = votes.iter().rev().max_by_key(|(_, n)| **n) {

@@ -292,15 +292,14 @@ fn run(command: Command) -> anyhow::Result<()> {
                 .as_deref()
                 .map(|dir| eval::read_estimated_masks(&g, dir))
                 .transpose()?;
-            let sampled = m.bodies.iter().flat_map(|b| b.pixels.iter().map(|p| p.0));
-            let frames: Vec<usize> = match &estimated {
-                Some(e) => sampled.chain(e.keys().copied()).collect(),
-                None => sampled.collect(),
-            };
-            let truth = eval::read_truth_masks(&g, gt_dir, frames)?;
-            let matches = eval::match_bodies(&m, &g, &truth)?;
+            // Masks are read one frame at a time for matching; for IoU, the frames with an
+            // estimated mask.
+            let matches = eval::match_bodies_in(&m, &g, gt_dir)?;
             let iou = estimated
-                .map(|estimated| eval::segmentation_iou(&eval::MaskInputs { truth, estimated }))
+                .map(|estimated| {
+                    let truth = eval::read_truth_masks(&g, gt_dir, estimated.keys().copied())?;
+                    eval::segmentation_iou(&eval::MaskInputs { truth, estimated })
+                })
                 .transpose()?;
             let metrics = eval::evaluate_with(&m, &g, &matches, iou.as_ref());
             println!("{}", serde_json::to_string_pretty(&metrics)?);

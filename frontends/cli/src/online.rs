@@ -21,7 +21,7 @@ use vision_core::online::{OnlineError, OnlineEstimator, OnlineParams, PointObser
 use vision_core::pipeline::{Pipeline, PipelineError, PipelineParams};
 
 use crate::demo::{model_joint, summarise_errors, write_joint};
-use crate::eval::{evaluate_with, match_bodies, read_truth_masks, BodyMatch};
+use crate::eval::{evaluate_with, match_bodies_in, BodyMatch};
 use crate::formats::{write_json_atomic, Model, ModelBody, Timing, MODEL_FORMAT};
 
 /// How level 1 gets its features.
@@ -357,12 +357,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     let model = model_from(level.estimator(), &rec, timing);
     // Estimated bodies to true ones through the true masks under their pixel samples, as
     // `ipercept eval` does.
-    let sampled = model
-        .bodies
-        .iter()
-        .flat_map(|b| b.pixels.iter().map(|p| p.0));
-    let truth_masks = read_truth_masks(&gt, out, sampled)?;
-    let matches = match_bodies(&model, &gt, &truth_masks)?;
+    let matches = match_bodies_in(&model, &gt, out)?;
     let model_path = out.join("model.json");
     write_json_atomic(&model_path, &model)?;
     let gt_path = out.join("groundtruth.json");
