@@ -734,4 +734,33 @@ mod tests {
             0
         );
     }
+
+    #[test]
+    fn cells_with_a_larger_quota_fill_first_and_may_use_the_extra_features() {
+        let img = random_texture(11);
+        let view = ImageView::new(320, 80, 320, &img).unwrap();
+        let mut set = FeatureSet::new(16, CornerParams::default());
+        set.set_grid(8, 2);
+        assert_eq!(set.replenish(view, None).unwrap(), 16);
+        let cell = |set: &FeatureSet, c: usize| {
+            set.features()
+                .iter()
+                .filter(|f| set.cell_of(f.pos, 320, 80) == Some(c))
+                .count()
+        };
+        assert!((0..16).all(|c| cell(&set, c) == 1), "one per cell first");
+        // Cell 5 (top row, x 200..240) gets 6 features, 5 of them beyond the target.
+        let mut quotas = [1u16; 16];
+        quotas[5] = 6;
+        set.set_cell_quotas(&quotas, 5);
+        assert_eq!(set.replenish(view, None).unwrap(), 5);
+        assert_eq!(cell(&set, 5), 6);
+        assert_eq!(set.features().len(), 21);
+        // Without extra features, nothing is added beyond the target.
+        set.set_cell_quotas(&[2u16; 16], 0);
+        assert_eq!(set.replenish(view, None).unwrap(), 0);
+        // Quotas of the wrong length are ignored.
+        set.set_cell_quotas(&[9u16; 3], 50);
+        assert_eq!(set.replenish(view, None).unwrap(), 0);
+    }
 }
