@@ -117,6 +117,8 @@ pub struct MultiBodyEstimator {
     rigid: RigidBodyParams,
     bodies: Vec<TrackedBody>,
     model: KinematicModel,
+    /// The step's body measurements (kept for its capacity: steps allocate nothing).
+    measured: Vec<(usize, BodyMeasurement)>,
 }
 
 impl MultiBodyEstimator {
@@ -127,6 +129,7 @@ impl MultiBodyEstimator {
             rigid,
             bodies: Vec::new(),
             model: KinematicModel::new(joints, selection),
+            measured: Vec::new(),
         }
     }
 
@@ -237,7 +240,8 @@ impl MultiBodyEstimator {
         observations: &[(usize, &[FeatureSample])],
     ) -> Result<(), MultiBodyError> {
         let mut first_error: Option<MultiBodyError> = None;
-        let mut measured: Vec<(usize, BodyMeasurement)> = Vec::with_capacity(self.bodies.len());
+        let mut measured = core::mem::take(&mut self.measured);
+        measured.clear();
         for bi in 0..self.bodies.len() {
             let id = self.bodies[bi].id;
             let Some((_, obs)) = observations.iter().find(|(i, _)| *i == id) else {
@@ -321,6 +325,7 @@ impl MultiBodyEstimator {
         if let Err(e) = self.model.update(dt_secs, &measured) {
             first_error.get_or_insert(MultiBodyError::Model(e));
         }
+        self.measured = measured;
         first_error.map_or(Ok(()), Err)
     }
 

@@ -554,6 +554,12 @@ impl FeatureSet {
         self.cell_quota.clear();
         self.cell_quota.extend_from_slice(quotas);
         self.extra = extra;
+        // Room for the extra features once, not when they first come.
+        let most = self.target + extra;
+        self.features
+            .reserve(most.saturating_sub(self.features.len()));
+        self.points.reserve(most.saturating_sub(self.points.len()));
+        self.tracks.reserve(most.saturating_sub(self.tracks.len()));
     }
 
     fn push_new(&mut self, pos: [f32; 2]) {

@@ -28,14 +28,12 @@
 //!
 //! Deterministic: the same observations give the same model; time comes from the timestamps.
 
-use alloc::collections::BTreeMap;
-use alloc::vec;
 use alloc::vec::Vec;
 use core::fmt;
 
 use kinematics_core::joints::{JointParams, SelectionParams};
 use kinematics_core::kinematic_model::KinematicModel;
-use kinematics_core::multi_body::{BodyReport, FeatureSample, MultiBodyError, MultiBodyEstimator};
+use kinematics_core::multi_body::{FeatureSample, MultiBodyError, MultiBodyEstimator};
 use kinematics_core::rigid_body::{BodyState, RigidBodyParams};
 use kinematics_core::rigid_fit::{fit_rigid, ransac_rigid, RansacParams, RigidFit};
 use kinematics_core::se3::{Se3, Twist};
@@ -182,6 +180,8 @@ const ENVIRONMENT_VELOCITY_STD: f64 = 1e-4;
 
 /// Frames of body pose history kept for assigning new features.
 const POSE_HISTORY: usize = 32;
+/// Bodies whose observations are gathered on the stack (more spill to the heap).
+const STACK_BODIES: usize = 32;
 /// Frames of per-feature position history for `OnlineEstimator::discover_in_window`.
 const WINDOW_FRAMES: usize = 16;
 /// Inliers with known rest positions needed to place a window-found body at rest.
@@ -225,7 +225,7 @@ struct Feature {
     /// First observation (frame, position), for assignment by displacement.
     first: (usize, Vector3<f64>),
     /// Pixel samples taken while it was on a body it has left, for the body it joins next.
-    samples: Vec<(u64, usize, f64, f64)>,
+    samples: Samples,
     /// First seen on something already moving: its `left` birth is where it was first seen,
     /// not a rest position.
     newcomer: bool,
@@ -234,10 +234,104 @@ struct Feature {
     track: [(usize, Vector3<f64>); WINDOW_FRAMES],
 }
 
+/// Pixel samples a feature keeps while it is between bodies: the last [`FEATURE_SAMPLES`].
+const FEATURE_SAMPLES: usize = 8;
+
+/// A feature's pixel samples `(feature, frame, u, v)` taken on a body it left, for the body it
+/// joins next: a fixed ring of the most recent ones.
+#[derive(Debug, Clone, Copy, Default)]
+struct Samples {
+    items: [(u64, usize, f64, f64); FEATURE_SAMPLES],
+    len: usize,
+    next: usize,
+}
+
+impl Samples {
+    fn push(&mut self, s: (u64, usize, f64, f64)) {
+        self.items[self.next] = s;
+        self.next = (self.next + 1) % FEATURE_SAMPLES;
+        self.len = (self.len + 1).min(FEATURE_SAMPLES);
+    }
+
+    fn iter(&self) -> impl Iterator<Item = (u64, usize, f64, f64)> + '_ {
+        self.items[..self.len].iter().copied()
+    }
+}
+
+/// The features by id: a vector sorted by id (new ids are usually the largest, so inserting is
+/// appending), which keeps its capacity, so that steady state allocates nothing.
+#[derive(Debug, Clone, Default)]
+struct FeatureMap {
+    items: Vec<(u64, Feature)>,
+}
+
+impl FeatureMap {
+    fn find(&self, id: u64) -> Result<usize, usize> {
+        match self.items.last() {
+            // The common case: a new id beyond every other.
+            Some((last, _)) if *last < id => Err(self.items.len()),
+            _ => self.items.binary_search_by_key(&id, |(k, _)| *k),
+        }
+    }
+
+    fn get(&self, id: &u64) -> Option<&Feature> {
+        self.find(*id).ok().map(|i| &self.items[i].1)
+    }
+
+    fn get_mut(&mut self, id: &u64) -> Option<&mut Feature> {
+        self.find(*id).ok().map(|i| &mut self.items[i].1)
+    }
+
+    fn get_or_insert_with(&mut self, id: u64, new: impl FnOnce() -> Feature) -> &mut Feature {
+        let i = match self.find(id) {
+            Ok(i) => i,
+            Err(i) => {
+                self.items.insert(i, (id, new()));
+                i
+            }
+        };
+        &mut self.items[i].1
+    }
+
+    fn iter(&self) -> impl Iterator<Item = (&u64, &Feature)> {
+        self.items.iter().map(|(k, f)| (k, f))
+    }
+
+    fn iter_mut(&mut self) -> impl Iterator<Item = (&u64, &mut Feature)> {
+        self.items.iter_mut().map(|(k, f)| (&*k, f))
+    }
+
+    fn values(&self) -> impl Iterator<Item = &Feature> {
+        self.items.iter().map(|(_, f)| f)
+    }
+
+    fn values_mut(&mut self) -> impl Iterator<Item = &mut Feature> {
+        self.items.iter_mut().map(|(_, f)| f)
+    }
+
+    fn retain(&mut self, mut keep: impl FnMut(&u64, &mut Feature) -> bool) {
+        self.items.retain_mut(|(k, f)| keep(k, f));
+    }
+}
+
+impl core::ops::Index<&u64> for FeatureMap {
+    type Output = Feature;
+
+    fn index(&self, id: &u64) -> &Feature {
+        match self.get(id) {
+            Some(f) => f,
+            // Callers index only ids they have just found in the map.
+            None => unreachable!("feature {id} is not in the map"),
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 struct BodyTrack {
     id: usize,
     slots: Vec<Option<u64>>,
+    /// This frame's samples of the slots (reused).
+    samples: Vec<FeatureSample>,
     free_slots: Vec<usize>,
     /// `(frame, pose, measured)` of the last [`POSE_HISTORY`] frames, oldest first; `measured`
     /// is false for frames the body coasted through unseen.
@@ -256,6 +350,7 @@ impl BodyTrack {
         Self {
             id,
             slots: Vec::new(),
+            samples: Vec::new(),
             free_slots: Vec::new(),
             history: Vec::with_capacity(POSE_HISTORY),
             pixels: Vec::new(),
@@ -282,9 +377,34 @@ impl BodyTrack {
                 .all(|(_, _, m)| *m)
     }
 
+    /// Every slot may be freed at once: room for that, so freeing never allocates.
+    fn reserve_free_slots(&mut self) {
+        let need = self.slots.len().saturating_sub(self.free_slots.len());
+        self.free_slots.reserve(need);
+    }
+
     fn assigned(&self) -> usize {
         self.slots.iter().filter(|s| s.is_some()).count()
     }
+}
+
+/// Per-frame working buffers, kept for their capacity (steady state allocates nothing).
+#[derive(Debug, Clone, Default)]
+struct Scratch {
+    leaving: Vec<(u64, usize, usize)>,
+    freed: Vec<(usize, usize)>,
+    assign: Vec<(u64, usize)>,
+    newcomers: Vec<(u64, usize, Vector3<f64>)>,
+    group: Vec<u64>,
+    siblings: Vec<(usize, Se3, Se3)>,
+    joined: Vec<(u64, Vector3<f64>, Matrix3<f64>)>,
+    rest: Vec<Vector3<f64>>,
+    now: Vec<Vector3<f64>>,
+    inliers: Vec<bool>,
+    known: Vec<usize>,
+    rest_known: Vec<Vector3<f64>>,
+    now_known: Vec<Vector3<f64>>,
+    agree: Vec<bool>,
 }
 
 /// The estimator; see the module docs.
@@ -293,10 +413,11 @@ pub struct OnlineEstimator {
     params: OnlineParams,
     est: MultiBodyEstimator,
     bodies: Vec<BodyTrack>,
-    features: BTreeMap<u64, Feature>,
+    features: FeatureMap,
     frame: usize,
     last_t: Option<f64>,
     next_body: usize,
+    scratch: Scratch,
 }
 
 fn finite_obs(o: &PointObservation) -> bool {
@@ -313,10 +434,11 @@ impl OnlineEstimator {
             est: MultiBodyEstimator::new(params.rigid, params.joints, params.selection),
             params,
             bodies: Vec::new(),
-            features: BTreeMap::new(),
+            features: FeatureMap::default(),
             frame: 0,
             last_t: None,
             next_body: 0,
+            scratch: Scratch::default(),
         }
     }
 
@@ -330,6 +452,28 @@ impl OnlineEstimator {
     #[must_use]
     pub fn frames(&self) -> usize {
         self.frame
+    }
+
+    /// Reserves room for `features` live features (and the per-frame buffers they need), so
+    /// that a stream of that many allocates nothing per frame once its bodies exist.
+    pub fn reserve(&mut self, features: usize) {
+        let f = &mut self.features.items;
+        f.reserve(features.saturating_sub(f.len()));
+        let s = &mut self.scratch;
+        s.leaving.reserve(features);
+        s.freed.reserve(features);
+        s.assign.reserve(features);
+        s.newcomers.reserve(features);
+        s.group.reserve(features);
+        s.joined.reserve(features);
+        s.rest.reserve(features);
+        s.now.reserve(features);
+        s.inliers.reserve(features);
+        s.known.reserve(features);
+        s.rest_known.reserve(features);
+        s.now_known.reserve(features);
+        s.agree.reserve(features);
+        s.siblings.reserve(STACK_BODIES);
     }
 
     /// The kinematic model (bodies by id, a pair for every two bodies).
@@ -418,7 +562,7 @@ impl OnlineEstimator {
         let mut used = 0;
         for o in observations.iter().filter(|o| finite_obs(o)) {
             used += 1;
-            let f = self.features.entry(o.id).or_insert_with(|| Feature {
+            let f = self.features.get_or_insert_with(o.id, || Feature {
                 assigned: None,
                 birth: o.position,
                 misses: 0,
@@ -430,7 +574,7 @@ impl OnlineEstimator {
                 pixel: o.pixel,
                 seen: frame,
                 first: (frame, o.position),
-                samples: Vec::new(),
+                samples: Samples::default(),
                 newcomer: false,
                 track: [(usize::MAX, Vector3::zeros()); WINDOW_FRAMES],
             });
@@ -494,6 +638,7 @@ impl OnlineEstimator {
             let _ = self.est.set_body_params(0, env);
         }
         let mut body = BodyTrack::new(0, frame);
+        body.pixels.reserve(self.params.pixel_samples_per_body);
         for (slot, id) in seen.iter().enumerate() {
             if let Some(f) = self.features.get_mut(id) {
                 let _ = self.est.replace_feature(0, slot, f.position, f.cov);
@@ -501,6 +646,7 @@ impl OnlineEstimator {
                 f.birth = f.position;
             }
             body.slots.push(Some(*id));
+            body.reserve_free_slots();
         }
         body.history.push((frame, Se3::IDENTITY, true));
         self.bodies.push(body);
@@ -508,39 +654,50 @@ impl OnlineEstimator {
     }
 
     fn update_bodies(&mut self, dt: f64, frame: usize) -> Option<MultiBodyError> {
-        let samples: Vec<Vec<FeatureSample>> = self
-            .bodies
-            .iter()
-            .map(|b| {
-                b.slots
-                    .iter()
-                    .map(|s| {
-                        s.and_then(|id| self.features.get(&id))
-                            .filter(|f| f.seen == frame)
-                            .map(|f| (f.position, f.cov))
-                    })
-                    .collect()
-            })
-            .collect();
-        let obs: Vec<(usize, &[FeatureSample])> = self
-            .bodies
-            .iter()
-            .zip(&samples)
-            .filter(|(_, s)| s.iter().filter(|x| x.is_some()).count() >= 3)
-            .map(|(b, s)| (b.id, s.as_slice()))
-            .collect();
-        let degraded = self.est.step(dt, &obs).err();
-        let reports: Vec<BodyReport> = self.est.body_reports().collect();
-        for (b, s) in self.bodies.iter_mut().zip(&samples) {
-            b.observed = s.iter().filter(|x| x.is_some()).count();
+        // Each body's samples go into its own reused buffer.
+        for b in &mut self.bodies {
+            b.samples.clear();
+            let features = &self.features;
+            b.samples.extend(b.slots.iter().map(|s| {
+                s.and_then(|id| features.get(&id))
+                    .filter(|f| f.seen == frame)
+                    .map(|f| (f.position, f.cov))
+            }));
+        }
+        let observed = |b: &BodyTrack| b.samples.iter().filter(|x| x.is_some()).count();
+        // The bodies' slices, on the stack for up to `STACK_BODIES` bodies.
+        let empty: &[FeatureSample] = &[];
+        let mut on_stack = [(0usize, empty); STACK_BODIES];
+        let mut n = 0;
+        let mut spill: Vec<(usize, &[FeatureSample])> = Vec::new();
+        for b in self.bodies.iter().filter(|b| observed(b) >= 3) {
+            if n < STACK_BODIES {
+                on_stack[n] = (b.id, b.samples.as_slice());
+                n += 1;
+            } else {
+                if spill.is_empty() {
+                    spill.extend_from_slice(&on_stack[..n]);
+                }
+                spill.push((b.id, b.samples.as_slice()));
+            }
+        }
+        let obs = if spill.is_empty() {
+            &on_stack[..n]
+        } else {
+            spill.as_slice()
+        };
+        let degraded = self.est.step(dt, obs).err();
+        for b in &mut self.bodies {
+            b.observed = b.samples.iter().filter(|x| x.is_some()).count();
             let pose = self.est.body_state(b.id).map_or(Se3::IDENTITY, |s| s.pose);
             if b.history.len() == POSE_HISTORY {
                 b.history.remove(0);
             }
             // Its motion is known when it was measured, or followed its joint while unseen (a
             // door whose front turned away: the features on its inside can then join it).
-            let known = reports
-                .iter()
+            let known = self
+                .est
+                .body_reports()
                 .find(|r| r.id == b.id)
                 .is_some_and(|r| r.process.is_some());
             b.history.push((frame, pose, known));
@@ -559,8 +716,9 @@ impl OnlineEstimator {
 
     /// Step 2: features their body no longer explains leave it.
     fn check_assignments(&mut self, frame: usize, t: f64) {
-        let mut leaving = Vec::new();
-        for (id, f) in &mut self.features {
+        let mut leaving = core::mem::take(&mut self.scratch.leaving);
+        leaving.clear();
+        for (id, f) in self.features.iter_mut() {
             let Some((body, slot)) = f.assigned else {
                 continue;
             };
@@ -590,28 +748,31 @@ impl OnlineEstimator {
                 leaving.push((*id, body, slot));
             }
         }
-        for (id, body, slot) in leaving {
+        for &(id, body, slot) in &leaving {
             self.free_slot(body, slot);
             if let Some(b) = self.bodies.iter_mut().find(|b| b.id == body) {
-                let mut taken = Vec::new();
+                // The feature takes its samples along (the most recent that fit).
+                let f = self.features.get_mut(&id);
+                let mut f = f;
                 b.pixels.retain(|s| {
                     let mine = s.0 == id;
                     if mine {
-                        taken.push(*s);
+                        if let Some(f) = f.as_deref_mut() {
+                            f.samples.push(*s);
+                        }
                     }
                     !mine
                 });
-                if let Some(f) = self.features.get_mut(&id) {
-                    f.samples.extend(taken);
-                }
             }
         }
+        self.scratch.leaving = leaving;
     }
 
     /// Step 5: forget features unseen for too long.
     fn forget_lost(&mut self, frame: usize) {
         let lost_frames = self.params.lost_frames;
-        let mut freed = Vec::new();
+        let mut freed = core::mem::take(&mut self.scratch.freed);
+        freed.clear();
         self.features.retain(|_, f| {
             let keep = frame.saturating_sub(f.seen) <= lost_frames;
             if !keep {
@@ -621,9 +782,10 @@ impl OnlineEstimator {
             }
             keep
         });
-        for (b, s) in freed {
+        for &(b, s) in &freed {
             self.free_slot(b, s);
         }
+        self.scratch.freed = freed;
     }
 
     fn attach(&mut self, id: u64, body: usize) {
@@ -674,6 +836,7 @@ impl OnlineEstimator {
             match self.est.add_feature(body, birth, cov) {
                 Ok(slot) => {
                     track.slots.push(Some(id));
+                    track.reserve_free_slots();
                     slot
                 }
                 Err(_) => return,
@@ -685,17 +848,21 @@ impl OnlineEstimator {
             f.misses = 0;
             f.left = None;
             let samples = core::mem::take(&mut f.samples);
+            let cap = self.params.pixel_samples_per_body;
             if let Some(track) = self.bodies.iter_mut().find(|b| b.id == body) {
-                track.pixels.extend(samples);
+                let room = cap.saturating_sub(track.pixels.len());
+                track.pixels.extend(samples.iter().take(room));
             }
         }
     }
 
     /// Step 4: features tracked long enough go to the body whose motion explains theirs.
     fn assign_new_features(&mut self, frame: usize) {
-        let mut assign = Vec::new();
-        let mut newcomers = Vec::new();
-        for (id, f) in &self.features {
+        let mut assign = core::mem::take(&mut self.scratch.assign);
+        let mut newcomers = core::mem::take(&mut self.scratch.newcomers);
+        assign.clear();
+        newcomers.clear();
+        for (id, f) in self.features.iter() {
             if f.assigned.is_some() || f.seen != frame {
                 continue;
             }
@@ -780,15 +947,17 @@ impl OnlineEstimator {
             };
             assign.push((*id, chosen.1));
         }
-        for (id, body) in assign {
+        for &(id, body) in &assign {
             self.attach(id, body);
         }
-        for (id, env, birth) in newcomers {
+        for &(id, env, birth) in &newcomers {
             if let Some(f) = self.features.get_mut(&id) {
                 f.left = Some((env, birth));
                 f.newcomer = true;
             }
         }
+        self.scratch.assign = assign;
+        self.scratch.newcomers = newcomers;
         // Features that matched nobody for the whole pose history start over.
         for f in self.features.values_mut() {
             if f.assigned.is_none() && frame >= f.first.0 + POSE_HISTORY - 1 {
@@ -799,73 +968,83 @@ impl OnlineEstimator {
 
     /// Step 3: RANSAC over the features that left each body.
     fn discover_bodies(&mut self, frame: usize, t: f64, dt: f64) -> usize {
+        let mut scratch = core::mem::take(&mut self.scratch);
+        let found = self.discover_bodies_with(frame, t, dt, &mut scratch);
+        self.scratch = scratch;
+        found
+    }
+
+    fn discover_bodies_with(&mut self, frame: usize, t: f64, dt: f64, s: &mut Scratch) -> usize {
         let mut found = 0;
-        let olds: Vec<usize> = self.bodies.iter().map(|b| b.id).collect();
-        for old in olds {
+        for bi in 0..self.bodies.len() {
+            let old = self.bodies[bi].id;
             let Some(state) = self.est.body_state(old).copied() else {
                 continue;
             };
-            let group: Vec<u64> = self
-                .features
-                .iter()
-                .filter(|(_, f)| f.seen == frame && f.left.is_some_and(|(b, _)| b == old))
-                .map(|(id, _)| *id)
-                .collect();
+            s.group.clear();
+            s.group.extend(
+                self.features
+                    .iter()
+                    .filter(|(_, f)| f.seen == frame && f.left.is_some_and(|(b, _)| b == old))
+                    .map(|(id, _)| *id),
+            );
+            if s.group.is_empty() {
+                continue;
+            }
             // Features leaving `old` along with a part that split from it earlier (a door's
             // far edge leaves before the part near the hinge) join that part.
-            let siblings: Vec<(usize, Se3, Se3)> = self
-                .bodies
-                .iter()
-                .filter_map(|b| {
-                    let (o, at_split) = b.origin?;
-                    let pose = self.est.body_state(b.id)?.pose;
-                    (o == old && b.measured_since(frame)).then_some((b.id, at_split, pose))
-                })
-                .collect();
-            let mut group = group;
-            for (sibling, at_split, pose) in siblings {
+            s.siblings.clear();
+            s.siblings.extend(self.bodies.iter().filter_map(|b| {
+                let (o, at_split) = b.origin?;
+                let pose = self.est.body_state(b.id)?.pose;
+                (o == old && b.measured_since(frame)).then_some((b.id, at_split, pose))
+            }));
+            for k in 0..s.siblings.len() {
+                let (sibling, at_split, pose) = s.siblings[k];
                 let back = at_split * state.pose.inverse();
-                let mut joined = Vec::new();
-                for id in &group {
+                s.joined.clear();
+                for id in &s.group {
                     let f = &self.features[id];
                     let Some((_, birth)) = f.left else { continue };
                     // Its rest position in the sibling's birth frame, and where that is now.
                     let rest = back * (state.pose * birth);
                     if (pose * rest - f.position).norm() < self.params.ransac.threshold_m {
-                        joined.push((*id, rest, f.cov));
+                        s.joined.push((*id, rest, f.cov));
                     }
                 }
-                for (id, rest, cov) in &joined {
-                    self.attach_at(*id, sibling, *rest, *cov);
+                for &(id, rest, cov) in &s.joined {
+                    self.attach_at(id, sibling, rest, cov);
                 }
-                group.retain(|id| !joined.iter().any(|j| j.0 == *id));
+                let joined = &s.joined;
+                s.group.retain(|id| !joined.iter().any(|j| j.0 == *id));
             }
-            if group.len() < self.params.min_new_body_features {
+            if s.group.len() < self.params.min_new_body_features {
                 continue;
             }
-            let rest: Vec<Vector3<f64>> = group
-                .iter()
-                .map(|id| {
-                    let (_, birth) = self.features[id].left.unwrap_or((old, Vector3::zeros()));
-                    state.pose * birth
-                })
-                .collect();
-            let now: Vec<Vector3<f64>> =
-                group.iter().map(|id| self.features[id].position).collect();
-            let mut inliers = vec![false; group.len()];
+            s.rest.clear();
+            s.rest.extend(s.group.iter().map(|id| {
+                let (_, birth) = self.features[id].left.unwrap_or((old, Vector3::zeros()));
+                state.pose * birth
+            }));
+            s.now.clear();
+            s.now
+                .extend(s.group.iter().map(|id| self.features[id].position));
+            s.inliers.clear();
+            s.inliers.resize(s.group.len(), false);
             let params = RansacParams {
                 seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x9e37_79b9),
                 ..self.params.ransac
             };
-            let Ok(fit) = ransac_rigid(&rest, &now, &params, &mut inliers) else {
+            let Ok(fit) = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers) else {
                 continue;
             };
             if fit.inliers < self.params.min_new_body_features {
                 continue;
             }
-            let moved = rest
+            let moved = s
+                .rest
                 .iter()
-                .zip(&inliers)
+                .zip(&s.inliers)
                 .filter(|(_, m)| **m)
                 .map(|(p, _)| (fit.pose * *p - p).norm())
                 .sum::<f64>()
@@ -877,9 +1056,9 @@ impl OnlineEstimator {
                 frame,
                 t,
                 dt,
-                &group,
-                &rest,
-                &inliers,
+                &s.group,
+                &s.rest,
+                &s.inliers,
                 &fit,
                 Some((old, state.pose)),
             ) {
@@ -897,30 +1076,41 @@ impl OnlineEstimator {
     /// window. Its rest positions come from its features that left one body (when at least
     /// [`MIN_KNOWN_REST`] did), else the part's pose at the window start is its zero.
     fn discover_in_window(&mut self, frame: usize, t: f64, dt: f64) -> usize {
+        let mut scratch = core::mem::take(&mut self.scratch);
+        let found = self.discover_in_window_with(frame, t, dt, &mut scratch);
+        self.scratch = scratch;
+        found
+    }
+
+    fn discover_in_window_with(&mut self, frame: usize, t: f64, dt: f64, s: &mut Scratch) -> usize {
         let Some(then) = frame.checked_sub(WINDOW_FRAMES - 1) else {
             return 0;
         };
         let slot = then % WINDOW_FRAMES;
-        let group: Vec<u64> = self
-            .features
-            .iter()
-            .filter(|(_, f)| f.assigned.is_none() && f.seen == frame && f.track[slot].0 == then)
-            .map(|(id, _)| *id)
-            .collect();
-        if group.len() < self.params.min_new_body_features {
+        s.group.clear();
+        s.group.extend(
+            self.features
+                .iter()
+                .filter(|(_, f)| f.assigned.is_none() && f.seen == frame && f.track[slot].0 == then)
+                .map(|(id, _)| *id),
+        );
+        if s.group.len() < self.params.min_new_body_features {
             return 0;
         }
-        let before: Vec<Vector3<f64>> = group
-            .iter()
-            .map(|id| self.features[id].track[slot].1)
-            .collect();
-        let now: Vec<Vector3<f64>> = group.iter().map(|id| self.features[id].position).collect();
-        let mut inliers = vec![false; group.len()];
+        // `rest` holds the positions at the window start here.
+        s.rest.clear();
+        s.rest
+            .extend(s.group.iter().map(|id| self.features[id].track[slot].1));
+        s.now.clear();
+        s.now
+            .extend(s.group.iter().map(|id| self.features[id].position));
+        s.inliers.clear();
+        s.inliers.resize(s.group.len(), false);
         let params = RansacParams {
             seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x5851_f42d_4c95_7f2d),
             ..self.params.ransac
         };
-        let Ok(fit) = ransac_rigid(&before, &now, &params, &mut inliers) else {
+        let Ok(fit) = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers) else {
             return 0;
         };
         if fit.inliers < self.params.min_new_body_features {
@@ -933,9 +1123,10 @@ impl OnlineEstimator {
                 continue;
             };
             let motion = p1 * p0.inverse();
-            let apart = before
+            let apart = s
+                .rest
                 .iter()
-                .zip(&inliers)
+                .zip(&s.inliers)
                 .filter(|(_, m)| **m)
                 .map(|(p, _)| ((fit.pose * *p) - (motion * *p)).norm())
                 .sum::<f64>()
@@ -944,40 +1135,56 @@ impl OnlineEstimator {
                 return 0;
             }
         }
-        // Rest positions from the features that left one body, when enough did.
-        let mut known: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
-        for (k, id) in group.iter().enumerate() {
-            let f = &self.features[id];
-            if let (true, Some((o, _)), false) = (inliers[k], f.left, f.newcomer) {
-                known.entry(o).or_default().push(k);
+        // Rest positions from the features that left one body, when enough did: the body
+        // most of the inliers left.
+        let left_from = |k: usize| {
+            let f = &self.features[&s.group[k]];
+            match (s.inliers[k], f.left, f.newcomer) {
+                (true, Some((o, _)), false) => Some(o),
+                _ => None,
             }
-        }
-        let best = known.into_iter().max_by_key(|(_, ks)| ks.len());
-        if let Some((old, ks)) = best.filter(|(_, ks)| ks.len() >= MIN_KNOWN_REST) {
+        };
+        let best = self
+            .bodies
+            .iter()
+            .map(|b| {
+                let count = (0..s.group.len())
+                    .filter(|k| left_from(*k) == Some(b.id))
+                    .count();
+                (b.id, count)
+            })
+            .max_by_key(|(_, count)| *count);
+        if let Some((old, count)) = best.filter(|(_, count)| *count >= MIN_KNOWN_REST) {
+            s.known.clear();
+            s.known
+                .extend((0..s.group.len()).filter(|k| left_from(*k) == Some(old)));
             if let Some(state) = self.est.body_state(old).copied() {
-                let rest_known: Vec<Vector3<f64>> = ks
-                    .iter()
-                    .map(|k| {
-                        let (_, birth) = self.features[&group[*k]]
-                            .left
-                            .unwrap_or((old, Vector3::zeros()));
-                        state.pose * birth
-                    })
-                    .collect();
-                let now_known: Vec<Vector3<f64>> = ks.iter().map(|k| now[*k]).collect();
+                s.rest_known.clear();
+                s.rest_known.extend(s.known.iter().map(|k| {
+                    let (_, birth) = self.features[&s.group[*k]]
+                        .left
+                        .unwrap_or((old, Vector3::zeros()));
+                    state.pose * birth
+                }));
+                s.now_known.clear();
+                s.now_known.extend(s.known.iter().map(|k| s.now[*k]));
                 // Some "rests" are not: features given to the old body while the part had
                 // already started to move. RANSAC keeps the consistent ones.
-                let mut agree = vec![false; ks.len()];
-                let rest_fit = ransac_rigid(&rest_known, &now_known, &params, &mut agree);
+                s.agree.clear();
+                s.agree.resize(count, false);
+                let rest_fit = ransac_rigid(&s.rest_known, &s.now_known, &params, &mut s.agree);
                 if let Ok(RigidFit {
                     pose: since_rest,
                     inliers: agreeing,
                     ..
-                }) = rest_fit.as_ref().copied()
+                }) = rest_fit
                 {
-                    if agreeing >= MIN_KNOWN_REST.max(ks.len() / 2) {
+                    if agreeing >= MIN_KNOWN_REST.max(count / 2) {
                         let back = since_rest.inverse();
-                        let rest: Vec<Vector3<f64>> = now.iter().map(|p| back * *p).collect();
+                        // The new body's rests: where its features are now, taken back.
+                        for (r, p) in s.rest.iter_mut().zip(&s.now) {
+                            *r = back * *p;
+                        }
                         let at_rest = RigidFit {
                             pose: since_rest,
                             ..fit
@@ -986,9 +1193,9 @@ impl OnlineEstimator {
                             frame,
                             t,
                             dt,
-                            &group,
-                            &rest,
-                            &inliers,
+                            &s.group,
+                            &s.rest,
+                            &s.inliers,
                             &at_rest,
                             Some((old, state.pose)),
                         ));
@@ -1001,8 +1208,8 @@ impl OnlineEstimator {
         // Features at rest on a body are about to leave it where the group is (a door's first
         // features miss while its newcomers already agree): wait for them and their rests.
         let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for (k, id) in group.iter().enumerate() {
-            if inliers[k] {
+        for (k, id) in s.group.iter().enumerate() {
+            if s.inliers[k] {
                 let p = self.features[id].pixel;
                 for i in 0..2 {
                     lo[i] = lo[i].min(p[i]);
@@ -1022,7 +1229,7 @@ impl OnlineEstimator {
         if leaving >= MIN_KNOWN_REST {
             return 0;
         }
-        usize::from(self.spawn(frame, t, dt, &group, &before, &inliers, &fit, None))
+        usize::from(self.spawn(frame, t, dt, &s.group, &s.rest, &s.inliers, &fit, None))
     }
 
     /// Makes a new body of the inliers of `group` (rest positions `rest`, now at
@@ -1093,6 +1300,8 @@ impl OnlineEstimator {
         }
         self.next_body += 1;
         let mut track = BodyTrack::new(id, frame);
+        let cap = self.params.pixel_samples_per_body;
+        track.pixels.reserve(cap);
         let mut slot = 0;
         for (k, fid) in group.iter().enumerate() {
             if !inliers[k] {
@@ -1104,9 +1313,13 @@ impl OnlineEstimator {
                 f.birth = rest[k];
                 f.left = None;
                 f.misses = 0;
-                track.pixels.append(&mut f.samples);
+                let room = cap.saturating_sub(track.pixels.len());
+                track
+                    .pixels
+                    .extend(core::mem::take(&mut f.samples).iter().take(room));
             }
             track.slots.push(Some(*fid));
+            track.reserve_free_slots();
             slot += 1;
         }
         track.history.push((frame, fit.pose, true));

@@ -122,6 +122,10 @@ impl Pipeline {
     pub fn new(params: &PipelineParams, camera: Pinhole) -> Result<Self, PipelineError> {
         let mut set = FeatureSet::new(params.features, params.corners);
         set.set_grid(params.grid.0, params.grid.1);
+        let mut est = OnlineEstimator::new(params.online);
+        // The target, the extra features where parts move, and those lost but not yet
+        // forgotten by the estimator.
+        est.reserve(3 * params.features);
         Ok(Self {
             tracker: KltTracker::new(params.klt).map_err(PipelineError::Klt)?,
             set,
@@ -129,7 +133,7 @@ impl Pipeline {
             depth: params.depth,
             edge_margin: params.edge_margin_px,
             drift: params.drift,
-            est: OnlineEstimator::new(params.online),
+            est,
             valid: Vec::new(),
             edge_scratch: Vec::new(),
             hot: Vec::new(),
