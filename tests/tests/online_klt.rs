@@ -37,7 +37,11 @@ struct Run {
     centroids: BTreeMap<u8, Vector3<f64>>,
 }
 
-fn run(mut scene: Scene) -> Run {
+fn run(scene: Scene) -> Run {
+    run_with(scene, &PipelineParams::default())
+}
+
+fn run_with(mut scene: Scene, params: &PipelineParams) -> Run {
     scene.noise = NoiseLevel::Default;
     let frames = (scene.duration_secs * RATE).round() as usize + 1;
     let gt = GroundTruth::from_scene(&scene, RATE, frames);
@@ -46,7 +50,7 @@ fn run(mut scene: Scene) -> Run {
     let (w, h) = (c.width as usize, c.height as usize);
     let mut renderer = Renderer::new(scene).unwrap();
     let mut frame = renderer.new_frame();
-    let mut pipeline = Pipeline::new(&PipelineParams::default(), camera).unwrap();
+    let mut pipeline = Pipeline::new(params, camera).unwrap();
     let mut gray = vec![0u8; w * h];
     let mut votes: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
     let mut centroids = BTreeMap::new();
@@ -408,4 +412,25 @@ fn arm2_second_joint_is_found() {
         .get(&(l1.min(l2), l1.max(l2)))
         .expect("a joint between the links");
     assert_eq!(*kind, JointKind::Revolute);
+}
+
+/// `PipelineParams::affine_moving` (off by default, see its docs): affine windows predicted
+/// from the globe's motion stop its features sliding, and its value error falls.
+#[test]
+fn affine_windows_reduce_the_globe_value_drift() {
+    let plain = run(Scene::globe()).check("globe", 1, 2.0, 0.01);
+    let affine = run_with(
+        Scene::globe(),
+        &PipelineParams {
+            affine_moving: true,
+            ..PipelineParams::default()
+        },
+    )
+    .check("globe (affine)", 1, 2.0, 0.01);
+    assert!(
+        affine.value_rms < 0.5 * plain.value_rms,
+        "value RMS {} with affine windows, {} without",
+        affine.value_rms,
+        plain.value_rms
+    );
 }

@@ -33,7 +33,7 @@ use core::fmt;
 
 use crate::corners::{CornerDetector, CornerError, CornerParams};
 use crate::image::ImageView;
-use crate::klt::{KltError, KltTracker, Track};
+use crate::klt::{AffineTrack, KltError, KltTracker, Linear2, Track};
 
 /// One live feature.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -237,6 +237,9 @@ pub struct FeatureSet {
     tracks: Vec<Track>,
     new_corners: Vec<[f32; 2]>,
     pass_mask: Vec<u8>,
+    warp_points: Vec<[f32; 2]>,
+    warp_guesses: Vec<([f32; 2], Linear2)>,
+    warp_tracks: Vec<AffineTrack>,
     /// Buckets `(columns, rows)` for [`FeatureSet::set_grid`]; `(0, 0)` = off.
     grid: (usize, usize),
     cell_counts: Vec<usize>,
@@ -259,6 +262,9 @@ impl FeatureSet {
             tracks: Vec::with_capacity(target),
             new_corners: Vec::with_capacity(target),
             pass_mask: Vec::new(),
+            warp_points: Vec::new(),
+            warp_guesses: Vec::new(),
+            warp_tracks: Vec::new(),
             grid: (0, 0),
             cell_counts: Vec::new(),
             cell_quota: Vec::new(),
@@ -356,6 +362,71 @@ impl FeatureSet {
         self.tracks.clear();
         self.tracks.resize(self.features.len(), Track::default());
         tracker.track(&self.points, guesses, &mut self.tracks)?;
+        self.keep_tracked();
+        Ok(())
+    }
+
+    /// As [`FeatureSet::track`], with the features whose `warps[i]` is given tracked by affine
+    /// windows from that predicted position and linear part ([`KltTracker::track_affine`]; a
+    /// part's 3-D motion predicts how its surface squeezes or turns in the image), the others
+    /// by translation from `guesses`.
+    ///
+    /// # Errors
+    /// [`FeatureError::GuessCount`] when `guesses` or `warps` do not match the features;
+    /// [`FeatureError::Klt`] (the set is then unchanged).
+    pub fn track_with_warps(
+        &mut self,
+        tracker: &KltTracker,
+        guesses: &[[f32; 2]],
+        warps: &[Option<Linear2>],
+    ) -> Result<(), FeatureError> {
+        let n = self.features.len();
+        for len in [guesses.len(), warps.len()] {
+            if len != n {
+                return Err(FeatureError::GuessCount {
+                    features: n,
+                    guesses: len,
+                });
+            }
+        }
+        self.points.clear();
+        self.points.extend(self.features.iter().map(|f| f.pos));
+        self.tracks.clear();
+        self.tracks.resize(n, Track::default());
+        tracker.track(&self.points, Some(guesses), &mut self.tracks)?;
+        // The warped subset, gathered.
+        self.warp_points.clear();
+        self.warp_guesses.clear();
+        for ((p, g), w) in self.points.iter().zip(guesses).zip(warps) {
+            if let Some(linear) = w {
+                self.warp_points.push(*p);
+                self.warp_guesses.push((*g, *linear));
+            }
+        }
+        if !self.warp_points.is_empty() {
+            self.warp_tracks.clear();
+            self.warp_tracks
+                .resize(self.warp_points.len(), AffineTrack::default());
+            tracker.track_affine(
+                &self.warp_points,
+                Some(&self.warp_guesses),
+                &mut self.warp_tracks,
+            )?;
+            let warped = self
+                .tracks
+                .iter_mut()
+                .zip(warps)
+                .filter(|(_, w)| w.is_some());
+            for ((t, _), a) in warped.zip(&self.warp_tracks) {
+                *t = a.track;
+            }
+        }
+        self.keep_tracked();
+        Ok(())
+    }
+
+    /// Moves the features to their tracks and drops the lost ones.
+    fn keep_tracked(&mut self) {
         let mut i = 0;
         let tracks = &self.tracks;
         self.features.retain_mut(|f| {
@@ -370,7 +441,6 @@ impl FeatureSet {
                 false
             }
         });
-        Ok(())
     }
 
     /// Detects corners in `image` to bring the set back to its target: only where `mask` (same
@@ -560,6 +630,12 @@ impl FeatureSet {
             .reserve(most.saturating_sub(self.features.len()));
         self.points.reserve(most.saturating_sub(self.points.len()));
         self.tracks.reserve(most.saturating_sub(self.tracks.len()));
+        self.warp_points
+            .reserve(most.saturating_sub(self.warp_points.len()));
+        self.warp_guesses
+            .reserve(most.saturating_sub(self.warp_guesses.len()));
+        self.warp_tracks
+            .reserve(most.saturating_sub(self.warp_tracks.len()));
     }
 
     fn push_new(&mut self, pos: [f32; 2]) {
@@ -768,5 +844,56 @@ mod tests {
         // Quotas of the wrong length are ignored.
         set.set_cell_quotas(&[9u16; 3], 50);
         assert_eq!(set.replenish(view, None).unwrap(), 0);
+    }
+
+    #[test]
+    fn tracking_with_no_warps_is_tracking_and_warps_must_match() {
+        let img = random_texture(3);
+        let shifted: Vec<u8> = (0..320 * 80)
+            .map(|i| img[(i / 320) * 320 + (i % 320 + 318) % 320])
+            .collect();
+        let mut tracker = KltTracker::new(crate::klt::KltParams::default()).unwrap();
+        tracker
+            .push_frame(ImageView::new(320, 80, 320, &img).unwrap())
+            .unwrap();
+        tracker
+            .push_frame(ImageView::new(320, 80, 320, &shifted).unwrap())
+            .unwrap();
+        let mut a = FeatureSet::new(20, CornerParams::default());
+        a.replenish(ImageView::new(320, 80, 320, &img).unwrap(), None)
+            .unwrap();
+        let mut b = a.clone();
+        let guesses: Vec<[f32; 2]> = a.features().iter().map(|f| f.pos).collect();
+        a.track(&tracker, Some(&guesses)).unwrap();
+        let none = alloc::vec![None; guesses.len()];
+        b.track_with_warps(&tracker, &guesses, &none).unwrap();
+        assert_eq!(a.features(), b.features());
+        // With identity warps the features follow the 2 px shift too.
+        let mut c = FeatureSet::new(20, CornerParams::default());
+        c.replenish(ImageView::new(320, 80, 320, &img).unwrap(), None)
+            .unwrap();
+        let before: Vec<[f32; 2]> = c.features().iter().map(|f| f.pos).collect();
+        let warps = alloc::vec![Some(crate::klt::IDENTITY2); before.len()];
+        c.track_with_warps(&tracker, &before, &warps).unwrap();
+        let moved: Vec<f32> = c
+            .features()
+            .iter()
+            .filter_map(|f| {
+                let i = before.iter().position(|p| {
+                    (p[1] - f.pos[1]).abs() < 0.5 && (p[0] + 2.0 - f.pos[0]).abs() < 0.5
+                })?;
+                Some(before[i][0])
+            })
+            .collect();
+        assert!(
+            moved.len() + 3 >= c.features().len(),
+            "{} of {}",
+            moved.len(),
+            c.features().len()
+        );
+        assert!(matches!(
+            c.track_with_warps(&tracker, &before[..1], &warps[..1]),
+            Err(FeatureError::GuessCount { .. })
+        ));
     }
 }

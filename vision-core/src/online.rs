@@ -539,6 +539,22 @@ impl OnlineEstimator {
         p.iter().all(|x| x.is_finite()).then_some(p)
     }
 
+    /// The motion (camera frame, `now = motion · then`) predicted over the next `dt_secs` for
+    /// the body feature `id` is on, when that is a moving body (not the environment): its
+    /// constant-velocity prediction. For level 1's affine window guesses.
+    #[must_use]
+    pub fn predict_motion(&self, id: u64, dt_secs: f64) -> Option<Se3> {
+        let (body, _) = self.features.get(&id)?.assigned?;
+        if body == 0 || !dt_secs.is_finite() {
+            return None;
+        }
+        let v = self.est.body_state(body)?.velocity;
+        let motion = Se3::exp(&Twist::new(v.angular * dt_secs, v.linear * dt_secs));
+        let finite = motion.translation.iter().all(|x| x.is_finite())
+            && motion.rotation.matrix().iter().all(|x| x.is_finite());
+        finite.then_some(motion)
+    }
+
     /// Processes one frame at time `t` (s) with the features observed in it. Observations with
     /// non-finite numbers are ignored.
     ///

@@ -13,7 +13,7 @@ use crate::corners::CornerParams;
 use crate::depth_features::{edge_free_mask, feature_from_depth, DepthParams};
 use crate::features::{DriftParams, FeatureError, FeatureSet};
 use crate::image::{ImageError, ImageView};
-use crate::klt::{KltError, KltParams, KltTracker};
+use crate::klt::{affine_guess_from_motion, KltError, KltParams, KltTracker, Linear2, RigidMotion};
 use crate::online::{FrameReport, OnlineError, OnlineEstimator, OnlineParams, PointObservation};
 
 /// Parameters of the pipeline.
@@ -36,6 +36,12 @@ pub struct PipelineParams {
     pub edge_margin_px: usize,
     /// The appearance-drift test ([`FeatureSet::check_drift`]); `None` turns it off.
     pub drift: Option<DriftParams>,
+    /// Features on moving parts are tracked with affine windows whose warp is predicted from
+    /// the part's motion and the surface's plane (default false). Measured on the built-in
+    /// scenes: the turning globe's value RMS falls from 7.5° to 2.2° (translation windows slide
+    /// on its surface), but drawers on checker textures get worse and the pipeline takes
+    /// about 3.5 times as long, so it is off until the affine step is faster and safer.
+    pub affine_moving: bool,
     /// Levels 2–3.
     pub online: OnlineParams,
 }
@@ -50,6 +56,7 @@ impl Default for PipelineParams {
             depth: DepthParams::default(),
             edge_margin_px: 6,
             drift: Some(DriftParams::default()),
+            affine_moving: false,
             online: OnlineParams::default(),
         }
     }
@@ -110,6 +117,10 @@ pub struct Pipeline {
     counts: Vec<usize>,
     quotas: Vec<u16>,
     guesses: Vec<[f32; 2]>,
+    warps: Vec<Option<Linear2>>,
+    affine_moving: bool,
+    /// The surface under each observed feature of the last frame, by id.
+    surfaces: Vec<Surface>,
     observations: Vec<PointObservation>,
     last_t: Option<f64>,
 }
@@ -139,7 +150,10 @@ impl Pipeline {
             hot: Vec::new(),
             counts: Vec::new(),
             quotas: Vec::new(),
-            guesses: Vec::with_capacity(params.features),
+            guesses: Vec::with_capacity(2 * params.features),
+            warps: Vec::with_capacity(2 * params.features),
+            affine_moving: params.affine_moving,
+            surfaces: Vec::with_capacity(2 * params.features),
             observations: Vec::with_capacity(params.features),
             last_t: None,
         })
@@ -179,12 +193,51 @@ impl Pipeline {
         if let Some(last) = self.last_t {
             let dt = t - last;
             self.guesses.clear();
+            self.warps.clear();
             for f in self.set.features() {
                 let g = predicted_pixel(&self.est, &self.camera, f.id, dt).unwrap_or(f.pos);
-                self.guesses.push(g);
+                // On a moving part, its predicted motion and the surface's plane give the
+                // window's warp too.
+                let warp = if self.affine_moving {
+                    self.surfaces
+                        .binary_search_by_key(&f.id, |s| s.id)
+                        .ok()
+                        .and_then(|i| {
+                            let s = &self.surfaces[i];
+                            let m = self.est.predict_motion(f.id, dt)?;
+                            let r = m.rotation.matrix();
+                            let motion = RigidMotion {
+                                rotation: [
+                                    [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+                                    [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+                                    [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+                                ],
+                                translation: [m.translation.x, m.translation.y, m.translation.z],
+                            };
+                            affine_guess_from_motion(
+                                &self.camera,
+                                [f64::from(f.pos[0]), f64::from(f.pos[1])],
+                                s.depth_m,
+                                s.normal,
+                                &motion,
+                            )
+                        })
+                } else {
+                    None
+                };
+                match warp {
+                    Some((pos, linear)) => {
+                        self.guesses.push(pos);
+                        self.warps.push(Some(linear));
+                    }
+                    None => {
+                        self.guesses.push(g);
+                        self.warps.push(None);
+                    }
+                }
             }
             self.set
-                .track(&self.tracker, Some(&self.guesses))
+                .track_with_warps(&self.tracker, &self.guesses, &self.warps)
                 .map_err(PipelineError::Features)?;
         }
         self.last_t = Some(t);
@@ -215,6 +268,7 @@ impl Pipeline {
             self.set.check_drift(gray, drift);
         }
         self.observations.clear();
+        self.surfaces.clear();
         for f in self.set.features() {
             let (u, v) = (f64::from(f.pos[0]), f64::from(f.pos[1]));
             if let Ok((position, cov)) =
@@ -226,8 +280,19 @@ impl Pipeline {
                     cov,
                     pixel: [u, v],
                 });
+                if self.affine_moving {
+                    if let Some(normal) = surface_normal(&depth_m, &self.camera, u, v) {
+                        self.surfaces.push(Surface {
+                            id: f.id,
+                            depth_m: position.z,
+                            normal,
+                        });
+                    }
+                }
             }
         }
+        // Ids are increasing in the set's order, but keep the search honest regardless.
+        self.surfaces.sort_unstable_by_key(|s| s.id);
         self.est
             .step(t, &self.observations)
             .map_err(PipelineError::Online)
@@ -295,4 +360,90 @@ fn predicted_pixel(est: &OnlineEstimator, camera: &Pinhole, id: u64, dt: f64) ->
     let p = est.predict_feature(id, dt)?;
     let (u, v) = camera.project([p.x, p.y, p.z]).ok()?;
     (u.is_finite() && v.is_finite()).then_some([u as f32, v as f32])
+}
+
+/// The surface under an observed feature: its depth and unit normal (camera frame, towards the
+/// camera).
+#[derive(Debug, Clone, Copy)]
+struct Surface {
+    id: u64,
+    depth_m: f64,
+    normal: [f64; 3],
+}
+
+/// Pixels between the depth samples a surface normal is taken from.
+const NORMAL_STEP_PX: f64 = 3.0;
+
+/// The unit normal of the depth surface at `(u, v)`, from the points `NORMAL_STEP_PX` left,
+/// right, above and below; `None` without valid depth there or on a degenerate patch.
+fn surface_normal(
+    depth: &ImageView<'_, f32>,
+    camera: &Pinhole,
+    u: f64,
+    v: f64,
+) -> Option<[f64; 3]> {
+    let at = |du: f64, dv: f64| {
+        let (x, y) = (u + du + 0.5, v + dv + 0.5);
+        if x < 0.0 || y < 0.0 {
+            return None;
+        }
+        let z = f64::from(depth.get(x as usize, y as usize)?);
+        if !(z.is_finite() && z > 0.0) {
+            return None;
+        }
+        camera.unproject(u + du, v + dv, z).ok()
+    };
+    let d = NORMAL_STEP_PX;
+    let (l, r, up, down) = (at(-d, 0.0)?, at(d, 0.0)?, at(0.0, -d)?, at(0.0, d)?);
+    let a = [r[0] - l[0], r[1] - l[1], r[2] - l[2]];
+    let b = [down[0] - up[0], down[1] - up[1], down[2] - up[2]];
+    let n = [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ];
+    let len = kinematics_core::math::sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    if !(len.is_finite() && len > 1e-12) {
+        return None;
+    }
+    // Towards the camera: the normal and the point have opposite directions.
+    let c = at(0.0, 0.0)?;
+    let sign = if n[0] * c[0] + n[1] * c[1] + n[2] * c[2] > 0.0 {
+        -1.0
+    } else {
+        1.0
+    };
+    Some([sign * n[0] / len, sign * n[1] / len, sign * n[2] / len])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::Image;
+
+    #[test]
+    fn the_normal_of_a_tilted_plane_faces_the_camera() {
+        let cam = Pinhole::new(525.0, 525.0, 319.5, 239.5).unwrap();
+        let (w, h) = (640, 480);
+        // The plane z = 1 + 0.5 x (camera frame): normal ∝ (−0.5, 0, 1), towards the camera
+        // (−z side) it is (0.5, 0, −1)/|·|.
+        let mut depth = Image::new(w, h, 0.0f32).unwrap();
+        for y in 0..h {
+            for x in 0..w {
+                let rx = (x as f64 - 319.5) / 525.0;
+                // z = 1 + 0.5 · rx · z  ⇒  z = 1 / (1 − 0.5 rx)
+                depth.data_mut()[y * w + x] = (1.0 / (1.0 - 0.5 * rx)) as f32;
+            }
+        }
+        let n = surface_normal(&depth.view(), &cam, 300.0, 200.0).unwrap();
+        let len = (0.25f64 + 1.0).sqrt();
+        let expected = [0.5 / len, 0.0, -1.0 / len];
+        for i in 0..3 {
+            assert!((n[i] - expected[i]).abs() < 1e-3, "{n:?} vs {expected:?}");
+        }
+        // No depth: no normal.
+        let holes = Image::new(w, h, f32::NAN).unwrap();
+        assert!(surface_normal(&holes.view(), &cam, 300.0, 200.0).is_none());
+        assert!(surface_normal(&depth.view(), &cam, 1.0, 200.0).is_none());
+    }
 }
