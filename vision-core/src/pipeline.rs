@@ -36,11 +36,13 @@ pub struct PipelineParams {
     pub edge_margin_px: usize,
     /// The appearance-drift test ([`FeatureSet::check_drift`]); `None` turns it off.
     pub drift: Option<DriftParams>,
-    /// Features on moving parts are tracked with affine windows whose warp is predicted from
-    /// the part's motion and the surface's plane (default false). Measured on the built-in
-    /// scenes: the turning globe's value RMS falls from 7.5° to 2.2° (translation windows slide
-    /// on its surface), but drawers on checker textures get worse and the pipeline takes
-    /// about 3.5 times as long, so it is off until the affine step is faster and safer.
+    /// Features on moving parts whose window is predicted to deform (by more than 1 % per
+    /// entry of its linear part) are tracked with affine windows warped by the part's motion
+    /// and the surface's plane (default false). Measured on the built-in scenes: the turning
+    /// globe's value RMS falls from 7.5° to 2.7° and arm2's first link's from 4.7° to 2.7°
+    /// (translation windows slide on turning surfaces), the other scenes stay within their
+    /// tolerances, but the pipeline takes about three times as long (the affine step costs five
+    /// translation steps per feature), so it is off until that step is faster.
     pub affine_moving: bool,
     /// Levels 2–3.
     pub online: OnlineParams,
@@ -225,6 +227,13 @@ impl Pipeline {
                 } else {
                     None
                 };
+                // Only where the window deforms noticeably: elsewhere translation is as good,
+                // and five times cheaper.
+                let warp = warp.filter(|(_, a)| {
+                    let d = [a[0][0] - 1.0, a[0][1], a[1][0], a[1][1] - 1.0];
+                    d.iter()
+                        .any(|x| crate::math::absf(*x) > MIN_WARP_DEFORMATION)
+                });
                 match warp {
                     Some((pos, linear)) => {
                         self.guesses.push(pos);
@@ -370,6 +379,10 @@ struct Surface {
     depth_m: f64,
     normal: [f64; 3],
 }
+
+/// A predicted window warp whose linear part differs from the identity by less than this (per
+/// entry) is tracked by translation.
+const MIN_WARP_DEFORMATION: f32 = 0.01;
 
 /// Pixels between the depth samples a surface normal is taken from.
 const NORMAL_STEP_PX: f64 = 3.0;
