@@ -240,6 +240,9 @@ pub struct FeatureSet {
     warp_points: Vec<[f32; 2]>,
     warp_guesses: Vec<([f32; 2], Linear2)>,
     warp_tracks: Vec<AffineTrack>,
+    plain_points: Vec<[f32; 2]>,
+    plain_guesses: Vec<[f32; 2]>,
+    plain_tracks: Vec<Track>,
     /// Buckets `(columns, rows)` for [`FeatureSet::set_grid`]; `(0, 0)` = off.
     grid: (usize, usize),
     cell_counts: Vec<usize>,
@@ -265,6 +268,9 @@ impl FeatureSet {
             warp_points: Vec::new(),
             warp_guesses: Vec::new(),
             warp_tracks: Vec::new(),
+            plain_points: Vec::new(),
+            plain_guesses: Vec::new(),
+            plain_tracks: Vec::new(),
             grid: (0, 0),
             cell_counts: Vec::new(),
             cell_quota: Vec::new(),
@@ -393,7 +399,36 @@ impl FeatureSet {
         self.points.extend(self.features.iter().map(|f| f.pos));
         self.tracks.clear();
         self.tracks.resize(n, Track::default());
-        tracker.track(&self.points, Some(guesses), &mut self.tracks)?;
+        if warps.iter().all(Option::is_none) {
+            tracker.track(&self.points, Some(guesses), &mut self.tracks)?;
+            self.keep_tracked();
+            return Ok(());
+        }
+        // The translation subset, gathered, tracked and scattered back.
+        self.plain_points.clear();
+        self.plain_guesses.clear();
+        for ((p, g), w) in self.points.iter().zip(guesses).zip(warps) {
+            if w.is_none() {
+                self.plain_points.push(*p);
+                self.plain_guesses.push(*g);
+            }
+        }
+        self.plain_tracks.clear();
+        self.plain_tracks
+            .resize(self.plain_points.len(), Track::default());
+        tracker.track(
+            &self.plain_points,
+            Some(&self.plain_guesses),
+            &mut self.plain_tracks,
+        )?;
+        let plain = self
+            .tracks
+            .iter_mut()
+            .zip(warps)
+            .filter(|(_, w)| w.is_none());
+        for ((t, _), p) in plain.zip(&self.plain_tracks) {
+            *t = *p;
+        }
         // The warped subset, gathered.
         self.warp_points.clear();
         self.warp_guesses.clear();

@@ -1000,6 +1000,24 @@ fn sample(level: &PaddedView<'_>, x: f32, y: f32) -> Option<f32> {
     Some(top + (bottom - top) * ay)
 }
 
+/// Most iterations of the affine refinement (fewer when `max_iter` is smaller).
+const AFFINE_MAX_ITER: u32 = 8;
+
+/// Per-pixel buffers of [`refine_affine`], reused for every point of a call.
+struct AffineScratch {
+    sd: [[f32; 6]; MAX_WIN * MAX_WIN],
+    t: [f32; MAX_WIN * MAX_WIN],
+}
+
+impl AffineScratch {
+    fn new() -> Self {
+        Self {
+            sd: [[0.0; 6]; MAX_WIN * MAX_WIN],
+            t: [0.0; MAX_WIN * MAX_WIN],
+        }
+    }
+}
+
 // Index loops over the 6×6 matrix read like the maths.
 #[allow(clippy::needless_range_loop)]
 /// Inverse-compositional affine refinement at full resolution, from the translation-only result.
@@ -1009,6 +1027,7 @@ fn sample(level: &PaddedView<'_>, x: f32, y: f32) -> Option<f32> {
 /// formed once, and the update `W ← W ∘ ΔW⁻¹`.
 fn refine_affine(
     tpl: &Template,
+    scratch: &mut AffineScratch,
     next: &PaddedView<'_>,
     params: &KltParams,
     c: &mut [f32; 2],
@@ -1021,6 +1040,11 @@ fn refine_affine(
     let t_scale = 1.0 / (1u32 << I_BITS) as f32;
     let g_scale = f32::from(GRAD_DIV) / 32.0;
     let mut h = [[0.0f32; 6]; 6];
+    // Steepest-descent images and template values, formed once for all iterations.
+    let (sds, ts) = (&mut scratch.sd, &mut scratch.t);
+    if win > MAX_WIN {
+        return Err(TrackStatus::LowTexture);
+    }
     for r in 0..win {
         for k in 0..win {
             let i = r * pw + k;
@@ -1030,6 +1054,8 @@ fn refine_affine(
             );
             let (ux, uy) = (k as f32 - half, r as f32 - half);
             let sd = [gx * ux, gx * uy, gy * ux, gy * uy, gx, gy];
+            sds[r * win + k] = sd;
+            ts[r * win + k] = f32::from(tpl.t[i]) * t_scale;
             for (p, hp) in h.iter_mut().enumerate() {
                 for (q, hpq) in hp.iter_mut().enumerate().take(p + 1) {
                     *hpq += sd[p] * sd[q];
@@ -1045,7 +1071,8 @@ fn refine_affine(
     }
     let eps2 = params.epsilon_px * params.epsilon_px;
     let mut error = 0.0;
-    for _ in 0..params.max_iter.max(1) {
+    // It starts from the translation result, so a few Gauss–Newton steps are enough.
+    for _ in 0..params.max_iter.clamp(1, AFFINE_MAX_ITER) {
         let mut b = [0.0f32; 6];
         let mut l1 = 0.0f32;
         for r in 0..win {
@@ -1057,14 +1084,8 @@ fn refine_affine(
                 let Some(j) = sample(next, x, y) else {
                     return Err(TrackStatus::OutOfImage);
                 };
-                let i = r * pw + k;
-                let e = j - f32::from(tpl.t[i]) * t_scale;
-                let (gx, gy) = (
-                    f32::from(tpl.gx[i]) * g_scale,
-                    f32::from(tpl.gy[i]) * g_scale,
-                );
-                let sd = [gx * ux, gx * uy, gy * ux, gy * uy, gx, gy];
-                for (bp, sp) in b.iter_mut().zip(sd) {
+                let e = j - ts[r * win + k];
+                for (bp, sp) in b.iter_mut().zip(sds[r * win + k]) {
                     *bp += sp * e;
                 }
                 l1 += absf(e);
@@ -1211,6 +1232,7 @@ pub fn track_points_affine(
     let levels = prev.len().min(next.len()).min(params.max_level + 1);
     let (prev, next) = (&prev[..levels], &next[..levels]);
     let mut tpl = Template::new();
+    let mut scratch = AffineScratch::new();
     for (i, (&p0, o)) in points.iter().zip(out.iter_mut()).enumerate() {
         let (guess, linear) = guesses
             .and_then(|g| g.get(i).copied())
@@ -1231,7 +1253,7 @@ pub fn track_points_affine(
         if t.is_tracked() {
             // `tpl` holds the full-resolution template of `p0` after `track_one`.
             let mut c = t.pos;
-            match refine_affine(&tpl, &next[0], params, &mut c, &mut a) {
+            match refine_affine(&tpl, &mut scratch, &next[0], params, &mut c, &mut a) {
                 Ok(error) => {
                     let (w, h) = (next[0].width() as f32, next[0].height() as f32);
                     if c[0] >= 0.0 && c[1] >= 0.0 && c[0] < w && c[1] < h {
