@@ -578,13 +578,19 @@ mod tests {
             .collect()
     }
 
-    #[test]
-    fn missing_features_and_bad_input_are_handled() {
-        let mut rng = Pcg64::seed_from_u64(4);
-        let noise = Normal::new(0.0, SIGMA_M).unwrap();
+    /// The estimator, the parent's and the child's points and their noise covariance.
+    type TwoBodies = (
+        MultiBodyEstimator,
+        Vec<Vector3<f64>>,
+        Vec<Vector3<f64>>,
+        Matrix3<f64>,
+    );
+
+    /// A parent (id 0) and a child (id 1) cloud of 40 points each, registered as bodies.
+    fn two_bodies(rng: &mut Pcg64) -> TwoBodies {
         let cov = Matrix3::identity() * SIGMA_M * SIGMA_M;
-        let parent = cloud(&mut rng, Vector3::new(0.0, 0.0, 1.6));
-        let child = cloud(&mut rng, Vector3::new(0.1, 0.0, 1.4));
+        let parent = cloud(rng, Vector3::new(0.0, 0.0, 1.6));
+        let child = cloud(rng, Vector3::new(0.1, 0.0, 1.4));
         let mut est = MultiBodyEstimator::new(
             RigidBodyParams::default(),
             JointParams::default(),
@@ -592,6 +598,14 @@ mod tests {
         );
         est.add_body(0, &parent, cov, [0.5, 0.2]).unwrap();
         est.add_body(1, &child, cov, [0.5, 0.2]).unwrap();
+        (est, parent, child, cov)
+    }
+
+    #[test]
+    fn missing_features_and_bad_input_are_handled() {
+        let mut rng = Pcg64::seed_from_u64(4);
+        let noise = Normal::new(0.0, SIGMA_M).unwrap();
+        let (mut est, parent, child, cov) = two_bodies(&mut rng);
         assert!(matches!(
             est.add_body(1, &child, cov, [0.5, 0.2]),
             Err(MultiBodyError::DuplicateBody { id: 1 })
@@ -652,16 +666,7 @@ mod tests {
         let run = |drift: Option<Matrix6<f64>>| {
             let mut rng = Pcg64::seed_from_u64(9);
             let noise = Normal::new(0.0, SIGMA_M).unwrap();
-            let cov = Matrix3::identity() * SIGMA_M * SIGMA_M;
-            let parent = cloud(&mut rng, Vector3::new(0.0, 0.0, 1.6));
-            let child = cloud(&mut rng, Vector3::new(0.1, 0.0, 1.4));
-            let mut est = MultiBodyEstimator::new(
-                RigidBodyParams::default(),
-                JointParams::default(),
-                SelectionParams::default(),
-            );
-            est.add_body(0, &parent, cov, [0.5, 0.2]).unwrap();
-            est.add_body(1, &child, cov, [0.5, 0.2]).unwrap();
+            let (mut est, parent, child, cov) = two_bodies(&mut rng);
             let axis = Vector3::new(0.0, 1.0, 0.0);
             let hinge = Vector3::new(-0.15, 0.0, 1.4);
             for k in 1..90 {

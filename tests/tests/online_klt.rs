@@ -108,15 +108,6 @@ fn run_with(mut scene: Scene, params: &PipelineParams) -> Run {
     }
 }
 
-fn kind_of(t: JointType) -> JointKind {
-    match t {
-        JointType::Revolute => JointKind::Revolute,
-        JointType::Prismatic => JointKind::Prismatic,
-        JointType::Rigid => JointKind::Rigid,
-        JointType::Disconnected => JointKind::Disconnected,
-    }
-}
-
 /// What was measured for one true joint.
 struct Report {
     axis_deg: f64,
@@ -170,7 +161,7 @@ impl Run {
         let (kind, e) = last
             .get(&(0, body))
             .unwrap_or_else(|| panic!("{scene}: no joint 0-{body}; bodies {:?}", self.truth_of));
-        assert_eq!(*kind, kind_of(truth.kind), "{scene}: joint type");
+        assert_eq!(*kind, JointKind::from(truth.kind), "{scene}: joint type");
         let (axis_deg, point_m) = self.errors(child, e);
         let sign = e
             .axis
@@ -193,7 +184,7 @@ impl Run {
             let Some((k, e)) = joints.get(&(0, body)) else {
                 continue;
             };
-            if *k != kind_of(truth.kind) {
+            if *k != JointKind::from(truth.kind) {
                 continue;
             }
             let err = sign * e.value - q_true;

@@ -115,15 +115,6 @@ fn run(scene: Scene, seed: u64) -> Run {
     }
 }
 
-fn kind_of(t: JointType) -> JointKind {
-    match t {
-        JointType::Revolute => JointKind::Revolute,
-        JointType::Prismatic => JointKind::Prismatic,
-        JointType::Rigid => JointKind::Rigid,
-        JointType::Disconnected => JointKind::Disconnected,
-    }
-}
-
 /// Checks the joint between the environment and the body that carries true body `child`.
 fn check_joint(r: &Run, child: u8, max_axis_deg: f64, max_point_m: f64) {
     let est_child = r
@@ -152,7 +143,7 @@ fn check_joint(r: &Run, child: u8, max_axis_deg: f64, max_point_m: f64) {
     let bodies: Vec<_> = r.est.bodies().collect();
     assert_eq!(
         summary.kind,
-        kind_of(truth.kind),
+        JointKind::from(truth.kind),
         "{:?} bodies {bodies:?}",
         summary.probabilities
     );

@@ -100,11 +100,7 @@ impl Patch {
                 let y = pos[1] + sin * dx + cos * dy;
                 // Inside by the check above, so truncation is floor.
                 let (ix, iy) = (x as usize, y as usize);
-                let (fx, fy) = (x - ix as f32, y - iy as f32);
-                let (a, b) = (image.row(iy)?, image.row(iy + 1)?);
-                let top = f32::from(a[ix]) * (1.0 - fx) + f32::from(a[ix + 1]) * fx;
-                let bottom = f32::from(b[ix]) * (1.0 - fx) + f32::from(b[ix + 1]) * fx;
-                out[r * PATCH_SIDE + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
+                out[r * PATCH_SIDE + c] = bilinear_u8(image, ix, iy, x - ix as f32, y - iy as f32)?;
             }
         }
         Some(Self(out))
@@ -126,12 +122,8 @@ impl Patch {
         let (fx, fy) = (x0 - ix as f32, y0 - iy as f32);
         let mut out = [0u8; PATCH_LEN];
         for r in 0..PATCH_SIDE {
-            let (a, b) = (image.row(iy + r)?, image.row(iy + r + 1)?);
             for c in 0..PATCH_SIDE {
-                let x = ix + c;
-                let top = f32::from(a[x]) * (1.0 - fx) + f32::from(a[x + 1]) * fx;
-                let bottom = f32::from(b[x]) * (1.0 - fx) + f32::from(b[x + 1]) * fx;
-                out[r * PATCH_SIDE + c] = (top * (1.0 - fy) + bottom * fy + 0.5) as u8;
+                out[r * PATCH_SIDE + c] = bilinear_u8(image, ix + c, iy + r, fx, fy)?;
             }
         }
         Some(Self(out))
@@ -534,10 +526,7 @@ impl FeatureSet {
             }
             return Ok(n);
         }
-        let cell = |x: usize, y: usize| {
-            (y * rows / h.max(1)).min(rows - 1) * cols + (x * cols / w.max(1)).min(cols - 1)
-        };
-        let cell_of = |p: [f32; 2]| cell(p[0].max(0.0) as usize, p[1].max(0.0) as usize);
+        let cell_of = |p: [f32; 2]| grid_cell((cols, rows), w, h, p);
         self.cell_counts.clear();
         self.cell_counts.resize(cols * rows, 0);
         for f in &self.features {
@@ -635,12 +624,8 @@ impl FeatureSet {
     /// The grid cell of pixel `pos` in a `width × height` image (`None` without a grid).
     #[must_use]
     pub fn cell_of(&self, pos: [f32; 2], width: usize, height: usize) -> Option<usize> {
-        let (cols, rows) = self.grid;
-        if cols == 0 || width == 0 || height == 0 {
-            return None;
-        }
-        let (x, y) = (pos[0].max(0.0) as usize, pos[1].max(0.0) as usize);
-        Some((y * rows / height).min(rows - 1) * cols + (x * cols / width).min(cols - 1))
+        let (cols, _) = self.grid;
+        (cols > 0 && width > 0 && height > 0).then(|| grid_cell(self.grid, width, height, pos))
     }
 
     /// The grid `(columns, rows)` (`(0, 0)` without one).
@@ -683,6 +668,23 @@ impl FeatureSet {
         });
         self.next_id += 1;
     }
+}
+
+/// `image` bilinearly at `(x + fx, y + fy)` (`fx, fy ∈ [0, 1)`), rounded; `None` when the
+/// 2×2 neighbourhood leaves the image.
+fn bilinear_u8(image: &ImageView<'_, u8>, x: usize, y: usize, fx: f32, fy: f32) -> Option<u8> {
+    let (a, b) = (image.row(y)?, image.row(y + 1)?);
+    let (a0, a1, b0, b1) = (a.get(x)?, a.get(x + 1)?, b.get(x)?, b.get(x + 1)?);
+    let top = f32::from(*a0) * (1.0 - fx) + f32::from(*a1) * fx;
+    let bottom = f32::from(*b0) * (1.0 - fx) + f32::from(*b1) * fx;
+    Some((top * (1.0 - fy) + bottom * fy + 0.5) as u8)
+}
+
+/// The cell (row-major) of pixel `pos` in a `w × h` image cut into a `(columns, rows)` grid
+/// (both non-zero); positions outside fall into the nearest cell.
+fn grid_cell((cols, rows): (usize, usize), w: usize, h: usize, pos: [f32; 2]) -> usize {
+    let (x, y) = (pos[0].max(0.0) as usize, pos[1].max(0.0) as usize);
+    (y * rows / h.max(1)).min(rows - 1) * cols + (x * cols / w.max(1)).min(cols - 1)
 }
 
 /// Zeroes `mask` (`w × h`) within distance `r` of `pos`.

@@ -420,6 +420,22 @@ pub struct OnlineEstimator {
     scratch: Scratch,
 }
 
+/// Mean over the inliers of `|a · p − b · p|` (m).
+fn mean_inlier_gap(points: &[Vector3<f64>], inliers: &[bool], a: &Se3, b: &Se3) -> f64 {
+    let (sum, n) = points
+        .iter()
+        .zip(inliers)
+        .filter(|(_, m)| **m)
+        .fold((0.0, 0usize), |(sum, n), (p, _)| {
+            (sum + ((*a * *p) - (*b * *p)).norm(), n + 1)
+        });
+    if n == 0 {
+        0.0
+    } else {
+        sum / n as f64
+    }
+}
+
 fn finite_obs(o: &PointObservation) -> bool {
     o.position.iter().all(|x| x.is_finite())
         && o.cov.iter().all(|x| x.is_finite())
@@ -1037,35 +1053,16 @@ impl OnlineEstimator {
             if s.group.len() < self.params.min_new_body_features {
                 continue;
             }
-            s.rest.clear();
-            s.rest.extend(s.group.iter().map(|id| {
-                let (_, birth) = self.features[id].left.unwrap_or((old, Vector3::zeros()));
+            let seed = (frame as u64).wrapping_mul(0x9e37_79b9);
+            let Some(fit) = self.fit_group(s, seed, |f| {
+                let (_, birth) = f.left.unwrap_or((old, Vector3::zeros()));
                 state.pose * birth
-            }));
-            s.now.clear();
-            s.now
-                .extend(s.group.iter().map(|id| self.features[id].position));
-            s.inliers.clear();
-            s.inliers.resize(s.group.len(), false);
-            let params = RansacParams {
-                seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x9e37_79b9),
-                ..self.params.ransac
-            };
-            let Ok(fit) = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers) else {
+            }) else {
                 continue;
             };
-            if fit.inliers < self.params.min_new_body_features {
-                continue;
-            }
-            let moved = s
-                .rest
-                .iter()
-                .zip(&s.inliers)
-                .filter(|(_, m)| **m)
-                .map(|(p, _)| (fit.pose * *p - p).norm())
-                .sum::<f64>()
-                / fit.inliers as f64;
-            if moved < self.params.min_motion_m {
+            if mean_inlier_gap(&s.rest, &s.inliers, &fit.pose, &Se3::IDENTITY)
+                < self.params.min_motion_m
+            {
                 continue;
             }
             if self.spawn(
@@ -1114,40 +1111,21 @@ impl OnlineEstimator {
             return 0;
         }
         // `rest` holds the positions at the window start here.
-        s.rest.clear();
-        s.rest
-            .extend(s.group.iter().map(|id| self.features[id].track[slot].1));
-        s.now.clear();
-        s.now
-            .extend(s.group.iter().map(|id| self.features[id].position));
-        s.inliers.clear();
-        s.inliers.resize(s.group.len(), false);
+        let seed = (frame as u64).wrapping_mul(0x5851_f42d_4c95_7f2d);
+        let Some(fit) = self.fit_group(s, seed, |f| f.track[slot].1) else {
+            return 0;
+        };
         let params = RansacParams {
-            seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x5851_f42d_4c95_7f2d),
+            seed: self.params.ransac.seed ^ seed,
             ..self.params.ransac
         };
-        let Ok(fit) = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers) else {
-            return 0;
-        };
-        if fit.inliers < self.params.min_new_body_features {
-            return 0;
-        }
         // Not the motion of a body we have (features it has not taken yet).
-        let n = fit.inliers as f64;
         for b in &self.bodies {
             let (Some(p0), Some(p1)) = (b.pose_at(then), b.pose_at(frame)) else {
                 continue;
             };
             let motion = p1 * p0.inverse();
-            let apart = s
-                .rest
-                .iter()
-                .zip(&s.inliers)
-                .filter(|(_, m)| **m)
-                .map(|(p, _)| ((fit.pose * *p) - (motion * *p)).norm())
-                .sum::<f64>()
-                / n;
-            if apart < self.params.min_motion_m {
+            if mean_inlier_gap(&s.rest, &s.inliers, &fit.pose, &motion) < self.params.min_motion_m {
                 return 0;
             }
         }
@@ -1246,6 +1224,31 @@ impl OnlineEstimator {
             return 0;
         }
         usize::from(self.spawn(frame, t, dt, &s.group, &s.rest, &s.inliers, &fit, None))
+    }
+
+    /// RANSAC for one rigid motion of `s.group`, from `rest_of` each feature to where it is
+    /// now (filling `s.rest`, `s.now` and `s.inliers`); the fit when at least
+    /// [`OnlineParams::min_new_body_features`] agree.
+    fn fit_group(
+        &self,
+        s: &mut Scratch,
+        seed: u64,
+        rest_of: impl Fn(&Feature) -> Vector3<f64>,
+    ) -> Option<RigidFit> {
+        s.rest.clear();
+        s.rest
+            .extend(s.group.iter().map(|id| rest_of(&self.features[id])));
+        s.now.clear();
+        s.now
+            .extend(s.group.iter().map(|id| self.features[id].position));
+        s.inliers.clear();
+        s.inliers.resize(s.group.len(), false);
+        let params = RansacParams {
+            seed: self.params.ransac.seed ^ seed,
+            ..self.params.ransac
+        };
+        let fit = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers).ok()?;
+        (fit.inliers >= self.params.min_new_body_features).then_some(fit)
     }
 
     /// Makes a new body of the inliers of `group` (rest positions `rest`, now at

@@ -116,7 +116,6 @@ pub struct Pipeline {
     valid: Vec<u8>,
     edge_scratch: Vec<u16>,
     hot: Vec<u8>,
-    counts: Vec<usize>,
     quotas: Vec<u16>,
     guesses: Vec<[f32; 2]>,
     warps: Vec<Option<Linear2>>,
@@ -150,7 +149,6 @@ impl Pipeline {
             valid: Vec::new(),
             edge_scratch: Vec::new(),
             hot: Vec::new(),
-            counts: Vec::new(),
             quotas: Vec::new(),
             guesses: Vec::with_capacity(2 * params.features),
             warps: Vec::with_capacity(2 * params.features),
@@ -197,49 +195,20 @@ impl Pipeline {
             self.guesses.clear();
             self.warps.clear();
             for f in self.set.features() {
-                let g = predicted_pixel(&self.est, &self.camera, f.id, dt).unwrap_or(f.pos);
-                // On a moving part, its predicted motion and the surface's plane give the
-                // window's warp too.
+                // On a moving part whose window deforms noticeably, its predicted motion and
+                // the surface's plane give the window's warp too.
                 let warp = if self.affine_moving {
-                    self.surfaces
-                        .binary_search_by_key(&f.id, |s| s.id)
-                        .ok()
-                        .and_then(|i| {
-                            let s = &self.surfaces[i];
-                            let m = self.est.predict_motion(f.id, dt)?;
-                            let r = m.rotation.matrix();
-                            let motion = RigidMotion {
-                                rotation: [
-                                    [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
-                                    [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
-                                    [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
-                                ],
-                                translation: [m.translation.x, m.translation.y, m.translation.z],
-                            };
-                            affine_guess_from_motion(
-                                &self.camera,
-                                [f64::from(f.pos[0]), f64::from(f.pos[1])],
-                                s.depth_m,
-                                s.normal,
-                                &motion,
-                            )
-                        })
+                    warp_guess(&self.est, &self.camera, &self.surfaces, f.id, f.pos, dt)
                 } else {
                     None
                 };
-                // Only where the window deforms noticeably: elsewhere translation is as good,
-                // and five times cheaper.
-                let warp = warp.filter(|(_, a)| {
-                    let d = [a[0][0] - 1.0, a[0][1], a[1][0], a[1][1] - 1.0];
-                    d.iter()
-                        .any(|x| crate::math::absf(*x) > MIN_WARP_DEFORMATION)
-                });
                 match warp {
                     Some((pos, linear)) => {
                         self.guesses.push(pos);
                         self.warps.push(Some(linear));
                     }
                     None => {
+                        let g = predicted_pixel(&self.est, &self.camera, f.id, dt).unwrap_or(f.pos);
                         self.guesses.push(g);
                         self.warps.push(None);
                     }
@@ -322,13 +291,10 @@ impl Pipeline {
         }
         self.hot.clear();
         self.hot.resize(cells, 0);
-        self.counts.clear();
-        self.counts.resize(cells, 0);
         for f in self.set.features() {
             let Some(c) = self.set.cell_of(f.pos, w, h) else {
                 continue;
             };
-            self.counts[c] += 1;
             if self.est.feature_body(f.id).is_some_and(|b| b != 0) {
                 self.hot[c] = 1;
             }
@@ -363,6 +329,36 @@ impl Pipeline {
 const HOT_QUOTA: u16 = 10;
 /// Features per grid cell next to one where parts move (where they move next).
 const NEAR_HOT_QUOTA: u16 = 2;
+
+/// The affine guess of feature `id` at `pos`, on a moving part with a known surface under it
+/// (`surfaces`, sorted by id), when the predicted warp deforms the window by more than
+/// [`MIN_WARP_DEFORMATION`] (elsewhere translation is as good, and cheaper).
+fn warp_guess(
+    est: &OnlineEstimator,
+    camera: &Pinhole,
+    surfaces: &[Surface],
+    id: u64,
+    pos: [f32; 2],
+    dt: f64,
+) -> Option<([f32; 2], Linear2)> {
+    let s = &surfaces[surfaces.binary_search_by_key(&id, |s| s.id).ok()?];
+    let m = est.predict_motion(id, dt)?;
+    let r = m.rotation.matrix();
+    let motion = RigidMotion {
+        rotation: [
+            [r[(0, 0)], r[(0, 1)], r[(0, 2)]],
+            [r[(1, 0)], r[(1, 1)], r[(1, 2)]],
+            [r[(2, 0)], r[(2, 1)], r[(2, 2)]],
+        ],
+        translation: [m.translation.x, m.translation.y, m.translation.z],
+    };
+    let pixel = [f64::from(pos[0]), f64::from(pos[1])];
+    let (guess, a) = affine_guess_from_motion(camera, pixel, s.depth_m, s.normal, &motion)?;
+    let d = [a[0][0] - 1.0, a[0][1], a[1][0], a[1][1] - 1.0];
+    d.iter()
+        .any(|x| crate::math::absf(*x) > MIN_WARP_DEFORMATION)
+        .then_some((guess, a))
+}
 
 /// Where the estimator predicts feature `id` `dt` seconds after its last frame, in pixels.
 fn predicted_pixel(est: &OnlineEstimator, camera: &Pinhole, id: u64, dt: f64) -> Option<[f32; 2]> {

@@ -63,6 +63,17 @@ impl From<JointKind> for JointType {
     }
 }
 
+impl From<JointType> for JointKind {
+    fn from(t: JointType) -> Self {
+        match t {
+            JointType::Revolute => Self::Revolute,
+            JointType::Prismatic => Self::Prismatic,
+            JointType::Rigid => Self::Rigid,
+            JointType::Disconnected => Self::Disconnected,
+        }
+    }
+}
+
 impl core::fmt::Display for JointType {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(self.name())
