@@ -244,10 +244,151 @@ pub fn edge_free_mask(
     }
 }
 
+/// Clears in `allowed` (row-major, the size of `mask`) every pixel within `margin` pixels
+/// (Chebyshev) of a nonzero pixel of `mask`: features keep off what the mask marks, e.g. the
+/// robot's arm rendered from its model. `scratch` is reused between calls, so steady-state
+/// calls allocate nothing.
+///
+/// # Errors
+/// [`MaskSizeError`] when `allowed` does not have one entry per pixel of `mask`; `allowed` is
+/// then unchanged.
+#[cfg(feature = "alloc")]
+pub fn clear_near_mask(
+    mask: &ImageView<'_, u8>,
+    margin: usize,
+    allowed: &mut [u8],
+    scratch: &mut alloc::vec::Vec<u16>,
+) -> Result<(), MaskSizeError> {
+    let (w, h) = (mask.width(), mask.height());
+    if allowed.len() != w * h {
+        return Err(MaskSizeError {
+            mask: (w, h),
+            allowed: allowed.len(),
+        });
+    }
+    let m = margin.min(u16::MAX as usize - 1) as u16;
+    let far = u16::MAX;
+    // scratch = [horizontal dilation | running column distances]
+    scratch.clear();
+    scratch.resize(w * h + w, 0);
+    let (horizontal, dist) = scratch.split_at_mut(w * h);
+    // Along rows: a running distance to the last marked pixel, right then left.
+    for (y, dst) in horizontal.chunks_exact_mut(w.max(1)).enumerate().take(h) {
+        let Some(src) = mask.row(y) else {
+            continue;
+        };
+        let mut d = far;
+        for (s, o) in src.iter().zip(dst.iter_mut()) {
+            d = if *s != 0 { 0 } else { d.saturating_add(1) };
+            *o = u16::from(d <= m);
+        }
+        d = far;
+        for (s, o) in src.iter().zip(dst.iter_mut()).rev() {
+            d = if *s != 0 { 0 } else { d.saturating_add(1) };
+            *o |= u16::from(d <= m);
+        }
+    }
+    // Along columns, row by row, down then up.
+    for pass in 0..2 {
+        dist.fill(far);
+        for k in 0..h {
+            let y = if pass == 0 { k } else { h - 1 - k };
+            let src = &horizontal[y * w..y * w + w];
+            let dst = &mut allowed[y * w..y * w + w];
+            for ((d, &s), o) in dist.iter_mut().zip(src).zip(dst.iter_mut()) {
+                *d = if s != 0 { 0 } else { d.saturating_add(1) };
+                if *d <= m {
+                    *o = 0;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`clear_near_mask`] was given an `allowed` buffer that is not the mask's size.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MaskSizeError {
+    /// The mask's size.
+    pub mask: (usize, usize),
+    /// Entries of `allowed`.
+    pub allowed: usize,
+}
+
+impl core::fmt::Display for MaskSizeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(
+            f,
+            "the mask is {}x{} but the buffer has {} entries",
+            self.mask.0, self.mask.1, self.allowed
+        )
+    }
+}
+
+impl core::error::Error for MaskSizeError {}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::image::Image;
+
+    /// Brute force: cleared iff a marked pixel lies within `margin` (Chebyshev).
+    fn near_oracle(mask: &Image<u8>, margin: usize, x: usize, y: usize) -> bool {
+        let (w, h) = (mask.width(), mask.height());
+        (y.saturating_sub(margin)..(y + margin + 1).min(h)).any(|yy| {
+            (x.saturating_sub(margin)..(x + margin + 1).min(w))
+                .any(|xx| mask.get(xx, yy).unwrap() != 0)
+        })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn clear_near_mask_matches_brute_force(
+            w in 1usize..20,
+            h in 1usize..16,
+            margin in 0usize..5,
+            marks in proptest::collection::vec((0usize..20, 0usize..16), 0..6),
+        ) {
+            let mut mask = Image::new(w, h, 0u8).unwrap();
+            for (x, y) in marks {
+                if x < w && y < h {
+                    mask.data_mut()[y * w + x] = 200;
+                }
+            }
+            let mut allowed = alloc::vec![1u8; w * h];
+            // A pixel already disallowed stays so.
+            allowed[0] = 0;
+            let mut scratch = alloc::vec::Vec::new();
+            clear_near_mask(&mask.view(), margin, &mut allowed, &mut scratch).unwrap();
+            for y in 0..h {
+                for x in 0..w {
+                    let origin = x == 0 && y == 0;
+                    let expect = !origin && !near_oracle(&mask, margin, x, y);
+                    proptest::prop_assert_eq!(allowed[y * w + x] != 0, expect, "({}, {})", x, y);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn clear_near_mask_rejects_a_wrong_buffer() {
+        let mask = Image::new(4, 3, 1u8).unwrap();
+        let mut allowed = alloc::vec![1u8; 11];
+        let e = clear_near_mask(&mask.view(), 1, &mut allowed, &mut alloc::vec::Vec::new());
+        let e = e.unwrap_err();
+        assert_eq!(
+            e,
+            MaskSizeError {
+                mask: (4, 3),
+                allowed: 11
+            }
+        );
+        assert_eq!(
+            alloc::format!("{e}"),
+            "the mask is 4x3 but the buffer has 11 entries"
+        );
+        assert!(allowed.iter().all(|&a| a == 1));
+    }
 
     fn cam() -> Pinhole {
         Pinhole::new(525.0, 525.0, 319.5, 239.5).unwrap()

@@ -10,7 +10,7 @@ use core::fmt;
 
 use crate::camera::Pinhole;
 use crate::corners::CornerParams;
-use crate::depth_features::{edge_free_mask, feature_from_depth, DepthParams};
+use crate::depth_features::{clear_near_mask, edge_free_mask, feature_from_depth, DepthParams};
 use crate::features::{DriftParams, FeatureError, FeatureSet};
 use crate::image::{ImageError, ImageView};
 use crate::klt::{affine_guess_from_motion, KltError, KltParams, KltTracker, Linear2, RigidMotion};
@@ -34,6 +34,10 @@ pub struct PipelineParams {
     /// [`edge_free_mask`]): new ones are not placed closer, tracked ones that come closer are
     /// dropped.
     pub edge_margin_px: usize,
+    /// Features stay at least this far from the arm when its mask is given
+    /// ([`Pipeline::process_with_arm`]; px, default 8): new ones are not placed closer,
+    /// tracked ones that come closer are dropped.
+    pub arm_margin_px: usize,
     /// The appearance-drift test ([`FeatureSet::check_drift`]); `None` turns it off.
     pub drift: Option<DriftParams>,
     /// Features on moving parts whose window is predicted to deform (by more than 1 % per
@@ -57,6 +61,7 @@ impl Default for PipelineParams {
             grid: (16, 12),
             depth: DepthParams::default(),
             edge_margin_px: 6,
+            arm_margin_px: 8,
             drift: Some(DriftParams::default()),
             affine_moving: false,
             online: OnlineParams::default(),
@@ -74,6 +79,13 @@ pub enum PipelineError {
         gray: (usize, usize),
         /// Depth image size.
         depth: (usize, usize),
+    },
+    /// The arm mask differs in size from the images.
+    ArmMaskSize {
+        /// Image size.
+        image: (usize, usize),
+        /// Arm mask size.
+        mask: (usize, usize),
     },
     /// Tracking failed (e.g. invalid parameters).
     Klt(KltError),
@@ -93,6 +105,11 @@ impl fmt::Display for PipelineError {
                 "gray image is {}x{} but depth is {}x{}",
                 gray.0, gray.1, depth.0, depth.1
             ),
+            Self::ArmMaskSize { image, mask } => write!(
+                f,
+                "the images are {}x{} but the arm mask is {}x{}",
+                image.0, image.1, mask.0, mask.1
+            ),
             Self::Klt(e) => write!(f, "{e}"),
             Self::Features(e) => write!(f, "{e}"),
             Self::Image(e) => write!(f, "{e}"),
@@ -111,6 +128,7 @@ pub struct Pipeline {
     camera: Pinhole,
     depth: DepthParams,
     edge_margin: usize,
+    arm_margin: usize,
     drift: Option<DriftParams>,
     est: OnlineEstimator,
     valid: Vec<u8>,
@@ -144,6 +162,7 @@ impl Pipeline {
             camera,
             depth: params.depth,
             edge_margin: params.edge_margin_px,
+            arm_margin: params.arm_margin_px,
             drift: params.drift,
             est,
             valid: Vec::new(),
@@ -182,12 +201,38 @@ impl Pipeline {
         gray: ImageView<'_, u8>,
         depth_m: ImageView<'_, f32>,
     ) -> Result<FrameReport, PipelineError> {
+        self.process_with_arm(t, gray, depth_m, None)
+    }
+
+    /// [`Pipeline::process`] with the robot's arm masked out: `arm` (the images' size) is
+    /// nonzero where the arm is, e.g. its model rendered at the pose its joint encoders give.
+    /// Features within [`PipelineParams::arm_margin_px`] of it are dropped and no new ones are
+    /// placed there, so the arm never becomes a body of the scene nor drags one along.
+    ///
+    /// # Errors
+    /// As [`Pipeline::process`], and [`PipelineError::ArmMaskSize`]; the estimator is then
+    /// unchanged.
+    pub fn process_with_arm(
+        &mut self,
+        t: f64,
+        gray: ImageView<'_, u8>,
+        depth_m: ImageView<'_, f32>,
+        arm: Option<ImageView<'_, u8>>,
+    ) -> Result<FrameReport, PipelineError> {
         let (w, h) = (gray.width(), gray.height());
         if (depth_m.width(), depth_m.height()) != (w, h) {
             return Err(PipelineError::SizeMismatch {
                 gray: (w, h),
                 depth: (depth_m.width(), depth_m.height()),
             });
+        }
+        if let Some(a) = &arm {
+            if (a.width(), a.height()) != (w, h) {
+                return Err(PipelineError::ArmMaskSize {
+                    image: (w, h),
+                    mask: (a.width(), a.height()),
+                });
+            }
         }
         self.tracker.push_frame(gray).map_err(PipelineError::Klt)?;
         if let Some(last) = self.last_t {
@@ -226,7 +271,17 @@ impl Pipeline {
             &mut self.valid,
             &mut self.edge_scratch,
         );
-        // Features that came too close to a depth edge go (they follow the silhouette).
+        if let Some(a) = &arm {
+            // Sizes checked above.
+            clear_near_mask(a, self.arm_margin, &mut self.valid, &mut self.edge_scratch).map_err(
+                |_| PipelineError::ArmMaskSize {
+                    image: (w, h),
+                    mask: (a.width(), a.height()),
+                },
+            )?;
+        }
+        // Features that came too close to a depth edge (they follow the silhouette) or to the
+        // arm go.
         let allowed = &self.valid;
         self.set.retain(|f| {
             // Non-negative here, so truncation after +0.5 rounds.

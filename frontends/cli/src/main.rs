@@ -79,6 +79,10 @@ enum Command {
         /// Estimator parameters from a TOML file.
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
+        /// Masks of the robot's arm, DIR/<frame index, 6 digits>.png (8-bit, nonzero = arm),
+        /// one per frame: features keep off the arm.
+        #[arg(long, value_name = "DIR")]
+        arm_mask: Option<PathBuf>,
         /// Directory for model.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -258,6 +262,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             intrinsics,
             features,
             config,
+            arm_mask,
             out,
         } => {
             let pinhole = match (intrinsics, camera) {
@@ -276,7 +281,11 @@ fn run(command: Command) -> anyhow::Result<()> {
             online::run_recording(
                 &input,
                 pinhole,
-                &online::RunOptions { features, params },
+                &online::RunOptions {
+                    features,
+                    params,
+                    arm_masks: arm_mask,
+                },
                 &out,
             )
         }

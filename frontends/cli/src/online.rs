@@ -83,13 +83,15 @@ impl Level {
         }
     }
 
-    /// One frame: `fill_gray` writes the gray image (KLT only); `depth` is the depth image.
+    /// One frame: `fill_gray` writes the gray image (KLT only); `depth` is the depth image;
+    /// `arm` is nonzero where the robot's arm is (KLT only: the oracle tracks scene points).
     fn process(
         &mut self,
         t: f64,
         (w, h): (usize, usize),
         fill_gray: impl FnOnce(&mut Vec<u8>),
         depth_m: &[f32],
+        arm: Option<&[u8]>,
     ) -> anyhow::Result<()> {
         match self {
             Self::Klt { pipeline, gray } => {
@@ -97,7 +99,8 @@ impl Level {
                 fill_gray(gray);
                 let g = ImageView::new(w, h, w, gray)?;
                 let d = ImageView::new(w, h, w, depth_m)?;
-                pipeline.process(t, g, d)?;
+                let a = arm.map(|a| ImageView::new(w, h, w, a)).transpose()?;
+                pipeline.process_with_arm(t, g, d, a)?;
             }
             Self::Oracle {
                 oracle,
@@ -268,6 +271,14 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             last: Vec::new(),
         },
     };
+    // The sim arm's hand is known to the robot (its model at the pose of its joints): its
+    // pixels are masked out of level 1, as a real arm's rendered model would be.
+    let hand = scene
+        .bodies
+        .iter()
+        .position(|b| b.name == ipercept_sim::arm::HAND_NAME)
+        .and_then(|i| u8::try_from(i).ok());
+    let mut arm_mask = Vec::new();
     let mut rec = Recorder::default();
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
@@ -289,6 +300,11 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         let start = Instant::now();
         let size = (frame.width as usize, frame.height as usize);
         let rgb = &frame.rgb;
+        let arm = hand.map(|hand| {
+            arm_mask.clear();
+            arm_mask.extend(frame.mask.iter().map(|&m| u8::from(m == hand)));
+            arm_mask.as_slice()
+        });
         level.process(
             t,
             size,
@@ -299,6 +315,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
                 );
             },
             &frame.depth_m,
+            arm,
         )?;
         let est = level.estimator();
         let obs = level.observations();
@@ -433,6 +450,9 @@ pub struct RunOptions {
     pub features: usize,
     /// Estimator parameters.
     pub params: OnlineParams,
+    /// Arm masks, `DIR/<frame index, 6 digits>.png` (8-bit, nonzero = arm): features keep off
+    /// the arm.
+    pub arm_masks: Option<std::path::PathBuf>,
 }
 
 /// `ipercept run`: the online estimator over a TUM RGB-D recording with KLT features; writes
@@ -480,7 +500,18 @@ pub fn run_recording(
         let size = (frame.rgb.width(), frame.rgb.height());
         let rgb = frame.rgb.data();
         let fill = |g: &mut Vec<u8>| g.extend(rgb.iter().map(|&p| gray_from_rgb_pixel(p)));
-        if let Err(e) = level.process(frame.t_secs, size, fill, frame.depth_m.data()) {
+        let arm = match &opts.arm_masks {
+            None => None,
+            Some(dir) => match read_arm_mask(dir, k, size) {
+                Ok(m) => Some(m),
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            },
+        };
+        let arm = arm.as_ref().map(|m| m.data());
+        if let Err(e) = level.process(frame.t_secs, size, fill, frame.depth_m.data(), arm) {
             // A timestamp out of order is skipped, as the reader skips bad list lines (the
             // estimator is unchanged then); other failures end the run.
             let out_of_order = matches!(
@@ -528,4 +559,24 @@ pub fn run_recording(
             model_path.display()
         )))
     })
+}
+
+/// The arm mask of frame `k` from `dir`, checked against the frame's size.
+fn read_arm_mask(
+    dir: &Path,
+    k: usize,
+    (w, h): (usize, usize),
+) -> anyhow::Result<vision_core::image::Image<u8>> {
+    let path = dir.join(format!("{k:06}.png"));
+    let mask = ipercept_rgbd::png_io::read_mask_png(&path)
+        .map_err(|e| anyhow!("frame {k}: arm mask {}: {e}", path.display()))?;
+    if (mask.width(), mask.height()) != (w, h) {
+        bail!(
+            "frame {k}: arm mask {} is {}x{} but the frame is {w}x{h}",
+            path.display(),
+            mask.width(),
+            mask.height()
+        );
+    }
+    Ok(mask)
 }

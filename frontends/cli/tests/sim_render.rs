@@ -276,6 +276,47 @@ fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corru
         m["joints"][0]["axis_error_deg"].as_f64().unwrap() < 2.0,
         "{m}"
     );
+    // Arm masks: empty ones (no arm in view) for frames 0–39 and none for frame 40, then one
+    // of the wrong size: each ends the run naming the mask, with the model of the frames
+    // before written.
+    let arm = rec.join("arm");
+    fs::create_dir_all(&arm).unwrap();
+    let empty = vision_core::image::Image::new(640, 480, 0u8).unwrap();
+    for k in 0..40 {
+        ipercept_rgbd::png_io::write_mask_png(&arm.join(format!("{k:06}.png")), empty.view())
+            .unwrap();
+    }
+    let small = vision_core::image::Image::new(320, 240, 0u8).unwrap();
+    for (case, expect) in [
+        ("missing", "000040.png"),
+        ("wrong size", "is 320x240 but the frame is 640x480"),
+    ] {
+        if case == "wrong size" {
+            ipercept_rgbd::png_io::write_mask_png(&arm.join("000040.png"), small.view()).unwrap();
+        }
+        let out_arm = rec.join("est-arm");
+        let run = ipercept()
+            .arg("run")
+            .arg("--input")
+            .arg(&rec)
+            .arg("--arm-mask")
+            .arg(&arm)
+            .arg("--out")
+            .arg(&out_arm)
+            .output()
+            .unwrap();
+        assert_eq!(run.status.code(), Some(2), "{case}");
+        let err = String::from_utf8_lossy(&run.stderr);
+        assert!(
+            err.contains("frame 40: arm mask")
+                && err.contains(expect)
+                && err.contains("was written"),
+            "{case}: {err}"
+        );
+        let model: Value =
+            serde_json::from_str(&fs::read_to_string(out_arm.join("model.json")).unwrap()).unwrap();
+        assert_eq!(model["frames"], 40, "{case}");
+    }
     // Frame 100's colour image truncated: the run stops there with a clear error.
     let gt: Value =
         serde_json::from_str(&fs::read_to_string(rec.join("groundtruth.json")).unwrap()).unwrap();

@@ -22,6 +22,10 @@ use crate::scene::{free_keyframe, Body, Joint, Pose, Primitive, Scene, Shape, Te
 /// Largest distance (m) between the hand and a handle for [`SimArm::grasp`] to succeed.
 pub const GRASP_TOL_M: f64 = 0.01;
 
+/// Name of the hand's body in the scene ([`SimArm::attach`]): frontends that know the arm (its
+/// model, as a robot knows its own) find its pixels in the mask by this name.
+pub const HAND_NAME: &str = "hand";
+
 /// Default top speed of the hand (m/s).
 pub const DEFAULT_MAX_SPEED: f64 = 0.5;
 
@@ -136,7 +140,7 @@ impl SimArm {
         }
         let rest = Se3::from_translation(Vector3::from(position));
         scene.bodies.push(Body {
-            name: "hand".into(),
+            name: HAND_NAME.into(),
             parent: Some(0),
             joint: Joint::Free,
             pose: Pose::from_translation(position),
