@@ -20,5 +20,7 @@ mod math;
 pub mod online;
 #[cfg(feature = "alloc")]
 pub mod pipeline;
+#[cfg(feature = "alloc")]
+pub mod predictors;
 pub mod pyramid;
 pub mod source;
