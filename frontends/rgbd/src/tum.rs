@@ -384,6 +384,85 @@ impl TumReader {
     }
 }
 
+/// The colour frames of a TUM folder alone (`rgb.txt` and `rgb/`), for the RGB-only pipelines:
+/// depth, if any, is not read.
+#[derive(Debug, Clone)]
+pub struct RgbReader {
+    dir: PathBuf,
+    /// `(timestamp, file)` per frame, timestamps increasing.
+    frames: Vec<(f64, PathBuf)>,
+    warnings: Vec<String>,
+}
+
+impl RgbReader {
+    /// Opens `dir`: reads `rgb.txt` and checks that every listed file exists. Unsorted or
+    /// duplicate timestamps are skipped and reported in [`RgbReader::warnings`].
+    ///
+    /// # Errors
+    /// [`TumError::MissingFolder`], [`TumError::MissingList`], [`TumError::MalformedLine`],
+    /// [`TumError::MissingFrameFile`], [`TumError::Io`].
+    pub fn open(dir: impl AsRef<Path>) -> Result<Self, TumError> {
+        let dir = dir.as_ref().to_path_buf();
+        if !dir.is_dir() {
+            return Err(TumError::MissingFolder { path: dir });
+        }
+        let mut warnings = Vec::new();
+        let path = dir.join(RGB_LIST);
+        let text = read_list(&path)?;
+        let frames = parse_list(&path, &text, 2, "timestamp filename", &mut warnings)?
+            .iter()
+            .map(|e| Ok((e.t, frame_file(&dir, &path, e.line, e.fields[1])?)))
+            .collect::<Result<Vec<_>, TumError>>()?;
+        Ok(Self {
+            dir,
+            frames,
+            warnings,
+        })
+    }
+
+    /// The folder being read.
+    #[must_use]
+    pub fn dir(&self) -> &Path {
+        &self.dir
+    }
+
+    /// Problems that were skipped rather than reported as errors.
+    #[must_use]
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// `(timestamp, file)` of every frame.
+    #[must_use]
+    pub fn frames(&self) -> &[(f64, PathBuf)] {
+        &self.frames
+    }
+
+    /// Number of frames.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Whether there are no frames.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.frames.is_empty()
+    }
+
+    /// Decodes frame `index`: its timestamp and image.
+    ///
+    /// # Errors
+    /// [`TumError::Io`], [`TumError::CorruptPng`], [`TumError::UnsupportedRgbFormat`].
+    ///
+    /// # Panics
+    /// When `index >= self.len()`.
+    pub fn read(&self, index: usize) -> Result<(f64, Image<vision_core::image::Rgb8>), TumError> {
+        let (t, path) = &self.frames[index];
+        Ok((*t, png_io::read_rgb_png(path)?))
+    }
+}
+
 fn corrupt(path: &Path, e: vision_core::image::ImageError) -> TumError {
     TumError::CorruptPng {
         path: path.to_path_buf(),

@@ -495,3 +495,40 @@ fn a_crash_mid_frame_leaves_earlier_frames_readable() {
         assert_eq!(b.rgb, f.rgb);
     }
 }
+
+#[test]
+fn the_rgb_reader_reads_colour_alone_and_names_what_is_missing() {
+    let tmp = TempDir::new("rgb-only");
+    let dir = tmp.path().join("rec");
+    let mut w = TumWriter::create(&dir).unwrap();
+    let frames: Vec<_> = (0..3).map(|i| frame(i, 10.0 + i as f64)).collect();
+    for f in &frames {
+        w.write_frame(f, None).unwrap();
+    }
+    drop(w);
+    // Depth is not needed.
+    fs::remove_dir_all(dir.join("depth")).unwrap();
+    fs::remove_file(dir.join("depth.txt")).unwrap();
+    let r = ipercept_rgbd::RgbReader::open(&dir).unwrap();
+    assert_eq!(r.len(), 3);
+    for (i, f) in frames.iter().enumerate() {
+        let (t, rgb) = r.read(i).unwrap();
+        assert_eq!((t, &rgb), (f.t_secs, &f.rgb));
+    }
+    // A corrupt frame is an error naming it; the others still read.
+    let bad = r.frames()[1].1.clone();
+    fs::write(&bad, b"not a png").unwrap();
+    let e = r.read(1).unwrap_err().to_string();
+    assert!(e.contains(&bad.display().to_string()), "{e}");
+    assert!(r.read(2).is_ok());
+    // No list, no folder.
+    fs::remove_file(dir.join("rgb.txt")).unwrap();
+    assert!(matches!(
+        ipercept_rgbd::RgbReader::open(&dir),
+        Err(TumError::MissingList { .. })
+    ));
+    assert!(matches!(
+        ipercept_rgbd::RgbReader::open(tmp.path().join("nowhere")),
+        Err(TumError::MissingFolder { .. })
+    ));
+}
