@@ -857,7 +857,7 @@ impl Scene {
 // Built-in scenes. Each also exists as `frontends/sim/scenes/<name>.toml`; a test keeps them equal.
 
 /// Names of the built-in scenes; the first is the default of `ipercept demo`.
-pub const BUILTIN_NAMES: [&str; 13] = [
+pub const BUILTIN_NAMES: [&str; 14] = [
     "cabinet",
     "drawer",
     "door",
@@ -871,9 +871,10 @@ pub const BUILTIN_NAMES: [&str; 13] = [
     "train",
     "scissors",
     "pliers2",
+    "flapbox",
 ];
 
-const BUILTIN_TOML: [(&str, &str); 13] = [
+const BUILTIN_TOML: [(&str, &str); 14] = [
     ("cabinet", include_str!("../scenes/cabinet.toml")),
     ("drawer", include_str!("../scenes/drawer.toml")),
     ("door", include_str!("../scenes/door.toml")),
@@ -887,6 +888,7 @@ const BUILTIN_TOML: [(&str, &str); 13] = [
     ("train", include_str!("../scenes/train.toml")),
     ("scissors", include_str!("../scenes/scissors.toml")),
     ("pliers2", include_str!("../scenes/pliers2.toml")),
+    ("flapbox", include_str!("../scenes/flapbox.toml")),
 ];
 
 fn deg(x: f64) -> f64 {
@@ -1648,6 +1650,50 @@ impl Scene {
         )
     }
 
+    /// `flapbox`: a printed cardboard box on the table whose lid flap opens 100° about its back
+    /// edge (1–5 s), the "box with a flap" of paper 000's experiments; 6 s.
+    #[must_use]
+    pub fn flapbox() -> Self {
+        let card = Texture::Noise {
+            a: [150, 110, 60],
+            b: [205, 170, 115],
+            cell_m: 0.01,
+            octaves: 3,
+        };
+        let print = Texture::Blobs {
+            a: [170, 40, 40],
+            b: [240, 220, 190],
+            cell_m: 0.03,
+        };
+        let mut shapes = room(table_wood());
+        shapes.push(cuboid([0.3, 0.22, 0.16], [0.0, 0.3, 0.08], &card));
+        let hinge = [0.0, 0.41, 0.16];
+        let flap = moving(
+            "flap",
+            Joint::Revolute {
+                axis: [-1.0, 0.0, 0.0],
+                point: hinge,
+            },
+            Pose::from_translation(hinge),
+            vec![[0.0, 0.0], [1.0, 0.0], [5.0, deg(100.0)], [6.0, deg(100.0)]],
+            vec![cuboid([0.3, 0.22, 0.008], [0.0, -0.11, 0.004], &print)],
+        );
+        scene(
+            "flapbox",
+            6.0,
+            [0.0, -0.25, 0.5],
+            [0.0, 0.3, 0.18],
+            vec![
+                scenery(shapes),
+                Body {
+                    handle: Some([0.0, -0.21, 0.008]),
+                    limits: Some([0.0, deg(135.0)]),
+                    ..flap
+                },
+            ],
+        )
+    }
+
     /// `globe`: a globe turns 300° about its vertical axis (0.5–30.5 s), so every surface point
     /// seen at the start leaves the view; 31 s.
     #[must_use]
@@ -2125,6 +2171,7 @@ impl Scene {
             "train" => Some(Self::train()),
             "scissors" => Some(Self::scissors()),
             "pliers2" => Some(Self::pliers2()),
+            "flapbox" => Some(Self::flapbox()),
             _ => None,
         }
     }
@@ -2368,6 +2415,9 @@ mod tests {
         let g = Scene::globe();
         assert!((g.bodies[1].joint_value(31.0) - 300f64.to_radians()).abs() < 1e-12);
         assert_eq!(g.duration_secs, 31.0);
+        let f = Scene::flapbox();
+        assert!((f.bodies[1].joint_value(5.0) - 100f64.to_radians()).abs() < 1e-12);
+        assert_eq!(f.bodies[1].joint_value(1.0), 0.0);
         let cb = Scene::cabinet_book();
         assert!((cb.bodies[2].joint_value(9.0) - 30f64.to_radians()).abs() < 1e-12);
         // The cover starts opening only once the door is open.
