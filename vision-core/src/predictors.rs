@@ -48,7 +48,7 @@ pub struct TrackSample {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trajectories {
     frames: usize,
-    ids: Vec<u32>,
+    ids: Vec<u64>,
     /// Row `k` = the `frames` samples of feature `k`.
     samples: Vec<TrackSample>,
 }
@@ -75,7 +75,7 @@ impl Trajectories {
     /// # Errors
     /// [`PredictorError::WrongLength`] when `samples` does not have one entry per frame,
     /// [`PredictorError::NotFinite`] for a non-finite position.
-    pub fn push(&mut self, id: u32, samples: &[TrackSample]) -> Result<(), PredictorError> {
+    pub fn push(&mut self, id: u64, samples: &[TrackSample]) -> Result<(), PredictorError> {
         if samples.len() != self.frames {
             return Err(PredictorError::WrongLength {
                 expected: self.frames,
@@ -113,13 +113,13 @@ impl Trajectories {
 
     /// The id of feature `k`.
     #[must_use]
-    pub fn id(&self, k: usize) -> u32 {
+    pub fn id(&self, k: usize) -> u64 {
         self.ids[k]
     }
 
     /// The ids, in feature order.
     #[must_use]
-    pub fn ids(&self) -> &[u32] {
+    pub fn ids(&self) -> &[u64] {
         &self.ids
     }
 
@@ -151,7 +151,7 @@ pub struct TrajectoryWindow {
     pushed: u64,
     /// Per feature id: the frame index of its first sample in `samples` and its recent samples,
     /// oldest first, at most `frames`.
-    tracks: BTreeMap<u32, (u64, Vec<TrackSample>)>,
+    tracks: BTreeMap<u64, (u64, Vec<TrackSample>)>,
 }
 
 impl TrajectoryWindow {
@@ -179,7 +179,7 @@ impl TrajectoryWindow {
 
     /// One frame's features, `(id, sample)`. Features not in it are lost: a feature must be
     /// seen in consecutive frames to have a trajectory.
-    pub fn push_frame(&mut self, features: impl IntoIterator<Item = (u32, TrackSample)>) {
+    pub fn push_frame(&mut self, features: impl IntoIterator<Item = (u64, TrackSample)>) {
         let frame = self.pushed;
         for (id, s) in features {
             let track = self
@@ -326,7 +326,7 @@ pub enum PredictorError {
     /// A position is NaN or infinite.
     NotFinite {
         /// The feature.
-        id: u32,
+        id: u64,
     },
     /// A parameter is out of range (the field).
     InvalidParams(&'static str),
