@@ -20,3 +20,18 @@ pub fn sqrtf(x: f32) -> f32 {
 pub fn absf(x: f32) -> f32 {
     f32::from_bits(x.to_bits() & 0x7fff_ffff)
 }
+
+/// `eˣ` (`f64`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn exp(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.exp()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::exp(x)
+    }
+}

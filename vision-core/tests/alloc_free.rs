@@ -1,5 +1,6 @@
 //! Steady state allocates nothing: after the first frames, tracking, detection and the feature
-//! set run without a single heap allocation (a counting global allocator proves it).
+//! set run without a single heap allocation, and so does Felzenszwalb segmentation once its
+//! buffers have seen the image size (a counting global allocator proves it).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -9,6 +10,7 @@ use std::alloc::System;
 
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::features::FeatureSet;
+use vision_core::felzenszwalb::{Felzenszwalb, FelzenszwalbParams};
 use vision_core::image::ImageView;
 use vision_core::klt::{KltParams, KltTracker, Track};
 
@@ -17,6 +19,7 @@ static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 fn main() {
     tracking_detection_and_feature_set_allocate_nothing_per_frame();
+    felzenszwalb_allocates_nothing_once_sized();
     println!("alloc_free: ok");
 }
 
@@ -76,4 +79,41 @@ fn tracking_detection_and_feature_set_allocate_nothing_per_frame() {
     );
     assert!(set.features().len() > 200);
     println!("allocations per frame: {per_frame:?}");
+}
+
+fn felzenszwalb_allocates_nothing_once_sized() {
+    let (w, h) = (160, 120);
+    let frames: Vec<Vec<[u8; 3]>> = (0..4)
+        .map(|i| {
+            let g = common::to_u8(&common::texture(w, h, 30 + i));
+            g.iter().map(|&v| [v, v / 2, 255 - v]).collect()
+        })
+        .collect();
+    let mut seg = Felzenszwalb::new(FelzenszwalbParams::default());
+    let mut labels = Vec::new();
+    let mut per_frame = Vec::with_capacity(frames.len() + 1);
+    for f in &frames {
+        let region = Region::new(GLOBAL);
+        seg.segment_rgb(ImageView::new(w, h, w, f).unwrap(), &mut labels)
+            .unwrap();
+        let stats = region.change();
+        per_frame.push(stats.allocations + stats.reallocations);
+    }
+    // A smaller window of the last frame fits the buffers too.
+    let region = Region::new(GLOBAL);
+    let n = seg
+        .segment_rgb(
+            ImageView::new(w / 2, h / 2, w, &frames[3]).unwrap(),
+            &mut labels,
+        )
+        .unwrap();
+    let stats = region.change();
+    per_frame.push(stats.allocations + stats.reallocations);
+    assert!(per_frame[0] > 0, "the counter counts: {per_frame:?}");
+    assert!(
+        per_frame[1..].iter().all(|&n| n == 0),
+        "felzenszwalb allocations per call: {per_frame:?}"
+    );
+    assert!(n > 1);
+    println!("felzenszwalb allocations per call: {per_frame:?}");
 }
