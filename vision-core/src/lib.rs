@@ -13,6 +13,8 @@ pub mod corners;
 pub mod depth_features;
 #[cfg(feature = "alloc")]
 pub mod features;
+#[cfg(feature = "alloc")]
+pub mod fixation;
 pub mod image;
 pub mod klt;
 mod math;

@@ -20,3 +20,48 @@ pub fn sqrtf(x: f32) -> f32 {
 pub fn absf(x: f32) -> f32 {
     f32::from_bits(x.to_bits() & 0x7fff_ffff)
 }
+
+/// `eˣ` (`f32`; only `fixation` needs it, behind `alloc`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn expf(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.exp()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::expf(x)
+    }
+}
+
+/// `(sin x, cos x)` (`f32`; only `fixation` needs it, behind `alloc`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn sin_cosf(x: f32) -> (f32, f32) {
+    #[cfg(feature = "std")]
+    {
+        x.sin_cos()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sincosf(x)
+    }
+}
+
+/// `⌈x⌉` (`f32`; only `fixation` needs it, behind `alloc`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn ceilf(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.ceil()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::ceilf(x)
+    }
+}

@@ -1,5 +1,6 @@
-//! Steady state allocates nothing: after the first frames, tracking, detection and the feature
-//! set run without a single heap allocation (a counting global allocator proves it).
+//! Steady state allocates nothing: after the first frames, tracking, detection, the feature set
+//! and fixation-based segmentation run without a single heap allocation (a counting global
+//! allocator proves it).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -9,7 +10,8 @@ use std::alloc::System;
 
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::features::FeatureSet;
-use vision_core::image::ImageView;
+use vision_core::fixation::{EdgeMap, EdgeParams, FixationParams, FixationSegmenter};
+use vision_core::image::{ImageView, ImageViewMut};
 use vision_core::klt::{KltParams, KltTracker, Track};
 
 #[global_allocator]
@@ -17,6 +19,7 @@ static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
 fn main() {
     tracking_detection_and_feature_set_allocate_nothing_per_frame();
+    fixation_segmentation_allocates_nothing_per_frame();
     println!("alloc_free: ok");
 }
 
@@ -76,4 +79,67 @@ fn tracking_detection_and_feature_set_allocate_nothing_per_frame() {
     );
     assert!(set.features().len() > 200);
     println!("allocations per frame: {per_frame:?}");
+}
+
+fn fixation_segmentation_allocates_nothing_per_frame() {
+    let (w, h) = (200, 150);
+    // A disc moving across a textured background, 20 fixation points on and around it.
+    let texture = common::to_u8(&common::texture(w, h, 5));
+    let frames: Vec<Vec<[u8; 3]>> = (0..5)
+        .map(|i| {
+            let cx = 70.0 + 8.0 * i as f32;
+            (0..w * h)
+                .map(|j| {
+                    let (x, y) = ((j % w) as f32, (j / w) as f32);
+                    if (x - cx).powi(2) + (y - 75.0).powi(2) < 40.0 * 40.0 {
+                        [200, 60, 50]
+                    } else {
+                        let t = texture[j];
+                        [t, t / 2 + 60, 120]
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let fixations: Vec<[f32; 2]> = (0..20)
+        .map(|k| {
+            let a = k as f32 * 0.9;
+            [100.0 + 30.0 * a.cos(), 75.0 + 30.0 * a.sin()]
+        })
+        .collect();
+    let params = EdgeParams::default();
+    let mut edges = EdgeMap::new();
+    let mut segmenter = FixationSegmenter::new(FixationParams::default()).unwrap();
+    let mut mask = vec![0u8; w * h];
+    let mut per_frame = Vec::with_capacity(frames.len());
+    for f in &frames {
+        let region = Region::new(GLOBAL);
+        edges
+            .update(ImageView::new(w, h, w, f).unwrap(), &params)
+            .unwrap();
+        segmenter
+            .segment_union(
+                &edges,
+                &fixations,
+                ImageViewMut::new(w, h, w, &mut mask).unwrap(),
+            )
+            .unwrap();
+        segmenter
+            .segment(
+                &edges,
+                fixations[0],
+                ImageViewMut::new(w, h, w, &mut mask).unwrap(),
+            )
+            .unwrap();
+        let stats = region.change();
+        per_frame.push(stats.allocations + stats.reallocations);
+    }
+    // The first frame sizes the edge map and the polar buffers; after that: nothing.
+    assert!(per_frame[0] > 0, "the counter counts: {per_frame:?}");
+    assert!(
+        per_frame[1..].iter().all(|&n| n == 0),
+        "allocations per frame: {per_frame:?}"
+    );
+    assert!(mask.contains(&1));
+    println!("fixation allocations per frame: {per_frame:?}");
 }
