@@ -15,6 +15,8 @@ pub mod depth_features;
 pub mod features;
 #[cfg(feature = "alloc")]
 pub mod felzenszwalb;
+#[cfg(feature = "alloc")]
+pub mod fixation;
 pub mod image;
 pub mod klt;
 mod math;
