@@ -10,9 +10,13 @@ extern crate std;
 
 pub mod camera;
 pub mod corners;
+#[cfg(feature = "delaunay")]
+pub mod delaunay;
 pub mod depth_features;
 #[cfg(feature = "alloc")]
 pub mod features;
+#[cfg(feature = "alloc")]
+pub mod fundamental;
 pub mod image;
 pub mod klt;
 mod math;

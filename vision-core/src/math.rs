@@ -20,3 +20,48 @@ pub fn sqrtf(x: f32) -> f32 {
 pub fn absf(x: f32) -> f32 {
     f32::from_bits(x.to_bits() & 0x7fff_ffff)
 }
+
+/// `√x` (`f64`).
+#[cfg_attr(not(feature = "alloc"), allow(dead_code))]
+#[inline]
+#[must_use]
+pub fn sqrt(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.sqrt()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::sqrt(x)
+    }
+}
+
+/// `eˣ` (`f64`).
+#[cfg_attr(not(feature = "alloc"), allow(dead_code))]
+#[inline]
+#[must_use]
+pub fn exp(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.exp()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::exp(x)
+    }
+}
+
+/// `ln x` (`f64`).
+#[cfg_attr(not(feature = "alloc"), allow(dead_code))]
+#[inline]
+#[must_use]
+pub fn ln(x: f64) -> f64 {
+    #[cfg(feature = "std")]
+    {
+        x.ln()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::log(x)
+    }
+}
