@@ -10,6 +10,8 @@ extern crate std;
 
 pub mod camera;
 pub mod corners;
+#[cfg(feature = "delaunay")]
+pub mod delaunay;
 pub mod depth_features;
 #[cfg(feature = "alloc")]
 pub mod features;
@@ -17,6 +19,8 @@ pub mod features;
 pub mod felzenszwalb;
 #[cfg(feature = "alloc")]
 pub mod fixation;
+#[cfg(feature = "alloc")]
+pub mod fundamental;
 pub mod image;
 pub mod klt;
 mod math;
