@@ -31,4 +31,6 @@ pub mod pipeline;
 #[cfg(feature = "alloc")]
 pub mod predictors;
 pub mod pyramid;
+#[cfg(feature = "delaunay")]
+pub mod segment;
 pub mod source;

@@ -6,6 +6,7 @@ mod demo;
 mod eval;
 mod formats;
 mod online;
+mod segment;
 mod sim;
 
 use std::path::PathBuf;
@@ -87,16 +88,40 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
+    /// Segment the moving rigid bodies of a colour recording into per-frame label masks.
+    Segment {
+        /// The method: `graph` (paper 000: feature trajectories, six predictors, min-cut
+        /// clusters, fixation-based segmentation).
+        #[arg(long, value_enum, default_value_t = segment::Method::Graph)]
+        method: segment::Method,
+        /// A recording folder (rgb.txt and rgb/; depth is not used), or a built-in scene name
+        /// or scene TOML file rendered in process.
+        #[arg(long, value_name = "DIR|SCENE")]
+        input: String,
+        /// Features kept alive.
+        #[arg(long, default_value_t = 300)]
+        features: usize,
+        /// Frames of the sliding interaction window.
+        #[arg(long, default_value_t = 30)]
+        window: usize,
+        /// Segment only the first N frames (default: all).
+        #[arg(long)]
+        frames: Option<usize>,
+        /// Directory for mask/ and clusters.json (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
+        out: PathBuf,
+    },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
     #[command(long_about = EVAL_HELP)]
     Eval {
-        /// The estimated model (model.json).
-        #[arg(long, value_name = "FILE")]
-        model: PathBuf,
+        /// The estimated model (model.json); without it, only the masks are scored.
+        #[arg(long, value_name = "FILE", required_unless_present = "masks")]
+        model: Option<PathBuf>,
         /// The ground truth (groundtruth.json).
         #[arg(long, value_name = "FILE")]
         groundtruth: PathBuf,
-        /// Estimated per-frame body-label masks, DIR/<frame index, 6 digits>.png (8-bit).
+        /// Estimated per-frame body-label masks, DIR/<frame index, 6 digits>.png (8-bit), e.g.
+        /// from `ipercept segment`.
         #[arg(long, value_name = "DIR")]
         masks: Option<PathBuf>,
     },
@@ -204,6 +229,7 @@ list counts as estimated \"disconnected\". Metrics that do not apply are null.
 
 --masks DIR: estimated label masks DIR/000000.png ... (8-bit, any labels). iou is the pooled
   IoU over all frames present in both of the best estimated label against each true body.
+  Without --model (e.g. on the masks of `ipercept segment`), only the masks are scored.
 
 axis_error_deg: angle between estimated and true axis, sign-agnostic (min(a, 180° - a)), when both
   joints have an axis.
@@ -289,12 +315,40 @@ fn run(command: Command) -> anyhow::Result<()> {
                 &out,
             )
         }
+        Command::Segment {
+            method,
+            input,
+            features,
+            window,
+            frames,
+            out,
+        } => segment::run(
+            &input,
+            method,
+            frames,
+            vision_core::segment::GraphSegmentParams {
+                features,
+                window_frames: window,
+                ..vision_core::segment::GraphSegmentParams::default()
+            },
+            &out,
+        ),
         Command::Eval {
             model,
             groundtruth,
             masks,
         } => {
-            let m = formats::read_model(&model)?;
+            let m = match &model {
+                Some(path) => formats::read_model(path)?,
+                // Masks alone: a model with no bodies or joints.
+                None => formats::Model {
+                    format: formats::MODEL_FORMAT.to_string(),
+                    frames: 0,
+                    bodies: Vec::new(),
+                    joints: Vec::new(),
+                    timing: None,
+                },
+            };
             let g = formats::read_groundtruth(&groundtruth)?;
             let gt_dir = groundtruth.parent().unwrap_or(std::path::Path::new("."));
             let estimated = masks

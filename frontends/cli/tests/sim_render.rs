@@ -352,3 +352,73 @@ fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corru
     assert!(String::from_utf8_lossy(&run.stderr).contains("--intrinsics"));
     let _ = fs::remove_dir_all(&rec);
 }
+
+/// `ipercept segment --method graph` on a rendered recording writes one 8-bit mask per frame
+/// and `clusters.json`, which `eval --masks` scores without a model; a missing input exits 2
+/// naming it.
+#[test]
+fn segment_writes_masks_that_eval_scores() {
+    use serde_json::Value;
+
+    let rec = scratch("segment-rec");
+    let status = ipercept()
+        .args(["sim", "render", "drawer", "--frames", "50", "--out"])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(status.status.success());
+    // Colour alone: depth is not needed.
+    fs::remove_dir_all(rec.join("depth")).unwrap();
+    let out = rec.join("seg");
+    let run = ipercept()
+        .args(["segment", "--method", "graph", "--window", "20", "--input"])
+        .arg(&rec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for k in 0..50 {
+        let m =
+            ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
+        assert_eq!((m.width(), m.height()), (640, 480));
+    }
+    let clusters: Value =
+        serde_json::from_str(&fs::read_to_string(out.join("clusters.json")).unwrap()).unwrap();
+    assert_eq!(clusters["format"], "ipercept.clusters/1");
+    assert_eq!(clusters["frames"], 50);
+    assert!(
+        !clusters["windows"].as_array().unwrap().is_empty(),
+        "{clusters}"
+    );
+    let eval = ipercept()
+        .arg("eval")
+        .arg("--masks")
+        .arg(out.join("mask"))
+        .arg("--groundtruth")
+        .arg(rec.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let drawer = &m["bodies"][1];
+    assert_eq!(drawer["name"], "drawer", "{m}");
+    let iou = drawer["iou"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&iou), "{m}");
+    let missing = ipercept()
+        .args(["segment", "--input"])
+        .arg(rec.join("nowhere"))
+        .output()
+        .unwrap();
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));
+    let _ = fs::remove_dir_all(&rec);
+}

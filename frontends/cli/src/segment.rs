@@ -1,0 +1,231 @@
+//! `ipercept segment --method graph`: paper 000's segmentation of a colour recording (a TUM
+//! folder's `rgb.txt` and `rgb/`, depth unused) into rigid bodies, written as per-frame label
+//! masks and `clusters.json`.
+//!
+//! Two passes over the frames: the first tracks and clusters ([`GraphSegmenter::push_frame`])
+//! and keeps every frame's feature positions; the second segments each frame with the final
+//! labels ([`GraphSegmenter::mask`]), so a body gets its mask in the frames before it moved too.
+
+use std::io::IsTerminal as _;
+use std::path::Path;
+
+use anyhow::{anyhow, bail};
+use serde::Serialize;
+use vision_core::image::{Image, Rgb8};
+use vision_core::segment::{GraphSegmentParams, GraphSegmenter, WindowReport};
+
+use crate::formats::write_json_atomic;
+
+/// Version tag of `clusters.json`.
+pub const CLUSTERS_FORMAT: &str = "ipercept.clusters/1";
+
+/// How `segment` segments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Method {
+    /// Paper 000: feature trajectories, six predictors, min-cut clustering, fixation-based
+    /// segmentation (RGB only).
+    Graph,
+}
+
+/// `clusters.json`.
+#[derive(Debug, Clone, Serialize)]
+struct ClustersFile {
+    format: &'static str,
+    method: &'static str,
+    /// Frames segmented.
+    frames: usize,
+    /// Moving bodies found: mask labels `1..=bodies`.
+    bodies: u8,
+    /// `[feature id, label]` of every clustered feature (0 = static).
+    features: Vec<(u64, u8)>,
+    /// Every clustering window.
+    windows: Vec<WindowFile>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct WindowFile {
+    end_frame: usize,
+    features: usize,
+    noise: usize,
+    clusters: Vec<ClusterFile>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct ClusterFile {
+    label: u8,
+    median_motion_px: f32,
+    features: Vec<u64>,
+}
+
+fn window_file(r: &WindowReport) -> WindowFile {
+    WindowFile {
+        end_frame: r.end_frame,
+        features: r.features,
+        noise: r.noise,
+        clusters: r
+            .clusters
+            .iter()
+            .map(|c| ClusterFile {
+                label: c.label,
+                median_motion_px: c.median_motion_px,
+                features: c.features.clone(),
+            })
+            .collect(),
+    }
+}
+
+/// Where the frames come from: a recording, or a built-in or TOML scene rendered in process.
+enum Frames {
+    Recording(ipercept_rgbd::RgbReader),
+    Scene {
+        renderer: Box<ipercept_sim::render::Renderer>,
+        frame: Box<ipercept_sim::render::RenderedFrame>,
+        count: usize,
+        rate: f64,
+    },
+}
+
+impl Frames {
+    fn open(input: &str) -> anyhow::Result<Self> {
+        let path = Path::new(input);
+        if path.is_dir() {
+            let reader = ipercept_rgbd::RgbReader::open(path)?;
+            for w in reader.warnings() {
+                eprintln!("warning: {w}");
+            }
+            if reader.is_empty() {
+                bail!("{input}: the recording has no frames");
+            }
+            return Ok(Self::Recording(reader));
+        }
+        let scene = crate::sim::load_scene(input)?;
+        let rate = 30.0;
+        let count = (scene.duration_secs * rate).floor() as usize + 1;
+        let renderer = ipercept_sim::render::Renderer::new(scene)
+            .map_err(|e| anyhow!("{input}: invalid scene: {e}"))?;
+        let frame = Box::new(renderer.new_frame());
+        Ok(Self::Scene {
+            renderer: Box::new(renderer),
+            frame,
+            count,
+            rate,
+        })
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::Recording(r) => r.len(),
+            Self::Scene { count, .. } => *count,
+        }
+    }
+
+    fn read(&mut self, k: usize) -> anyhow::Result<Image<Rgb8>> {
+        match self {
+            Self::Recording(r) => Ok(r.read(k).map_err(|e| anyhow!("frame {k}: {e}"))?.1),
+            Self::Scene {
+                renderer,
+                frame,
+                rate,
+                ..
+            } => {
+                renderer.render_into(frame, ipercept_sim::groundtruth::frame_time(k, *rate));
+                let (w, h) = (frame.width as usize, frame.height as usize);
+                let rgb = frame
+                    .rgb
+                    .chunks_exact(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect();
+                Ok(Image::from_vec(w, h, rgb)?)
+            }
+        }
+    }
+}
+
+/// `ipercept segment`: writes `OUT/mask/<frame, 6 digits>.png` and `OUT/clusters.json`. A
+/// frame that cannot be read ends the run with an error naming it, after the masks of the
+/// frames before and `clusters.json` have been written.
+///
+/// # Errors
+/// The input cannot be opened, a frame is bad, or the output cannot be written.
+pub fn run(
+    input: &str,
+    method: Method,
+    limit: Option<usize>,
+    params: GraphSegmentParams,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let Method::Graph = method;
+    let mut frames = Frames::open(input)?;
+    let mask_dir = out.join("mask");
+    std::fs::create_dir_all(&mask_dir)
+        .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
+    let mut seg = GraphSegmenter::new(params).map_err(|e| anyhow!("{e}"))?;
+    let total = limit.map_or(frames.len(), |n| n.min(frames.len()));
+    let tty = std::io::stderr().is_terminal();
+    let mut positions: Vec<Vec<(u64, [f32; 2])>> = Vec::with_capacity(total);
+    let mut windows = Vec::new();
+    let mut failure = None;
+    for k in 0..total {
+        let rgb = match frames.read(k) {
+            Ok(rgb) => rgb,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        match seg.push_frame(rgb.view()) {
+            Ok(Some(report)) => windows.push(window_file(&report)),
+            Ok(None) => {}
+            Err(e) => {
+                failure = Some(anyhow!("frame {k}: {e}"));
+                break;
+            }
+        }
+        positions.push(seg.features().iter().map(|f| (f.id, f.pos)).collect());
+        if tty && (k % 10 == 0 || k + 1 == total) {
+            eprint!("\rtracking frame {}/{total}", k + 1);
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let done = positions.len();
+    let mut mask = Image::new(1, 1, 0u8)?;
+    for (k, features) in positions.iter().enumerate() {
+        let rgb = frames.read(k)?;
+        if (mask.width(), mask.height()) != (rgb.width(), rgb.height()) {
+            mask = Image::new(rgb.width(), rgb.height(), 0u8)?;
+        }
+        seg.mask(rgb.view(), features, mask.view_mut())
+            .map_err(|e| anyhow!("frame {k}: {e}"))?;
+        ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask.view())?;
+        if tty && (k % 10 == 0 || k + 1 == done) {
+            eprint!("\rsegmenting frame {}/{done}", k + 1);
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let clusters = ClustersFile {
+        format: CLUSTERS_FORMAT,
+        method: "graph",
+        frames: done,
+        bodies: seg.bodies(),
+        features: seg.labels().collect(),
+        windows,
+    };
+    let path = out.join("clusters.json");
+    write_json_atomic(&path, &clusters)?;
+    println!(
+        "{input}: {done} frames, {} moving bodies; wrote {} and {}",
+        seg.bodies(),
+        mask_dir.display(),
+        path.display()
+    );
+    failure.map_or(Ok(()), |e| {
+        Err(e.context(format!(
+            "{input}: the recording went bad; the masks of the {done} frames before and {} were written",
+            path.display()
+        )))
+    })
+}
