@@ -130,5 +130,9 @@ fn run(data: &[u8]) {
     let mut all: Vec<usize> = found.clusters.iter().flatten().copied().collect();
     all.extend_from_slice(&found.noise);
     all.sort_unstable();
-    assert_eq!(all, (0..n).collect::<Vec<_>>(), "HCS does not partition the nodes");
+    assert_eq!(
+        all,
+        (0..n).collect::<Vec<_>>(),
+        "HCS does not partition the nodes"
+    );
 }

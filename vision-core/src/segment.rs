@@ -628,26 +628,10 @@ impl GraphSegmenter {
         if moved.len() < crate::fundamental::MIN_POINTS || still.len() < min {
             return;
         }
-        self.union_first.clear();
-        self.union_last.clear();
-        for &k in &moved {
-            self.union_first.push(self.first[k]);
-            self.union_last.push(self.last[k]);
-        }
-        let params = FundamentalParams {
-            hypotheses: MERGE_HYPOTHESES,
-            inlier_px: self.params.merge_inlier_px,
-            ..self.params.fundamental
-        };
-        let Ok(f) = ransac_fundamental(
-            &self.union_first,
-            &self.union_last,
-            &params,
-            &mut self.inliers,
-        ) else {
+        let Some(f) = self.fit_motion(&moved, &[]) else {
             return;
         };
-        let limit = params.inlier_px * params.inlier_px;
+        let limit = self.params.merge_inlier_px * self.params.merge_inlier_px;
         let left: Vec<usize> = still
             .into_iter()
             .filter(|&k| sampson_distance_sq(&f, self.first[k], self.last[k]) > limit)
@@ -672,9 +656,9 @@ impl GraphSegmenter {
         }
     }
 
-    /// Whether one fundamental matrix explains the motion of the union of clusters `a` and `b`
-    /// (RANSAC, at least [`GraphSegmentParams::merge_inliers`] of each as inliers).
-    fn one_motion(&mut self, a: &[usize], b: &[usize]) -> bool {
+    /// The fundamental matrix (RANSAC, [`GraphSegmentParams::merge_inlier_px`]) of the window's
+    /// motion of features `a` and `b` together; `self.inliers` flags its inliers, `a` first.
+    fn fit_motion(&mut self, a: &[usize], b: &[usize]) -> Option<nalgebra::Matrix3<f64>> {
         self.union_first.clear();
         self.union_last.clear();
         for &k in a.iter().chain(b) {
@@ -686,14 +670,19 @@ impl GraphSegmenter {
             inlier_px: self.params.merge_inlier_px,
             ..self.params.fundamental
         };
-        if ransac_fundamental(
+        ransac_fundamental(
             &self.union_first,
             &self.union_last,
             &params,
             &mut self.inliers,
         )
-        .is_err()
-        {
+        .ok()
+    }
+
+    /// Whether one fundamental matrix explains the motion of the union of clusters `a` and `b`
+    /// (RANSAC, at least [`GraphSegmentParams::merge_inliers`] of each as inliers).
+    fn one_motion(&mut self, a: &[usize], b: &[usize]) -> bool {
+        if self.fit_motion(a, b).is_none() {
             return false;
         }
         let share = |r: core::ops::Range<usize>| {
