@@ -135,7 +135,7 @@ pub struct GraphSegmentParams {
     pub edges: EdgeParams,
     /// Fixation contour.
     pub fixation: FixationParams,
-    /// Most fixation points per body and frame, spread over its features (default 24).
+    /// Most fixation points per body and frame, spread over its features (default 48).
     pub max_fixations: usize,
     /// A pixel is on a body when at least this share of its fixation regions hold it (default
     /// 0.3; the paper's union is any share above 0).
@@ -164,7 +164,7 @@ impl Default for GraphSegmentParams {
             merge_inlier_px: 2.0,
             edges: EdgeParams::default(),
             fixation: FixationParams::default(),
-            max_fixations: 24,
+            max_fixations: 48,
             fixation_share: 0.3,
         }
     }
