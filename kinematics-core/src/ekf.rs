@@ -761,18 +761,33 @@ fn validate_point<const N: usize>(point: &PointMeasurement<N>) -> Result<(), Ekf
 /// Positive semi-definiteness within [`PSD_REL_TOL`] in correlation units.
 fn is_psd<const N: usize>(cov: &SMatrix<f64, N, N>) -> bool {
     let mut inv_std = SVector::<f64, N>::zeros();
+    let mut largest = 0.0_f64;
     for i in 0..N {
         let d = cov[(i, i)];
         if d.is_nan() || d < 0.0 {
             return false;
         }
-        // A zero variance leaves its row unscaled; PSD then needs the row to be ~zero.
-        inv_std[i] = if d > 0.0 { 1.0 / math::sqrt(d) } else { 1.0 };
+        largest = largest.max(d);
+    }
+    // Entries are divided by the largest variance first (no underflow with subnormal ones),
+    // and a zero variance is scaled as if it were the tolerance: PSD then needs its covariances
+    // to be negligible on the scale of the others (a covariance of 5e-324 beside variances of
+    // 1e-321 is not). With all variances zero, the rows stay unscaled.
+    let unit = if largest > 0.0 { largest } else { 1.0 };
+    for i in 0..N {
+        let d = cov[(i, i)] / unit;
+        inv_std[i] = if d > 0.0 {
+            1.0 / math::sqrt(d)
+        } else if largest > 0.0 {
+            1.0 / math::sqrt(PSD_REL_TOL)
+        } else {
+            1.0
+        };
     }
     let mut corr = SMatrix::<f64, N, N>::identity() * PSD_REL_TOL;
     for j in 0..N {
         for i in 0..N {
-            corr[(i, j)] += cov[(i, j)] * inv_std[i] * inv_std[j];
+            corr[(i, j)] += cov[(i, j)] / unit * inv_std[i] * inv_std[j];
         }
     }
     all_finite(&corr) && Cholesky::new(corr).is_some()
@@ -965,6 +980,34 @@ fn ensure_finite<const R: usize, const C: usize>(
 
 #[cfg(test)]
 mod tests {
+    /// Fuzz finding (ekf_update): a covariance of subnormal entries whose third variance is zero
+    /// while its covariances with the others are not (5e-324 beside variances of 1.156e-321) is
+    /// indefinite, and was accepted.
+    #[test]
+    fn a_zero_variance_with_covariances_is_not_psd() {
+        let (a, b) = (1.156e-321, 5e-324);
+        let mut cov = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+        for i in [0, 3, 4, 5] {
+            for j in [0, 3, 4, 5] {
+                cov[(i, j)] = a;
+            }
+        }
+        for i in [0, 3, 4, 5] {
+            cov[(i, 2)] = b;
+            cov[(2, i)] = b;
+        }
+        assert_eq!(
+            super::validate_covariance(&cov),
+            Err(super::EkfError::NotPositiveDefinite { dim: 6 })
+        );
+        // Without those covariances it is PSD (rank one, and a zero variance).
+        for i in [0, 3, 4, 5] {
+            cov[(i, 2)] = 0.0;
+            cov[(2, i)] = 0.0;
+        }
+        assert_eq!(super::validate_covariance(&cov), Ok(()));
+    }
+
     extern crate std;
 
     use super::*;
