@@ -125,5 +125,78 @@ fn bench_fundamental(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench_delaunay, bench_fundamental);
+/// Issue 6's graph step: 500 features over a 30-frame window (the pushed box of [`scene`]
+/// moving linearly through the window), the triangulation and J-Linkage results between the
+/// window's ends, the feature graph of all predictors but colour (which needs an image; its
+/// cost is one walk along each edge's segment) and HCS. Target: under 20 ms.
+fn bench_graph(c: &mut Criterion) {
+    use kinematics_core::graph::{hcs, HcsParams};
+    use vision_core::predictors::{
+        FeatureGraph, GlobalBeliefs, PredictorParams, PredictorSet, TrackSample, Trajectories,
+    };
+    const FRAMES: usize = 30;
+    let (at_t, at_t1) = scene(500);
+    let mut tracks = Trajectories::new(FRAMES);
+    let mut samples = Vec::with_capacity(FRAMES);
+    for (id, (a, b)) in at_t.iter().zip(&at_t1).enumerate() {
+        samples.clear();
+        samples.extend((0..FRAMES).map(|t| {
+            let f = t as f32 / (FRAMES - 1) as f32;
+            TrackSample {
+                pos: [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])],
+                colour: [0; 3],
+            }
+        }));
+        tracks
+            .push(id as u64, &samples)
+            .unwrap_or_else(|e| panic!("{e}"));
+    }
+    let params = PredictorParams {
+        enabled: PredictorSet {
+            colour: false,
+            ..PredictorSet::ALL
+        },
+        ..PredictorParams::default()
+    };
+    let hcs_params = HcsParams {
+        min_cluster_size: 5,
+        connectivity: 0.5,
+    };
+    let mut predictor = TriangulationConsistency::new(TriangulationParams::default());
+    let mut jl = JLinkage::new(FundamentalParams::default()).unwrap_or_else(|e| panic!("{e}"));
+    let mut builder = FeatureGraph::new();
+    let (mut edges, mut labels, mut violations) = (Vec::new(), Vec::new(), Vec::new());
+    let mut group = c.benchmark_group("feature_graph");
+    group.sample_size(10);
+    group.bench_function("500_features_30_frames", |bench| {
+        bench.iter(|| {
+            predictor
+                .edges(&at_t, &at_t1, &mut edges)
+                .unwrap_or_else(|e| panic!("{e}"));
+            violations.clear();
+            violations.extend(edges.iter().filter(|e| e.2 == 0.0).map(|e| (e.0, e.1)));
+            jl.cluster(&at_t, &at_t1, &mut labels)
+                .unwrap_or_else(|e| panic!("{e}"));
+            let motion: Vec<Option<u32>> = labels
+                .iter()
+                .map(|&l| (l != vision_core::fundamental::UNCLUSTERED).then_some(l))
+                .collect();
+            let graph = builder
+                .build(
+                    &tracks,
+                    &params,
+                    None,
+                    GlobalBeliefs {
+                        triangulation_violations: Some(&violations),
+                        motion_labels: Some(&motion),
+                    },
+                )
+                .unwrap_or_else(|e| panic!("{e}"));
+            black_box(hcs(&graph, &hcs_params).unwrap_or_else(|e| panic!("{e}")))
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench_delaunay, bench_fundamental, bench_graph);
 criterion_main!(benches);
