@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use ipercept_sim::groundtruth::frame_time;
 use ipercept_sim::render::{Renderer, NO_BODY};
 use ipercept_sim::scene::{NoiseLevel, Scene};
-use vision_core::image::{Image, Rgb8};
+use vision_core::image::Image;
 use vision_core::predictors::PredictorSet;
 use vision_core::segment::{GraphSegmentParams, GraphSegmenter, STATIC_LABEL};
 
@@ -39,15 +39,6 @@ struct Outcome {
     slid: usize,
 }
 
-fn rgb_of(frame: &ipercept_sim::render::RenderedFrame) -> Image<Rgb8> {
-    let data = frame
-        .rgb
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]])
-        .collect();
-    Image::from_vec(frame.width as usize, frame.height as usize, data).unwrap()
-}
-
 fn run(mut scene: Scene, params: GraphSegmentParams, masks: bool) -> Outcome {
     scene.noise = NoiseLevel::Default;
     let frames = (scene.duration_secs * RATE).round() as usize + 1;
@@ -71,7 +62,7 @@ fn run(mut scene: Scene, params: GraphSegmentParams, masks: bool) -> Outcome {
     let mut truth: BTreeMap<u64, BTreeMap<u8, usize>> = BTreeMap::new();
     for k in 0..frames {
         renderer.render_into(&mut frame, frame_time(k, RATE));
-        let report = seg.push_frame(rgb_of(&frame).view()).unwrap();
+        let report = seg.push_frame(frame.rgb_view()).unwrap();
         let w = frame.width as usize;
         if let Some(r) = report.filter(|_| std::env::var_os("SEG_DEBUG").is_some()) {
             let body_at = |id: u64| {
@@ -137,7 +128,7 @@ fn run(mut scene: Scene, params: GraphSegmentParams, masks: bool) -> Outcome {
         let mut mask = Image::new(frame.width as usize, frame.height as usize, 0u8).unwrap();
         for k in (0..frames).step_by(MASK_STRIDE) {
             renderer.render_into(&mut frame, frame_time(k, RATE));
-            seg.mask(rgb_of(&frame).view(), &positions[k], mask.view_mut())
+            seg.mask(frame.rgb_view(), &positions[k], mask.view_mut())
                 .unwrap();
             for (&l, &t) in mask.data().iter().zip(&frame.mask) {
                 *per_label.entry(l).or_default() += 1;

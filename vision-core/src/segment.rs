@@ -508,9 +508,8 @@ impl GraphSegmenter {
                 Err(e) => return Err(SegmentError::Fundamental(e)),
             }
         }
-        let labels = ImageView::new(w, h, w, &self.colour_labels);
         let labels = if on.colour {
-            Some(labels.map_err(SegmentError::Image)?)
+            Some(ImageView::new(w, h, w, &self.colour_labels).map_err(SegmentError::Image)?)
         } else {
             None
         };

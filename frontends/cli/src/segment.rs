@@ -11,7 +11,7 @@ use std::path::Path;
 
 use anyhow::{anyhow, bail};
 use serde::Serialize;
-use vision_core::image::{Image, Rgb8};
+use vision_core::image::{Image, ImageView, Rgb8};
 use vision_core::segment::{GraphSegmentParams, GraphSegmenter, WindowReport};
 
 use crate::formats::write_json_atomic;
@@ -119,9 +119,18 @@ impl Frames {
         }
     }
 
-    fn read(&mut self, k: usize) -> anyhow::Result<Image<Rgb8>> {
+    /// Frame `k` (a recording's decoded PNG, or the scene rendered into the reused frame),
+    /// given to `f`.
+    fn with_frame<T>(
+        &mut self,
+        k: usize,
+        f: impl FnOnce(ImageView<'_, Rgb8>) -> anyhow::Result<T>,
+    ) -> anyhow::Result<T> {
         match self {
-            Self::Recording(r) => Ok(r.read(k).map_err(|e| anyhow!("frame {k}: {e}"))?.1),
+            Self::Recording(r) => {
+                let rgb = r.read(k).map_err(|e| anyhow!("frame {k}: {e}"))?.1;
+                f(rgb.view())
+            }
             Self::Scene {
                 renderer,
                 frame,
@@ -129,13 +138,7 @@ impl Frames {
                 ..
             } => {
                 renderer.render_into(frame, ipercept_sim::groundtruth::frame_time(k, *rate));
-                let (w, h) = (frame.width as usize, frame.height as usize);
-                let rgb = frame
-                    .rgb
-                    .chunks_exact(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect();
-                Ok(Image::from_vec(w, h, rgb)?)
+                f(frame.rgb_view())
             }
         }
     }
@@ -166,18 +169,14 @@ pub fn run(
     let mut windows = Vec::new();
     let mut failure = None;
     for k in 0..total {
-        let rgb = match frames.read(k) {
-            Ok(rgb) => rgb,
-            Err(e) => {
-                failure = Some(e);
-                break;
-            }
-        };
-        match seg.push_frame(rgb.view()) {
+        let pushed = frames.with_frame(k, |rgb| {
+            seg.push_frame(rgb).map_err(|e| anyhow!("frame {k}: {e}"))
+        });
+        match pushed {
             Ok(Some(report)) => windows.push(window_file(&report)),
             Ok(None) => {}
             Err(e) => {
-                failure = Some(anyhow!("frame {k}: {e}"));
+                failure = Some(e);
                 break;
             }
         }
@@ -192,12 +191,13 @@ pub fn run(
     let done = positions.len();
     let mut mask = Image::new(1, 1, 0u8)?;
     for (k, features) in positions.iter().enumerate() {
-        let rgb = frames.read(k)?;
-        if (mask.width(), mask.height()) != (rgb.width(), rgb.height()) {
-            mask = Image::new(rgb.width(), rgb.height(), 0u8)?;
-        }
-        seg.mask(rgb.view(), features, mask.view_mut())
-            .map_err(|e| anyhow!("frame {k}: {e}"))?;
+        frames.with_frame(k, |rgb| {
+            if (mask.width(), mask.height()) != (rgb.width(), rgb.height()) {
+                mask = Image::new(rgb.width(), rgb.height(), 0u8)?;
+            }
+            seg.mask(rgb, features, mask.view_mut())
+                .map_err(|e| anyhow!("frame {k}: {e}"))
+        })?;
         ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask.view())?;
         if tty && (k % 10 == 0 || k + 1 == done) {
             eprint!("\rsegmenting frame {}/{done}", k + 1);

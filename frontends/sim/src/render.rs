@@ -108,6 +108,16 @@ impl RenderedFrame {
         }
     }
 
+    /// The colour image as a view of RGB pixels, without a copy.
+    #[must_use]
+    pub fn rgb_view(&self) -> vision_core::image::ImageView<'_, vision_core::image::Rgb8> {
+        let w = self.width as usize;
+        let (pixels, _) = self.rgb.as_chunks::<3>();
+        // Sizes match by construction (`new`, `ensure_size`).
+        vision_core::image::ImageView::new(w, self.height as usize, w, pixels)
+            .unwrap_or_else(|e| unreachable!("a rendered frame is its own size: {e}"))
+    }
+
     fn ensure_size(&mut self, width: u32, height: u32) {
         let n = width as usize * height as usize;
         self.width = width;
