@@ -72,6 +72,10 @@ use core::fmt;
 use spade::{DelaunayTriangulation, Point2, Triangulation};
 use std::vec::Vec;
 
+/// Largest accepted coordinate magnitude (px). Fuzz finding: positions near `f32::MAX` made the
+/// crossing grid's cell indices overflow.
+pub const MAX_COORDINATE: f32 = 1e7;
+
 /// Belief of an edge that crosses no other edge at `t + 1`.
 pub const CONSISTENT: f32 = 1.0;
 /// Belief of an edge that intersects another edge at `t + 1`.
@@ -108,6 +112,14 @@ pub enum DelaunayError {
         /// `0` for `at_t`, `1` for `at_t1`.
         frame: u8,
     },
+    /// A coordinate is beyond [`MAX_COORDINATE`] in magnitude: no image is that large, and the
+    /// crossing grid would need more cells than it can index.
+    OutOfRange {
+        /// Feature index.
+        index: usize,
+        /// `0` for `at_t`, `1` for `at_t1`.
+        frame: u8,
+    },
     /// A coordinate is non-zero but smaller in magnitude than spade's exact predicates allow
     /// (`spade::MIN_ALLOWED_VALUE`, 2⁻¹⁴²).
     TooSmall {
@@ -130,6 +142,10 @@ impl fmt::Display for DelaunayError {
             Self::NonFinite { index, frame } => write!(
                 f,
                 "triangulation: feature {index} has a non-finite position at t+{frame}"
+            ),
+            Self::OutOfRange { index, frame } => write!(
+                f,
+                "triangulation: feature {index} lies beyond {MAX_COORDINATE} px at t+{frame}"
             ),
             Self::TooSmall { index } => write!(
                 f,
@@ -304,6 +320,12 @@ fn validate(at_t: &[[f32; 2]], at_t1: &[[f32; 2]]) -> Result<(), DelaunayError> 
             .position(|p| !(p[0].is_finite() && p[1].is_finite()))
         {
             return Err(DelaunayError::NonFinite { index, frame });
+        }
+        if let Some(index) = pts
+            .iter()
+            .position(|p| p[0].abs() > MAX_COORDINATE || p[1].abs() > MAX_COORDINATE)
+        {
+            return Err(DelaunayError::OutOfRange { index, frame });
         }
     }
     if let Some(index) = at_t
@@ -673,7 +695,9 @@ impl SegmentGrid {
                 [frame.index(bx[0], 0), frame.index(bx[1], 1)],
                 [frame.index(bx[2], 0), frame.index(bx[3], 1)],
             );
-            let boxed = (c1 - c0 + 1) as usize * (r1 - r0 + 1) as usize <= BOX_LISTING_CELLS;
+            // In usize: a box can span the whole u32 index range.
+            let boxed = ((c1 - c0) as usize + 1).saturating_mul((r1 - r0) as usize + 1)
+                <= BOX_LISTING_CELLS;
             self.boxed.push(boxed);
             self.ranges.push([c0, r0, c1, r1]);
             if boxed {
@@ -749,6 +773,20 @@ fn coarser(f: GridFrame) -> GridFrame {
 
 #[cfg(test)]
 mod tests {
+    /// Fuzz finding (feature_graph): coordinates near `f32::MAX` overflowed the grid indices.
+    #[test]
+    fn huge_coordinates_are_refused() {
+        let mut p = TriangulationConsistency::new(TriangulationParams::default());
+        let at_t = [[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]];
+        let at_t1 = [[0.0, 0.0], [3.0e38, 0.0], [0.0, -3.0e38]];
+        let mut out = Vec::new();
+        assert_eq!(
+            p.edges(&at_t, &at_t1, &mut out),
+            Err(DelaunayError::OutOfRange { index: 1, frame: 1 })
+        );
+        assert!(out.is_empty());
+    }
+
     use super::*;
     use proptest::prelude::*;
     use std::vec;
