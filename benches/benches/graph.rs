@@ -1,10 +1,12 @@
-//! Benches of `kinematics_core::graph`: Stoer–Wagner minimum cut and HCS clustering on planted-cluster
-//! graphs with fixed seeds.
+//! Benches of `kinematics_core::graph`: minimum cut (the default choice, and the dense
+//! Stoer–Wagner scan for comparison) and HCS clustering on planted-cluster graphs with fixed seeds.
 
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use kinematics_core::graph::{hcs, stoer_wagner, Graph, GraphError, HcsParams, StoerWagner};
+use kinematics_core::graph::{
+    hcs, stoer_wagner, Graph, GraphError, HcsParams, MinCutAlgorithm, StoerWagner,
+};
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
 
@@ -52,6 +54,10 @@ fn bench_stoer_wagner(c: &mut Criterion) {
     c.bench_function("stoer_wagner_reused/500", |b| {
         b.iter(|| sw.min_cut(black_box(&g500)))
     });
+    let mut dense = StoerWagner::with_algorithm(MinCutAlgorithm::Dense);
+    c.bench_function("stoer_wagner_dense/500", |b| {
+        b.iter(|| dense.min_cut(black_box(&g500)))
+    });
     c.bench_function("stoer_wagner/150", |b| {
         b.iter(|| stoer_wagner(black_box(&g150)))
     });
@@ -61,6 +67,8 @@ fn bench_hcs(c: &mut Criterion) {
     let g150 = bench_graph(5, 30);
     let params = HcsParams::default();
     c.bench_function("hcs/150", |b| b.iter(|| hcs(black_box(&g150), &params)));
+    let g500 = bench_graph(5, 100);
+    c.bench_function("hcs/500", |b| b.iter(|| hcs(black_box(&g500), &params)));
 }
 
 criterion_group!(benches, bench_stoer_wagner, bench_hcs);

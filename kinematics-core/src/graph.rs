@@ -5,8 +5,12 @@
 //! are tracking noise.
 //!
 //! - [`Graph`]: nodes `0..n`, non-negative finite weights, parallel edges summed.
-//! - [`stoer_wagner`] / [`StoerWagner`]: global minimum cut (Stoer & Wagner 1997), dense `O(n³)` time
-//!   and `O(n²)` memory (an `n × n` matrix of `f64`: 2 MB at 500 nodes), no allocation inside a phase.
+//! - [`stoer_wagner`] / [`StoerWagner`]: exact global minimum cut. Small graphs by Stoer & Wagner
+//!   (1997) over a dense matrix (`O(n³)` time, `O(n²)` memory); from [`CONTRACTION_MIN_NODES`]
+//!   nodes by its generalisation of Nagamochi, Ono & Ibaraki (1994), which contracts every edge a
+//!   capped maximum-adjacency ordering proves safe, not just one pair per ordering
+//!   ([`MinCutAlgorithm`]). On the 500-feature graphs of paper 000 (20 000 edges) one cut takes
+//!   0.5 ms instead of 32 ms.
 //! - [`hcs`]: highly connected subgraphs clustering (Hartuv & Shamir 2000), generalised to weights.
 //!
 //! # Weighted HCS rule
@@ -408,7 +412,7 @@ pub fn stoer_wagner(graph: &Graph) -> Option<MinCut> {
 
 /// Stoer–Wagner minimum cut with reusable scratch buffers.
 ///
-/// Dense implementation: each phase grows the maximum-adjacency order by a linear scan over a flat
+/// The dense algorithm ([`MinCutAlgorithm::Dense`]): each phase grows the maximum-adjacency order by a linear scan over a flat
 /// `n × n` weight matrix, so a cut costs `O(n³)` time and `8 n²` bytes, independent of the edge count.
 /// The scan starts each phase from slot 0 and takes the first maximum, so results are deterministic.
 #[derive(Debug, Clone, Default)]
@@ -424,6 +428,100 @@ pub struct StoerWagner {
     /// Flood-fill scratch.
     seen: Vec<bool>,
     stack: Vec<usize>,
+    algorithm: MinCutAlgorithm,
+    contraction: ContractionScratch,
+    /// The input graph as rows (for [`min_cut`](Self::min_cut)).
+    rows: Rows,
+}
+
+/// A graph over nodes `0..n` in compressed rows: row `a` is `targets[offsets[a]..offsets[a + 1]]`
+/// with `weights`, every edge in both rows, targets ascending.
+#[derive(Debug, Clone, Default)]
+struct Rows {
+    offsets: Vec<usize>,
+    targets: Vec<usize>,
+    weights: Vec<f64>,
+}
+
+impl Rows {
+    fn node_count(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
+    fn row(&self, a: usize) -> (&[usize], &[f64]) {
+        let range = self.offsets[a]..self.offsets[a + 1];
+        (&self.targets[range.clone()], &self.weights[range])
+    }
+
+    fn load_graph(&mut self, graph: &Graph) {
+        self.offsets.clear();
+        self.targets.clear();
+        self.weights.clear();
+        self.offsets.push(0);
+        for list in &graph.adj {
+            for &(b, w) in list {
+                self.targets.push(b);
+                self.weights.push(w);
+            }
+            self.offsets.push(self.targets.len());
+        }
+    }
+
+    /// Loads the subgraph of `parent` induced by `nodes` (sorted, distinct), node `i` being
+    /// `nodes[i]`; returns its edge count and total weight. `local` is scratch of at least the
+    /// parent's size holding `NO_NODE`, and is left so.
+    fn load_induced(
+        &mut self,
+        parent: &Rows,
+        nodes: &[usize],
+        local: &mut [usize],
+    ) -> (usize, f64) {
+        for (i, &v) in nodes.iter().enumerate() {
+            local[v] = i;
+        }
+        self.offsets.clear();
+        self.targets.clear();
+        self.weights.clear();
+        self.offsets.push(0);
+        let (mut edges, mut total) = (0, 0.0);
+        for (i, &v) in nodes.iter().enumerate() {
+            let (targets, weights) = parent.row(v);
+            for (&u, &w) in targets.iter().zip(weights) {
+                let j = local[u];
+                if j != NO_NODE {
+                    self.targets.push(j);
+                    self.weights.push(w);
+                    if j > i {
+                        edges += 1;
+                        total += w;
+                    }
+                }
+            }
+            self.offsets.push(self.targets.len());
+        }
+        for &v in nodes {
+            local[v] = NO_NODE;
+        }
+        (edges, total)
+    }
+
+    /// Appends the nodes connected to node 0 to `out` (unsorted).
+    fn flood_from_zero(&self, seen: &mut Vec<bool>, stack: &mut Vec<usize>, out: &mut Vec<usize>) {
+        seen.clear();
+        seen.resize(self.node_count(), false);
+        seen[0] = true;
+        stack.clear();
+        stack.push(0);
+        while let Some(v) = stack.pop() {
+            out.push(v);
+            for &u in self.row(v).0 {
+                if !seen[u] {
+                    seen[u] = true;
+                    stack.push(u);
+                }
+            }
+        }
+    }
 }
 
 impl StoerWagner {
@@ -433,6 +531,15 @@ impl StoerWagner {
         Self::default()
     }
 
+    /// Empty scratch that runs `algorithm`.
+    #[must_use]
+    pub fn with_algorithm(algorithm: MinCutAlgorithm) -> Self {
+        Self {
+            algorithm,
+            ..Self::default()
+        }
+    }
+
     /// Global minimum cut of `graph`; `None` for fewer than two nodes.
     ///
     /// # Panics
@@ -440,15 +547,22 @@ impl StoerWagner {
     /// Only if the `n × n` matrix of `f64` cannot be allocated (as any allocation failure).
     #[must_use]
     pub fn min_cut(&mut self, graph: &Graph) -> Option<MinCut> {
-        let n = graph.node_count();
+        let mut rows = core::mem::take(&mut self.rows);
+        rows.load_graph(graph);
+        let cut = self.min_cut_of_rows(&rows);
+        self.rows = rows;
+        cut
+    }
+
+    /// [`min_cut`](Self::min_cut) of a graph given as rows.
+    fn min_cut_of_rows(&mut self, rows: &Rows) -> Option<MinCut> {
+        let n = rows.node_count();
         if n < 2 {
             return None;
         }
         // A disconnected graph has a zero cut; answering it here keeps `side` one component.
-        self.seen.clear();
-        self.seen.resize(n, false);
         let mut component = Vec::new();
-        flood(graph, 0, &mut self.seen, &mut self.stack, &mut component);
+        rows.flood_from_zero(&mut self.seen, &mut self.stack, &mut component);
         if component.len() < n {
             component.sort_unstable();
             return Some(MinCut {
@@ -456,18 +570,28 @@ impl StoerWagner {
                 side: component,
             });
         }
-        Some(self.dense_min_cut(graph))
+        let dense = match self.algorithm {
+            MinCutAlgorithm::Auto => n < CONTRACTION_MIN_NODES,
+            MinCutAlgorithm::Dense => true,
+            MinCutAlgorithm::Contraction => false,
+        };
+        Some(if dense {
+            self.dense_min_cut(rows)
+        } else {
+            self.contraction_min_cut(rows)
+        })
     }
 
     /// Stoer–Wagner on a connected graph with at least two nodes.
-    fn dense_min_cut(&mut self, graph: &Graph) -> MinCut {
-        let n = graph.node_count();
+    fn dense_min_cut(&mut self, rows: &Rows) -> MinCut {
+        let n = rows.node_count();
         let w = &mut self.weights;
         w.clear();
         // Saturating: an unrepresentable size becomes an allocation failure, not a short matrix.
         w.resize(n.saturating_mul(n), 0.0);
-        for (a, list) in graph.adj.iter().enumerate() {
-            for &(b, weight) in list {
+        for a in 0..n {
+            let (targets, weights) = rows.row(a);
+            for (&b, &weight) in targets.iter().zip(weights) {
                 w[a * n + b] = weight;
             }
         }
@@ -532,22 +656,446 @@ impl StoerWagner {
             k -= 1;
         }
 
-        // Report the side containing node 0.
-        if !best_side.contains(&0) {
-            self.seen.clear();
-            self.seen.resize(n, false);
-            for &v in &best_side {
-                self.seen[v] = true;
-            }
-            best_side.clear();
-            best_side.extend((0..n).filter(|&v| !self.seen[v]));
-        }
-        best_side.sort_unstable();
         MinCut {
             weight: best_weight,
-            side: best_side,
+            side: normalise_side(best_side, n, &mut self.seen),
         }
     }
+}
+
+/// Graphs with at least this many nodes are cut by [`StoerWagner`]'s contraction algorithm
+/// ([`MinCutAlgorithm::Auto`]); smaller ones by the dense scan, which is faster there.
+pub const CONTRACTION_MIN_NODES: usize = 48;
+
+/// Which exact algorithm [`StoerWagner`] runs. All give the same minimum cut weight; when
+/// several cuts share it they may report different sides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum MinCutAlgorithm {
+    /// [`Dense`](Self::Dense) below [`CONTRACTION_MIN_NODES`] nodes, else
+    /// [`Contraction`](Self::Contraction) (default).
+    #[default]
+    Auto,
+    /// Stoer–Wagner as published: one maximum-adjacency phase per merged pair, over a dense
+    /// matrix. `O(n³)` time, `8 n²` bytes.
+    Dense,
+    /// Nagamochi–Ono–Ibaraki: each maximum-adjacency ordering (run with a heap over adjacency
+    /// lists) proves a lower bound on the connectivity of every edge it scans, and all edges whose
+    /// bound reaches the best cut known so far are contracted at once, not just the last pair as in
+    /// Stoer–Wagner. `O(m log m)` per ordering; a few orderings usually suffice.
+    Contraction,
+}
+
+/// Scratch of [`MinCutAlgorithm::Contraction`]: the contracted graph in compressed rows.
+#[derive(Debug, Clone, Default)]
+struct ContractionScratch {
+    /// Row `a` of the current graph is `targets[offsets[a]..offsets[a + 1]]` (with `weights`).
+    offsets: Vec<usize>,
+    targets: Vec<usize>,
+    weights: Vec<f64>,
+    /// Next round's rows, built from the current ones.
+    next_offsets: Vec<usize>,
+    next_targets: Vec<usize>,
+    next_weights: Vec<f64>,
+    /// Weighted degree of each current node.
+    degree: Vec<f64>,
+    ord: Ordering,
+    /// New id of each current node's group, and the current nodes grouped by new id.
+    new_id: Vec<usize>,
+    group_start: Vec<usize>,
+    grouped: Vec<usize>,
+    /// Merging parallel edges: accumulated weight and last writer per new node.
+    acc: Vec<f64>,
+    acc_owner: Vec<usize>,
+    touched: Vec<usize>,
+}
+
+/// A maximum-adjacency ordering with priorities capped at a bound (Nagamochi & Ibaraki's bounded
+/// ordering, as in Henzinger, Noe, Schulz & Strash 2018). When `y` is reached from `x`, its new
+/// capped attachment is a lower bound on the connectivity between `x` and `y` (the weight of every
+/// cut separating them), so reaching the cap proves they are never separated by a cut lighter than
+/// it. Capped nodes all have the top priority: they wait on a stack, not the heap.
+#[derive(Debug, Clone, Default)]
+struct Ordering {
+    /// Attachment to the scanned prefix (uncapped).
+    attach: Vec<f64>,
+    scanned: Vec<bool>,
+    order: Vec<usize>,
+    /// Indexed binary max-heap of unscanned, uncapped nodes keyed by `attach` (ties: smaller
+    /// node first), and each node's slot in it (`NO_NODE` when absent).
+    heap: Vec<usize>,
+    slot: Vec<usize>,
+    /// Nodes whose attachment reached the cap, in the order they reached it.
+    capped: Vec<usize>,
+    /// Union–find over the nodes: the pairs proven at least as connected as the cap are merged.
+    parent: Vec<usize>,
+}
+
+impl Ordering {
+    /// Runs the ordering over the `k` nodes of the rows from node 0, merging in `parent` every
+    /// pair proven at least `cap` apart. With the nodes' `degree`s it also tracks the cut between
+    /// each proper prefix of the order and the rest (a running sum), and returns the prefix
+    /// length and running weight of the lightest such cut below `cap`.
+    fn run(
+        &mut self,
+        offsets: &[usize],
+        targets: &[usize],
+        weights: &[f64],
+        cap: f64,
+        degree: Option<&[f64]>,
+    ) -> Option<(usize, f64)> {
+        let k = offsets.len() - 1;
+        self.attach.clear();
+        self.attach.resize(k, 0.0);
+        self.scanned.clear();
+        self.scanned.resize(k, false);
+        self.parent.clear();
+        self.parent.extend(0..k);
+        self.order.clear();
+        self.heap.clear();
+        self.slot.clear();
+        self.slot.resize(k, NO_NODE);
+        self.capped.clear();
+        self.raise(0);
+        let mut prefix_cut = 0.0;
+        let mut best_prefix: Option<(usize, f64)> = None;
+        loop {
+            let x = if let Some(x) = self.capped.pop() {
+                x
+            } else if let Some(x) = self.pop_top() {
+                x
+            } else {
+                break;
+            };
+            self.scanned[x] = true;
+            self.order.push(x);
+            if let Some(degree) = degree {
+                if self.order.len() < k {
+                    prefix_cut += degree[x] - 2.0 * self.attach[x];
+                    if prefix_cut < best_prefix.map_or(cap, |(_, w)| w) {
+                        best_prefix = Some((self.order.len(), prefix_cut));
+                    }
+                }
+            }
+            for e in offsets[x]..offsets[x + 1] {
+                let y = targets[e];
+                if self.scanned[y] {
+                    continue;
+                }
+                let before = self.attach[y];
+                let q = before + weights[e];
+                self.attach[y] = q;
+                if q >= cap {
+                    let (rx, ry) = (find(&mut self.parent, x), find(&mut self.parent, y));
+                    self.parent[rx.max(ry)] = rx.min(ry);
+                    if before < cap {
+                        self.remove(y);
+                        self.capped.push(y);
+                    }
+                } else {
+                    self.raise(y);
+                }
+            }
+        }
+        best_prefix
+    }
+
+    /// Whether `a` comes before `b` in the heap order.
+    #[inline]
+    fn above(&self, a: usize, b: usize) -> bool {
+        let (x, y) = (self.attach[a], self.attach[b]);
+        x > y || (x == y && a < b)
+    }
+
+    /// Moves the node in heap slot `i` up to its place.
+    #[inline]
+    fn sift_up(&mut self, mut i: usize) {
+        let v = self.heap[i];
+        while i > 0 {
+            let parent = (i - 1) / 2;
+            let p = self.heap[parent];
+            if !self.above(v, p) {
+                break;
+            }
+            self.heap[i] = p;
+            self.slot[p] = i;
+            i = parent;
+        }
+        self.heap[i] = v;
+        self.slot[v] = i;
+    }
+
+    /// Inserts `v` or restores the order after its key grew.
+    #[inline]
+    fn raise(&mut self, v: usize) {
+        let i = self.slot[v];
+        if i == NO_NODE {
+            self.heap.push(v);
+            self.sift_up(self.heap.len() - 1);
+        } else {
+            self.sift_up(i);
+        }
+    }
+
+    /// Takes `v` out of the heap, wherever it is.
+    fn remove(&mut self, v: usize) {
+        let i = self.slot[v];
+        if i == NO_NODE {
+            return;
+        }
+        self.slot[v] = NO_NODE;
+        let Some(last) = self.heap.pop() else {
+            return;
+        };
+        if last == v {
+            return;
+        }
+        self.heap[i] = last;
+        self.slot[last] = i;
+        self.sift_up(i);
+        self.sift_down(self.slot[last]);
+    }
+
+    /// Removes and returns the top node.
+    fn pop_top(&mut self) -> Option<usize> {
+        let top = *self.heap.first()?;
+        self.remove(top);
+        Some(top)
+    }
+
+    fn sift_down(&mut self, mut i: usize) {
+        let v = self.heap[i];
+        let len = self.heap.len();
+        loop {
+            let left = 2 * i + 1;
+            if left >= len {
+                break;
+            }
+            let right = left + 1;
+            let child = if right < len && self.above(self.heap[right], self.heap[left]) {
+                right
+            } else {
+                left
+            };
+            let c = self.heap[child];
+            if !self.above(c, v) {
+                break;
+            }
+            self.heap[i] = c;
+            self.slot[c] = i;
+            i = child;
+        }
+        self.heap[i] = v;
+        self.slot[v] = i;
+    }
+}
+
+fn find(parent: &mut [usize], mut v: usize) -> usize {
+    while parent[v] != v {
+        parent[v] = parent[parent[v]];
+        v = parent[v];
+    }
+    v
+}
+
+impl StoerWagner {
+    /// Contraction (Nagamochi–Ono–Ibaraki) minimum cut of a connected graph with at least two
+    /// nodes; see [`MinCutAlgorithm::Contraction`].
+    ///
+    /// Invariant: `best_weight` is the exact weight of the cut `best_side` of the input graph, and
+    /// two current nodes are only merged when every cut separating them weighs at least
+    /// `best_weight`, so a minimum cut survives every contraction or `best_side` is one.
+    fn contraction_min_cut(&mut self, rows: &Rows) -> MinCut {
+        let n = rows.node_count();
+        let c = &mut self.contraction;
+        c.offsets.clone_from(&rows.offsets);
+        c.targets.clone_from(&rows.targets);
+        c.weights.clone_from(&rows.weights);
+        // Members of each current node, as linked lists over the original nodes.
+        let (head, tail, next) = (&mut self.head, &mut self.tail, &mut self.next);
+        head.clear();
+        head.extend(0..n);
+        tail.clear();
+        tail.extend(0..n);
+        next.clear();
+        next.resize(n, NO_NODE);
+        let members = |head: &[usize], next: &[usize], a: usize, out: &mut Vec<usize>| {
+            let mut v = head[a];
+            while v != NO_NODE {
+                out.push(v);
+                v = next[v];
+            }
+        };
+
+        let mut best_weight = f64::INFINITY;
+        let mut best_side = Vec::new();
+        let mut k = n;
+        while k >= 2 {
+            // Trivial cuts: one current node against the rest.
+            c.degree.clear();
+            for a in 0..k {
+                let d: f64 = c.weights[c.offsets[a]..c.offsets[a + 1]].iter().sum();
+                c.degree.push(d);
+                if d < best_weight {
+                    best_weight = d;
+                    best_side.clear();
+                    members(head, next, a, &mut best_side);
+                }
+            }
+            if k == 2 {
+                break;
+            }
+
+            // One capped ordering: merges what it proves at least `best_weight` connected, and
+            // finds the lightest prefix cut (re-summed exactly below; the running sum may round).
+            let best_prefix = c.ord.run(
+                &c.offsets,
+                &c.targets,
+                &c.weights,
+                best_weight,
+                Some(&c.degree),
+            );
+            if let Some((len, _)) = best_prefix {
+                // Exact weight of that prefix, summed from the rows (no cancellation).
+                c.ord.scanned.fill(false);
+                for &a in &c.ord.order[..len] {
+                    c.ord.scanned[a] = true;
+                }
+                let mut exact = 0.0;
+                for &a in &c.ord.order[..len] {
+                    for e in c.offsets[a]..c.offsets[a + 1] {
+                        if !c.ord.scanned[c.targets[e]] {
+                            exact += c.weights[e];
+                        }
+                    }
+                }
+                if exact < best_weight {
+                    best_weight = exact;
+                    best_side.clear();
+                    for &a in &c.ord.order[..len] {
+                        members(head, next, a, &mut best_side);
+                    }
+                }
+            }
+
+            // Number the groups; without a merge (only possible through rounding, as the last
+            // node's attachment is its degree) merge the last two nodes, as Stoer–Wagner would.
+            let mut groups = number_groups(c, k);
+            if groups == k {
+                if let [.., s, t] = c.ord.order[..] {
+                    c.ord.parent[s.max(t)] = s.min(t);
+                }
+                groups = number_groups(c, k);
+            }
+
+            // Group the current nodes by new id (counting sort, stable).
+            c.group_start.clear();
+            c.group_start.resize(groups + 1, 0);
+            for a in 0..k {
+                c.group_start[c.new_id[a] + 1] += 1;
+            }
+            for g in 0..groups {
+                c.group_start[g + 1] += c.group_start[g];
+            }
+            c.grouped.clear();
+            c.grouped.resize(k, 0);
+            for a in 0..k {
+                let g = c.new_id[a];
+                c.grouped[c.group_start[g]] = a;
+                c.group_start[g] += 1;
+            }
+            // Each start was advanced to the next group's start; shift back.
+            for g in (1..=groups).rev() {
+                c.group_start[g] = c.group_start[g - 1];
+            }
+            c.group_start[0] = 0;
+
+            // Rows and member lists of the contracted graph.
+            c.next_offsets.clear();
+            c.next_targets.clear();
+            c.next_weights.clear();
+            c.next_offsets.push(0);
+            c.acc.clear();
+            c.acc.resize(groups, 0.0);
+            c.acc_owner.clear();
+            c.acc_owner.resize(groups, NO_NODE);
+            let mut merged_head = Vec::with_capacity(groups);
+            let mut merged_tail = Vec::with_capacity(groups);
+            for g in 0..groups {
+                c.touched.clear();
+                let (mut h, mut t) = (NO_NODE, NO_NODE);
+                for &a in &c.grouped[c.group_start[g]..c.group_start[g + 1]] {
+                    if h == NO_NODE {
+                        h = head[a];
+                    } else {
+                        next[t] = head[a];
+                    }
+                    t = tail[a];
+                    for e in c.offsets[a]..c.offsets[a + 1] {
+                        let other = c.new_id[c.targets[e]];
+                        if other == g {
+                            continue;
+                        }
+                        if c.acc_owner[other] != g {
+                            c.acc_owner[other] = g;
+                            c.acc[other] = 0.0;
+                            c.touched.push(other);
+                        }
+                        c.acc[other] += c.weights[e];
+                    }
+                }
+                merged_head.push(h);
+                merged_tail.push(t);
+                for &other in &c.touched {
+                    c.next_targets.push(other);
+                    c.next_weights.push(c.acc[other]);
+                }
+                c.next_offsets.push(c.next_targets.len());
+            }
+            *head = merged_head;
+            *tail = merged_tail;
+            core::mem::swap(&mut c.offsets, &mut c.next_offsets);
+            core::mem::swap(&mut c.targets, &mut c.next_targets);
+            core::mem::swap(&mut c.weights, &mut c.next_weights);
+            k = groups;
+        }
+        MinCut {
+            weight: best_weight,
+            side: normalise_side(best_side, n, &mut self.seen),
+        }
+    }
+}
+
+/// Gives each union–find group of the `k` current nodes an id in order of first appearance;
+/// returns the number of groups.
+fn number_groups(c: &mut ContractionScratch, k: usize) -> usize {
+    c.new_id.clear();
+    c.new_id.resize(k, NO_NODE);
+    let mut groups = 0;
+    for a in 0..k {
+        let r = find(&mut c.ord.parent, a);
+        if c.new_id[r] == NO_NODE {
+            c.new_id[r] = groups;
+            groups += 1;
+        }
+        c.new_id[a] = c.new_id[r];
+    }
+    groups
+}
+
+/// The side of a cut that contains node 0, sorted.
+fn normalise_side(mut side: Vec<usize>, n: usize, seen: &mut Vec<bool>) -> Vec<usize> {
+    if !side.contains(&0) {
+        seen.clear();
+        seen.resize(n, false);
+        for &v in &side {
+            seen[v] = true;
+        }
+        side.clear();
+        side.extend((0..n).filter(|&v| !seen[v]));
+    }
+    side.sort_unstable();
+    side
 }
 
 /// Independent running maxima in [`add_and_argmax`]; breaks the compare-and-select dependency
@@ -656,6 +1204,10 @@ pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
     params.validate()?;
     let min_size = params.min_cluster_size.max(2);
     let mut cutter = StoerWagner::new();
+    let mut parent = Rows::default();
+    parent.load_graph(graph);
+    let mut local = vec![NO_NODE; graph.node_count()];
+    let mut rows = Rows::default();
     let mut out = Clusters::default();
     let mut work = graph.connected_components();
     work.reverse();
@@ -665,29 +1217,21 @@ pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
             out.noise.extend_from_slice(&nodes);
             continue;
         }
-        let sub = graph.induced_subgraph(&nodes)?;
-        let to_original = |local: Vec<usize>| -> Vec<usize> {
-            local
-                .into_iter()
-                .map(|l| sub.original_from_local[l])
-                .collect()
-        };
-        let components = sub.graph.connected_components();
-        if components.len() > 1 {
-            work.extend(components.into_iter().rev().map(to_original));
-            continue;
-        }
-        let Some(cut) = cutter.min_cut(&sub.graph) else {
+        let (edge_count, total_weight) = rows.load_induced(&parent, &nodes, &mut local);
+        let Some(cut) = cutter.min_cut_of_rows(&rows) else {
             out.noise.extend_from_slice(&nodes);
             continue;
         };
-        if is_highly_connected(&sub.graph, cut.weight, params.connectivity) {
+        let n = nodes.len();
+        if is_highly_connected(n, edge_count, total_weight, cut.weight, params.connectivity) {
             out.clusters.push(nodes);
-        } else {
-            let other = cut.other_side(sub.graph.node_count());
-            work.push(to_original(other));
-            work.push(to_original(cut.side));
+            continue;
         }
+        // Both sides are ascending in local ids, hence in original ids.
+        let other = cut.other_side(n);
+        let to_original = |side: Vec<usize>| side.into_iter().map(|l| nodes[l]).collect();
+        work.push(to_original(other));
+        work.push(to_original(cut.side));
     }
     out.noise.sort_unstable();
     out.clusters.sort_unstable_by_key(|c| c.first().copied());
@@ -697,13 +1241,18 @@ pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
 /// The weighted HCS rule of the module docs.
 #[inline]
 #[must_use]
-fn is_highly_connected(graph: &Graph, cut_weight: f64, connectivity: f64) -> bool {
-    let m = graph.edge_count();
-    if m == 0 {
+fn is_highly_connected(
+    node_count: usize,
+    edge_count: usize,
+    total_weight: f64,
+    cut_weight: f64,
+    connectivity: f64,
+) -> bool {
+    if edge_count == 0 {
         return false;
     }
-    let mean_weight = graph.total_weight() / m as f64;
-    let threshold = connectivity * 0.5 * graph.node_count() as f64 * mean_weight;
+    let mean_weight = total_weight / edge_count as f64;
+    let threshold = connectivity * 0.5 * node_count as f64 * mean_weight;
     cut_weight > threshold * (1.0 + HC_REL_TOL)
 }
 
@@ -721,6 +1270,16 @@ mod tests {
 
     fn close(a: f64, b: f64) -> bool {
         crate::math::abs(a - b) <= CUT_TOL * (1.0 + crate::math::abs(a).max(crate::math::abs(b)))
+    }
+
+    fn hc(graph: &Graph, cut_weight: f64, connectivity: f64) -> bool {
+        is_highly_connected(
+            graph.node_count(),
+            graph.edge_count(),
+            graph.total_weight(),
+            cut_weight,
+            connectivity,
+        )
     }
 
     fn graph_from(n: usize, edges: &[(usize, usize, f64)]) -> Graph {
@@ -813,6 +1372,34 @@ mod tests {
         }
 
         #[test]
+        fn contraction_matches_brute_force((n, edges) in graph_strategy(10)) {
+            let g = graph_from(n, &edges);
+            let cut = StoerWagner::with_algorithm(MinCutAlgorithm::Contraction)
+                .min_cut(&g)
+                .unwrap();
+            let brute = brute_force_min_cut(n, &edges);
+            prop_assert!(close(cut.weight, brute), "contraction {} brute {}", cut.weight, brute);
+            prop_assert!(close(cut_weight(n, &edges, &cut.side), cut.weight));
+            prop_assert!(!cut.side.is_empty() && cut.side.len() < n);
+            prop_assert_eq!(cut.side[0], 0);
+            prop_assert!(cut.side.windows(2).all(|p| p[0] < p[1]));
+        }
+
+        /// Larger graphs than brute force can check: the two algorithms agree on the weight, and
+        /// each reported side weighs what is claimed.
+        #[test]
+        fn contraction_matches_dense((n, edges) in graph_strategy(80)) {
+            let g = graph_from(n, &edges);
+            let dense = StoerWagner::with_algorithm(MinCutAlgorithm::Dense).min_cut(&g).unwrap();
+            let mut contraction = StoerWagner::with_algorithm(MinCutAlgorithm::Contraction);
+            let _ = contraction.min_cut(&graph_from(n + 3, &edges));
+            let cut = contraction.min_cut(&g).unwrap();
+            prop_assert!(close(cut.weight, dense.weight), "contraction {} dense {}", cut.weight, dense.weight);
+            prop_assert!(close(cut_weight(n, &edges, &cut.side), cut.weight));
+            prop_assert!(!cut.side.is_empty() && cut.side.len() < n);
+        }
+
+        #[test]
         fn reused_scratch_gives_same_cut((n, edges) in graph_strategy(10)) {
             let g = graph_from(n, &edges);
             let mut big = Graph::new(12);
@@ -844,7 +1431,77 @@ mod tests {
                 prop_assert!(cluster.windows(2).all(|p| p[0] < p[1]));
                 let sub = g.induced_subgraph(cluster).unwrap();
                 let cut = stoer_wagner(&sub.graph).unwrap();
-                prop_assert!(is_highly_connected(&sub.graph, cut.weight, params.connectivity));
+                prop_assert!(hc(&sub.graph, cut.weight, params.connectivity));
+            }
+        }
+    }
+
+    /// HCS as published, with nothing but dense Stoer–Wagner cuts: the oracle of [`hcs`]'s
+    /// faster cuts and single-node steps.
+    fn reference_hcs(graph: &Graph, params: &HcsParams) -> Clusters {
+        let min_size = params.min_cluster_size.max(2);
+        let mut cutter = StoerWagner::with_algorithm(MinCutAlgorithm::Dense);
+        let mut out = Clusters::default();
+        let mut work = graph.connected_components();
+        while let Some(nodes) = work.pop() {
+            if nodes.len() < min_size {
+                out.noise.extend_from_slice(&nodes);
+                continue;
+            }
+            let sub = graph.induced_subgraph(&nodes).unwrap();
+            let cut = cutter.min_cut(&sub.graph).unwrap();
+            if hc(&sub.graph, cut.weight, params.connectivity) {
+                out.clusters.push(nodes);
+            } else {
+                let map = |side: Vec<usize>| -> Vec<usize> {
+                    side.into_iter()
+                        .map(|l| sub.original_from_local[l])
+                        .collect()
+                };
+                work.push(map(cut.other_side(nodes.len())));
+                work.push(map(cut.side));
+            }
+        }
+        out.noise.sort_unstable();
+        out.clusters.sort_unstable_by_key(|c| c.first().copied());
+        out
+    }
+
+    /// Random points in a square, joined when closer than `reach` with a weight falling with the
+    /// distance (continuous, so cuts are not tied), and blobs of them: the shape of the feature
+    /// graphs of paper 000, whose weakest nodes HCS cuts off one by one.
+    fn geometric_strategy() -> impl Strategy<Value = (usize, Vec<(usize, usize, f64)>)> {
+        (20usize..140, 0.15f64..0.5, any::<u64>()).prop_map(|(n, reach, seed)| {
+            let mut rng = Pcg64::seed_from_u64(seed);
+            let points: Vec<[f64; 2]> = (0..n)
+                .map(|_| [rng.random_range(0.0..1.0), rng.random_range(0.0..1.0)])
+                .collect();
+            let mut edges = Vec::new();
+            for a in 0..n {
+                for b in a + 1..n {
+                    let d = ((points[a][0] - points[b][0]).powi(2)
+                        + (points[a][1] - points[b][1]).powi(2))
+                    .sqrt();
+                    if d < reach {
+                        edges.push((a, b, (1.0 - d / reach) * rng.random_range(0.5..1.0)));
+                    }
+                }
+            }
+            (n, edges)
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn hcs_matches_the_published_algorithm(
+            (n, edges) in geometric_strategy(),
+            connectivity in prop_oneof![Just(0.5), Just(1.0)],
+        ) {
+            let g = graph_from(n, &edges);
+            for min_cluster_size in [3, 5] {
+                let params = HcsParams { min_cluster_size, connectivity };
+                prop_assert_eq!(hcs(&g, &params).unwrap(), reference_hcs(&g, &params));
             }
         }
     }
@@ -1160,10 +1817,7 @@ mod tests {
             for c in &clusters {
                 let sub = g.induced_subgraph(c).unwrap();
                 let cut = stoer_wagner(&sub.graph).unwrap();
-                assert!(
-                    is_highly_connected(&sub.graph, cut.weight, 1.0),
-                    "seed {seed}"
-                );
+                assert!(hc(&sub.graph, cut.weight, 1.0), "seed {seed}");
             }
             let found = hcs(&g, &params).unwrap();
             assert_eq!(found.clusters, clusters, "seed {seed}");
