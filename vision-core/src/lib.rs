@@ -28,6 +28,7 @@ mod math;
 pub mod online;
 #[cfg(feature = "alloc")]
 pub mod pipeline;
+pub mod pixel_model;
 #[cfg(feature = "alloc")]
 pub mod predictors;
 pub mod pyramid;
