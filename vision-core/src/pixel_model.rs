@@ -659,20 +659,33 @@ fn detect_gray_row(src: &[u8], mean: &mut [u8], model: &[u32], out: &mut [u8]) -
     moving
 }
 
+/// Pixels per block of [`detect_rgb_row`]: its per-sample levels sit in a stack array of three
+/// times this many bytes.
+const RGB_BLOCK_PX: usize = 64;
+
 /// Detects one RGB row (`src`, `mean`, `model` channel-interleaved), the means following; a
-/// pixel's level is the largest of its channels'.
+/// pixel's level is the largest of its channels'. The samples go through the gray kernel in
+/// blocks (so it vectorises as for gray), then each pixel takes the maximum of its three.
 fn detect_rgb_row(src: &[u8], mean: &mut [u8], model: &[u32], out: &mut [u8]) -> u32 {
-    let (src, _) = src.as_chunks::<3>();
-    let (mean, _) = mean.as_chunks_mut::<3>();
-    let (model, _) = model.as_chunks::<3>();
+    let mut levels = [0u8; 3 * RGB_BLOCK_PX];
     let mut moving = 0u32;
-    for (((o, p), mu), w) in out.iter_mut().zip(src).zip(mean.iter_mut()).zip(model) {
-        let l = level(p[0], mu[0], w[0])
-            .max(level(p[1], mu[1], w[1]))
-            .max(level(p[2], mu[2], w[2]));
-        *mu = *p;
-        *o = l;
-        moving += u32::from(l != 0);
+    for (((o, s), mu), w) in out
+        .chunks_mut(RGB_BLOCK_PX)
+        .zip(src.chunks(3 * RGB_BLOCK_PX))
+        .zip(mean.chunks_mut(3 * RGB_BLOCK_PX))
+        .zip(model.chunks(3 * RGB_BLOCK_PX))
+    {
+        let lv = &mut levels[..s.len()];
+        for (((l, &p), mu), &w) in lv.iter_mut().zip(s).zip(mu.iter_mut()).zip(w) {
+            *l = level(p, *mu, w);
+            *mu = p;
+        }
+        let (lv, _) = lv.as_chunks::<3>();
+        for (o, l) in o.iter_mut().zip(lv) {
+            let v = l[0].max(l[1]).max(l[2]);
+            *o = v;
+            moving += u32::from(v != 0);
+        }
     }
     moving
 }
@@ -1227,8 +1240,9 @@ mod tests {
         #[test]
         fn update_counts_and_matches_the_reference(
             params in params_strategy(),
-            w in 1usize..9,
-            h in 1usize..6,
+            // Wider than one RGB block (64 px) at times.
+            w in 1usize..80,
+            h in 1usize..4,
             seed in any::<u64>(),
             rgb in any::<bool>(),
         ) {

@@ -1,7 +1,8 @@
 //! Steady state allocates nothing: after the first frames, tracking, detection, the feature set
 //! and fixation-based segmentation run without a single heap allocation, and so does
 //! Felzenszwalb segmentation once its buffers have seen the image size (a counting global
-//! allocator proves it).
+//! allocator proves it). The pixel motion model never allocates at all: its buffers are the
+//! caller's.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -15,6 +16,7 @@ use vision_core::felzenszwalb::{Felzenszwalb, FelzenszwalbParams};
 use vision_core::fixation::{EdgeMap, EdgeParams, FixationParams, FixationSegmenter};
 use vision_core::image::{ImageView, ImageViewMut};
 use vision_core::klt::{KltParams, KltTracker, Track};
+use vision_core::pixel_model::{buffer_len, Channels, Phase, PixelModel, PixelModelParams};
 
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
@@ -23,6 +25,7 @@ fn main() {
     tracking_detection_and_feature_set_allocate_nothing_per_frame();
     felzenszwalb_allocates_nothing_once_sized();
     fixation_segmentation_allocates_nothing_per_frame();
+    pixel_model_allocates_nothing();
     println!("alloc_free: ok");
 }
 
@@ -182,4 +185,61 @@ fn fixation_segmentation_allocates_nothing_per_frame() {
     );
     assert!(mask.contains(&1));
     println!("fixation allocations per frame: {per_frame:?}");
+}
+
+fn pixel_model_allocates_nothing() {
+    let (w, h) = (160, 120);
+    let params = PixelModelParams::default();
+    let n_learn = usize::from(params.n_learn);
+    // Noise frames, then a block moving right by 6 px a frame.
+    let frames: Vec<Vec<u8>> = (0..n_learn + 4)
+        .map(|i| {
+            let noise = common::to_u8(&common::texture(w, h, 40 + i as u64));
+            (0..w * h)
+                .map(|j| {
+                    let (x, y) = (j % w, j / w);
+                    let bx = 20 + 6 * i.saturating_sub(n_learn);
+                    if i >= n_learn && (bx..bx + 30).contains(&x) && (40..80).contains(&y) {
+                        250
+                    } else {
+                        100 + noise[j] / 32
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    let rgb: Vec<Vec<[u8; 3]>> = frames
+        .iter()
+        .map(|f| f.iter().map(|&v| [v, v / 2, 255 - v]).collect())
+        .collect();
+    let mut out = vec![0u8; w * h];
+    let mut per_frame = Vec::with_capacity(2 * frames.len());
+    for channels in [Channels::Gray, Channels::Rgb] {
+        let n = buffer_len(w, h, channels).unwrap();
+        let (mut mean, mut model) = (vec![0u8; n], vec![0u32; n]);
+        let mut pm =
+            PixelModel::new(w, h, channels, params, &mut mean[..], &mut model[..]).unwrap();
+        let mut detected = 0;
+        for (f, c) in frames.iter().zip(&rgb) {
+            let dst = ImageViewMut::new(w, h, w, &mut out).unwrap();
+            let region = Region::new(GLOBAL);
+            let phase = match channels {
+                Channels::Gray => pm.update(ImageView::new(w, h, w, f).unwrap(), dst),
+                Channels::Rgb => pm.update_rgb(ImageView::new(w, h, w, c).unwrap(), dst),
+            }
+            .unwrap();
+            let stats = region.change();
+            per_frame.push(stats.allocations + stats.reallocations);
+            if let Phase::Detecting { moving_pixels } = phase {
+                assert!(moving_pixels > 0, "{channels}: the block moves");
+                detected += 1;
+            }
+        }
+        assert_eq!(detected, 4, "{channels}");
+    }
+    assert!(
+        per_frame.iter().all(|&n| n == 0),
+        "pixel model allocations per frame: {per_frame:?}"
+    );
+    println!("pixel model allocations per frame: {per_frame:?}");
 }
