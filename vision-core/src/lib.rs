@@ -25,6 +25,8 @@ pub mod image;
 pub mod klt;
 mod math;
 #[cfg(feature = "alloc")]
+pub mod maxflow;
+#[cfg(feature = "alloc")]
 pub mod online;
 #[cfg(feature = "alloc")]
 pub mod pipeline;
