@@ -394,6 +394,16 @@ impl Core {
     /// tree, or [`NONE`].
     #[inline]
     fn grow(&mut self, i: u32) -> u32 {
+        // One copy per tree, so the residual test has no branch on the tree.
+        if self.nodes[i as usize].is_sink {
+            self.grow_tree::<true>(i)
+        } else {
+            self.grow_tree::<false>(i)
+        }
+    }
+
+    #[inline(always)]
+    fn grow_tree<const SINK: bool>(&mut self, i: u32) -> u32 {
         let Self {
             nodes,
             arcs,
@@ -405,7 +415,7 @@ impl Core {
         let (ts, dist) = (ni.ts, ni.dist + 1);
         for a in ni.first..ni.end {
             let arc = arcs[a as usize];
-            let residual = if ni.is_sink {
+            let residual = if SINK {
                 arcs[arc.sister as usize].r_cap
             } else {
                 arc.r_cap
@@ -416,7 +426,7 @@ impl Core {
             let j = arc.head;
             let nj = &mut nodes[j as usize];
             if nj.parent == NONE {
-                nj.is_sink = ni.is_sink;
+                nj.is_sink = SINK;
                 nj.parent = arc.sister;
                 nj.ts = ts;
                 nj.dist = dist;
@@ -430,8 +440,8 @@ impl Core {
                     }
                     *queue_last = j;
                 }
-            } else if nj.is_sink != ni.is_sink {
-                return if ni.is_sink { arc.sister } else { a };
+            } else if nj.is_sink != SINK {
+                return if SINK { arc.sister } else { a };
             } else if nj.ts <= ts && nj.dist > dist {
                 // Re-hang `j` under `i`, which is closer to the terminal.
                 nj.parent = arc.sister;
