@@ -1,7 +1,7 @@
 //! Steady state allocates nothing: after the first frames, tracking, detection, the feature set
 //! and fixation-based segmentation run without a single heap allocation, and so does
-//! Felzenszwalb segmentation once its buffers have seen the image size (a counting global
-//! allocator proves it).
+//! Felzenszwalb segmentation and grid or graph max-flow once their buffers have seen the size (a
+//! counting global allocator proves it).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -15,6 +15,7 @@ use vision_core::felzenszwalb::{Felzenszwalb, FelzenszwalbParams};
 use vision_core::fixation::{EdgeMap, EdgeParams, FixationParams, FixationSegmenter};
 use vision_core::image::{ImageView, ImageViewMut};
 use vision_core::klt::{KltParams, KltTracker, Track};
+use vision_core::maxflow::{Connectivity, Grid, GridMaxFlow, MaxFlow, Pairwise};
 
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
@@ -23,6 +24,7 @@ fn main() {
     tracking_detection_and_feature_set_allocate_nothing_per_frame();
     felzenszwalb_allocates_nothing_once_sized();
     fixation_segmentation_allocates_nothing_per_frame();
+    maxflow_allocates_nothing_once_sized();
     println!("alloc_free: ok");
 }
 
@@ -182,4 +184,62 @@ fn fixation_segmentation_allocates_nothing_per_frame() {
     );
     assert!(mask.contains(&1));
     println!("fixation allocations per frame: {per_frame:?}");
+}
+
+fn maxflow_allocates_nothing_once_sized() {
+    let (w, h) = (96, 64);
+    let n = w * h;
+    let frames: Vec<(Vec<i32>, Vec<i32>)> = (0..4u64)
+        .map(|f| {
+            let g = common::to_u8(&common::texture(w, h, 40 + f));
+            let source = g.iter().map(|&v| i32::from(v) / 4).collect();
+            let sink = g.iter().map(|&v| i32::from(255 - v) / 4).collect();
+            (source, sink)
+        })
+        .collect();
+    let mut grid_solver = GridMaxFlow::new();
+    let mut graph = MaxFlow::new();
+    let mut labels = vec![0u8; n];
+    let mut per_frame = Vec::with_capacity(frames.len());
+    for (i, (source, sink)) in frames.iter().enumerate() {
+        let connectivity = if i % 2 == 0 {
+            Connectivity::Four
+        } else {
+            Connectivity::Eight
+        };
+        let region = Region::new(GLOBAL);
+        let grid = Grid {
+            width: w,
+            height: h,
+            connectivity,
+            source,
+            sink,
+            pairwise: Pairwise::Constant(12),
+        };
+        let flow = grid_solver.solve_grid(&grid, &mut labels).unwrap();
+        // The same 4-connected graph edge by edge, into a reused MaxFlow.
+        graph.reset(n).unwrap();
+        for p in 0..n {
+            graph.add_tweights(p, source[p], sink[p]).unwrap();
+            if p % w + 1 < w {
+                graph.add_edge(p, p + 1, 12, 12).unwrap();
+            }
+            if p + w < n {
+                graph.add_edge(p, p + w, 12, 12).unwrap();
+            }
+        }
+        let graph_flow = graph.solve();
+        graph.labels(&mut labels).unwrap();
+        let stats = region.change();
+        if connectivity == Connectivity::Four {
+            assert_eq!(graph_flow, flow);
+        }
+        per_frame.push(stats.allocations + stats.reallocations);
+    }
+    assert!(per_frame[0] > 0, "the counter counts: {per_frame:?}");
+    // Frame 1 is the first 8-connected one: the arc buffer grows once.
+    assert!(
+        per_frame[2..].iter().all(|&n| n == 0),
+        "maxflow allocates once sized: {per_frame:?}"
+    );
 }
