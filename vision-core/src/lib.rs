@@ -37,3 +37,5 @@ pub mod pyramid;
 #[cfg(feature = "delaunay")]
 pub mod segment;
 pub mod source;
+#[cfg(feature = "alloc")]
+pub mod templates;

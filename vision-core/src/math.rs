@@ -110,3 +110,18 @@ pub fn ceilf(x: f32) -> f32 {
         libm::ceilf(x)
     }
 }
+
+/// `x` rounded half away from zero (`f32`; `templates`, behind `alloc`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn roundf(x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        x.round()
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::roundf(x)
+    }
+}

@@ -91,7 +91,8 @@ enum Command {
     /// Segment the moving rigid bodies of a colour recording into per-frame label masks.
     Segment {
         /// The method: `graph` (paper 000: feature trajectories, six predictors, min-cut
-        /// clusters, fixation-based segmentation).
+        /// clusters, fixation-based segmentation) or `motion` (paper 001: pixel motion model,
+        /// motion templates, accumulation, max-flow).
         #[arg(long, value_enum, default_value_t = segment::Method::Graph)]
         method: segment::Method,
         /// A recording folder (rgb.txt and rgb/; depth is not used), or a built-in scene name
@@ -107,6 +108,20 @@ enum Command {
         /// Segment only the first N frames (default: all).
         #[arg(long)]
         frames: Option<usize>,
+        /// Frame rate at which a scene is rendered (paper 001's camera: 12).
+        #[arg(long, default_value_t = 30.0)]
+        rate: f64,
+        /// `motion`: unexplained moving pixels that make a new object (default: the paper's 400
+        /// scaled from 640x480 to the image).
+        #[arg(long, value_name = "PIXELS")]
+        t_motion: Option<u32>,
+        /// `motion`: moving pixels that make the manipulator's template, the first one
+        /// (default: the paper's 7000 scaled from 640x480; set it from the arm's image size).
+        #[arg(long, value_name = "PIXELS")]
+        t_manip: Option<u32>,
+        /// `motion`: no accumulation of motion into the templates (for comparison).
+        #[arg(long)]
+        no_accumulation: bool,
         /// Directory for mask/ and clusters.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -321,15 +336,25 @@ fn run(command: Command) -> anyhow::Result<()> {
             features,
             window,
             frames,
+            rate,
+            t_motion,
+            t_manip,
+            no_accumulation,
             out,
         } => segment::run(
             &input,
             method,
             frames,
+            rate,
             vision_core::segment::GraphSegmentParams {
                 features,
                 window_frames: window,
                 ..vision_core::segment::GraphSegmentParams::default()
+            },
+            segment::MotionOptions {
+                t_motion,
+                t_manip,
+                no_accumulation,
             },
             &out,
         ),

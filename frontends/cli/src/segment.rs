@@ -1,10 +1,13 @@
-//! `ipercept segment --method graph`: paper 000's segmentation of a colour recording (a TUM
-//! folder's `rgb.txt` and `rgb/`, depth unused) into rigid bodies, written as per-frame label
-//! masks and `clusters.json`.
+//! `ipercept segment`: segmentation of a colour recording (a TUM folder's `rgb.txt` and `rgb/`,
+//! depth unused) into rigid bodies, written as per-frame label masks and `clusters.json`.
 //!
-//! Two passes over the frames: the first tracks and clusters ([`GraphSegmenter::push_frame`])
-//! and keeps every frame's feature positions; the second segments each frame with the final
-//! labels ([`GraphSegmenter::mask`]), so a body gets its mask in the frames before it moved too.
+//! `--method graph` (paper 000) makes two passes over the frames: the first tracks and clusters
+//! ([`GraphSegmenter::push_frame`]) and keeps every frame's feature positions; the second
+//! segments each frame with the final labels ([`GraphSegmenter::mask`]), so a body gets its
+//! mask in the frames before it moved too.
+//!
+//! `--method motion` (paper 001) makes one pass: each frame's template masks
+//! ([`MotionSegmenter::push`]) are written as it goes; label 1 is the manipulator.
 
 use std::io::IsTerminal as _;
 use std::path::Path;
@@ -13,6 +16,7 @@ use anyhow::{anyhow, bail};
 use serde::Serialize;
 use vision_core::image::{Image, ImageView, Rgb8};
 use vision_core::segment::{GraphSegmentParams, GraphSegmenter, WindowReport};
+use vision_core::templates::{MotionParams, MotionSegmenter};
 
 use crate::formats::write_json_atomic;
 
@@ -25,6 +29,42 @@ pub enum Method {
     /// Paper 000: feature trajectories, six predictors, min-cut clustering, fixation-based
     /// segmentation (RGB only).
     Graph,
+    /// Paper 001: per-pixel motion model, motion templates, accumulation, max-flow
+    /// segmentation (RGB only).
+    Motion,
+}
+
+/// Options of `--method motion`: the paper's setup-specific thresholds (`None`: the paper's
+/// values scaled to the image size, [`MotionParams::for_image`]).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MotionOptions {
+    /// Unexplained moving pixels that make a new object.
+    pub t_motion: Option<u32>,
+    /// Moving pixels that make the manipulator's template.
+    pub t_manip: Option<u32>,
+    /// No accumulation (α = 0), for comparison.
+    pub no_accumulation: bool,
+}
+
+/// `clusters.json` of `--method motion`.
+#[derive(Debug, Clone, Serialize)]
+struct TemplatesFile {
+    format: &'static str,
+    method: &'static str,
+    frames: usize,
+    /// Templates found: mask labels `1..=bodies` (1 = the manipulator).
+    bodies: u8,
+    /// When each template was created.
+    templates: Vec<TemplateFile>,
+    t_motion: u32,
+    t_manip: u32,
+    accumulation: bool,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct TemplateFile {
+    label: u8,
+    created_frame: usize,
 }
 
 /// `clusters.json`.
@@ -86,7 +126,7 @@ enum Frames {
 }
 
 impl Frames {
-    fn open(input: &str) -> anyhow::Result<Self> {
+    fn open(input: &str, rate: f64) -> anyhow::Result<Self> {
         let path = Path::new(input);
         if path.is_dir() {
             let reader = ipercept_rgbd::RgbReader::open(path)?;
@@ -99,7 +139,9 @@ impl Frames {
             return Ok(Self::Recording(reader));
         }
         let scene = crate::sim::load_scene(input)?;
-        let rate = 30.0;
+        if !(rate.is_finite() && rate > 0.0) {
+            bail!("--rate {rate}: the frame rate must be positive");
+        }
         let count = (scene.duration_secs * rate).floor() as usize + 1;
         let renderer = ipercept_sim::render::Renderer::new(scene)
             .map_err(|e| anyhow!("{input}: invalid scene: {e}"))?;
@@ -150,15 +192,20 @@ impl Frames {
 ///
 /// # Errors
 /// The input cannot be opened, a frame is bad, or the output cannot be written.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     input: &str,
     method: Method,
     limit: Option<usize>,
+    rate: f64,
     params: GraphSegmentParams,
+    motion: MotionOptions,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let Method::Graph = method;
-    let mut frames = Frames::open(input)?;
+    let mut frames = Frames::open(input, rate)?;
+    if method == Method::Motion {
+        return run_motion(input, &mut frames, limit, motion, out);
+    }
     let mask_dir = out.join("mask");
     std::fs::create_dir_all(&mask_dir)
         .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
@@ -219,6 +266,97 @@ pub fn run(
     println!(
         "{input}: {done} frames, {} moving bodies; wrote {} and {}",
         seg.bodies(),
+        mask_dir.display(),
+        path.display()
+    );
+    failure.map_or(Ok(()), |e| {
+        Err(e.context(format!(
+            "{input}: the recording went bad; the masks of the {done} frames before and {} were written",
+            path.display()
+        )))
+    })
+}
+
+/// `--method motion`: one pass, each frame's mask written as it is segmented.
+fn run_motion(
+    input: &str,
+    frames: &mut Frames,
+    limit: Option<usize>,
+    options: MotionOptions,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let mask_dir = out.join("mask");
+    std::fs::create_dir_all(&mask_dir)
+        .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
+    let total = limit.map_or(frames.len(), |n| n.min(frames.len()));
+    let tty = std::io::stderr().is_terminal();
+    let mut seg: Option<MotionSegmenter> = None;
+    let mut templates = Vec::new();
+    let mut done = 0;
+    let mut failure = None;
+    for k in 0..total {
+        let step = frames.with_frame(k, |rgb| {
+            let (w, h) = (rgb.width(), rgb.height());
+            if seg.is_none() {
+                let d = MotionParams::for_image(w, h);
+                let params = MotionParams {
+                    t_motion: options.t_motion.unwrap_or(d.t_motion),
+                    t_manip: options.t_manip.unwrap_or(d.t_manip),
+                    alpha: if options.no_accumulation {
+                        0.0
+                    } else {
+                        d.alpha
+                    },
+                    ..d
+                };
+                seg = Some(MotionSegmenter::new(params).map_err(|e| anyhow!("{e}"))?);
+            }
+            let Some(s) = seg.as_mut() else {
+                bail!("frame {k}: no segmenter");
+            };
+            let report = s.push(rgb).map_err(|e| anyhow!("frame {k}: {e}"))?;
+            let mask = ImageView::new(w, h, w, s.labels()).map_err(|e| anyhow!("{e}"))?;
+            ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask)?;
+            Ok(report.created)
+        });
+        match step {
+            Ok(created) => {
+                if let Some(label) = created {
+                    templates.push(TemplateFile {
+                        label,
+                        created_frame: k,
+                    });
+                }
+                done = k + 1;
+            }
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+        if tty && (k % 10 == 0 || k + 1 == total) {
+            eprint!("\rsegmenting frame {}/{total}", k + 1);
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let params = seg.as_ref().map(|s| *s.params());
+    let file = TemplatesFile {
+        format: CLUSTERS_FORMAT,
+        method: "motion",
+        frames: done,
+        bodies: u8::try_from(templates.len()).unwrap_or(u8::MAX),
+        templates,
+        t_motion: params.map_or(0, |p| p.t_motion),
+        t_manip: params.map_or(0, |p| p.t_manip),
+        accumulation: !options.no_accumulation,
+    };
+    let path = out.join("clusters.json");
+    write_json_atomic(&path, &file)?;
+    println!(
+        "{input}: {done} frames, {} templates; wrote {} and {}",
+        file.bodies,
         mask_dir.display(),
         path.display()
     );

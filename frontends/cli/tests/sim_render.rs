@@ -422,3 +422,78 @@ fn segment_writes_masks_that_eval_scores() {
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nowhere"));
     let _ = fs::remove_dir_all(&rec);
 }
+
+/// `ipercept segment --method motion` (paper 001) on a rendered top-view recording at the paper's
+/// 12 Hz: the manipulator's template comes first, the pushed block gets its own, every frame
+/// has an 8-bit mask, and `eval --masks` scores them.
+#[test]
+fn motion_segment_writes_template_masks() {
+    use serde_json::Value;
+
+    let rec = scratch("motion-rec");
+    let status = ipercept()
+        .args([
+            "sim", "render", "pusher", "--rate", "12", "--frames", "48", "--out",
+        ])
+        .arg(&rec)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    fs::remove_dir_all(rec.join("depth")).unwrap();
+    let out = rec.join("seg");
+    // T_manip from the finger's size (proprioception): about 2900 px of image.
+    let run = ipercept()
+        .args([
+            "segment",
+            "--method",
+            "motion",
+            "--t-manip",
+            "1450",
+            "--input",
+        ])
+        .arg(&rec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for k in 0..48 {
+        let m =
+            ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
+        assert_eq!((m.width(), m.height()), (640, 480));
+    }
+    let clusters: Value =
+        serde_json::from_str(&fs::read_to_string(out.join("clusters.json")).unwrap()).unwrap();
+    assert_eq!(clusters["format"], "ipercept.clusters/1");
+    assert_eq!(clusters["method"], "motion");
+    assert_eq!(clusters["frames"], 48);
+    let templates = clusters["templates"].as_array().unwrap();
+    assert!(templates.len() >= 2, "{clusters}");
+    let eval = ipercept()
+        .arg("eval")
+        .arg("--masks")
+        .arg(out.join("mask"))
+        .arg("--groundtruth")
+        .arg(rec.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    // The finger (body 1) is template 1 and is found.
+    let finger = &m["bodies"][1];
+    assert_eq!(finger["name"], "finger", "{m}");
+    assert!(finger["iou"].as_f64().unwrap() > 0.3, "{m}");
+    let _ = fs::remove_dir_all(&rec);
+}

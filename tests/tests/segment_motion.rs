@@ -1,0 +1,144 @@
+//! Paper 001's segmentation (pixel motion model, motion templates, accumulation, max-flow) on
+//! rendered top-view scenes at default noise, against the ground truth masks: issue 7's IoU of
+//! the pushed block that wears the table's own texture, the multi-colour folder as one object,
+//! and accumulation against none.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::collections::BTreeMap;
+
+use ipercept_sim::groundtruth::frame_time;
+use ipercept_sim::render::Renderer;
+use ipercept_sim::scene::{NoiseLevel, Scene};
+use vision_core::templates::{MotionParams, MotionSegmenter};
+
+/// The paper's camera rate.
+const RATE: f64 = 12.0;
+
+struct Outcome {
+    /// Per true moving body: (best label, IoU pooled over the frames since it first moved).
+    iou: BTreeMap<u8, (u8, f64)>,
+    templates: usize,
+}
+
+/// Runs the segmenter over `scene`; the masks of each true body are scored from `settle_secs`
+/// after it starts moving (the time the paper's templates take to form) to the end.
+fn run(mut scene: Scene, params: MotionParams, settle_secs: f64) -> Outcome {
+    scene.noise = NoiseLevel::Default;
+    let frames = (scene.duration_secs * RATE).round() as usize + 1;
+    let start = scene.cam_from_bodies(0.0);
+    let bodies = scene.bodies.len();
+    // First frame at which each body has moved.
+    let mut first_moved: BTreeMap<u8, usize> = BTreeMap::new();
+    for k in 0..frames {
+        let now = scene.cam_from_bodies(frame_time(k, RATE));
+        for b in 1..bodies {
+            let d = (start[b].inverse() * now[b]).log();
+            if d.angular.norm() + d.linear.norm() > 1e-4 {
+                first_moved.entry(u8::try_from(b).unwrap()).or_insert(k);
+            }
+        }
+    }
+    let mut renderer = Renderer::new(scene).unwrap();
+    let mut frame = renderer.new_frame();
+    let mut seg = MotionSegmenter::new(params).unwrap();
+    let mut both: BTreeMap<(u8, u8), usize> = BTreeMap::new();
+    let mut per_label: BTreeMap<(u8, u8), usize> = BTreeMap::new();
+    let mut per_body: BTreeMap<u8, usize> = BTreeMap::new();
+    let debug = std::env::var_os("SEG_DEBUG").is_some();
+    for k in 0..frames {
+        renderer.render_into(&mut frame, frame_time(k, RATE));
+        let report = seg.push(frame.rgb_view()).unwrap();
+        if let Some(at) = std::env::var("SEG_DUMP")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+        {
+            if k == at {
+                let (w, h) = (frame.width as usize, frame.height as usize);
+                let pgm = |name: &str, data: Vec<u8>| {
+                    let mut bytes = format!("P5\n{w} {h}\n255\n").into_bytes();
+                    bytes.extend(data);
+                    std::fs::write(format!("/tmp/{name}_{k}.pgm"), bytes).unwrap();
+                };
+                pgm("motion", seg.motion().to_vec());
+                pgm(
+                    "labels",
+                    seg.labels().iter().map(|&l| l.saturating_mul(40)).collect(),
+                );
+                pgm(
+                    "truth",
+                    frame
+                        .mask
+                        .iter()
+                        .map(|&l| if l < 10 { l * 60 } else { 0 })
+                        .collect(),
+                );
+            }
+        }
+        if debug && (report.created.is_some() || k % 6 == 0) {
+            let mut overlap: BTreeMap<(u8, u8), usize> = BTreeMap::new();
+            for (&l, &t) in seg.labels().iter().zip(&frame.mask) {
+                if l > 0 || (t > 0 && t < 10) {
+                    *overlap.entry((l, t)).or_default() += 1;
+                }
+            }
+            println!("frame {k}: {report:?}\n   (label, body) {overlap:?}");
+        }
+        for (&b, &f) in &first_moved {
+            if k < f + (settle_secs * RATE) as usize {
+                continue;
+            }
+            for (&l, &t) in seg.labels().iter().zip(&frame.mask) {
+                if t == b {
+                    *per_body.entry(b).or_default() += 1;
+                    *both.entry((l, b)).or_default() += 1;
+                }
+                *per_label.entry((l, b)).or_default() += 1;
+            }
+        }
+    }
+    let mut iou = BTreeMap::new();
+    for &b in first_moved.keys() {
+        let best = (1..=u8::try_from(seg.template_count()).unwrap())
+            .map(|l| {
+                let i = both.get(&(l, b)).copied().unwrap_or(0) as f64;
+                let u = (per_label.get(&(l, b)).copied().unwrap_or(0)
+                    + per_body.get(&b).copied().unwrap_or(0)) as f64
+                    - i;
+                (l, if u > 0.0 { i / u } else { 0.0 })
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap_or((0, 0.0));
+        iou.insert(b, best);
+    }
+    Outcome {
+        iou,
+        templates: seg.template_count(),
+    }
+}
+
+/// `T_manip` from proprioception (the paper's suggestion): half the image area of the
+/// manipulator (body 1) in the first frame, which the robot knows from its own model.
+fn t_manip(scene: &Scene) -> u32 {
+    let mut renderer = Renderer::new(scene.clone()).unwrap();
+    let mut frame = renderer.new_frame();
+    renderer.render_into(&mut frame, 0.0);
+    (frame.mask.iter().filter(|&&m| m == 1).count() / 2) as u32
+}
+
+#[test]
+fn pusher_probe() {
+    let scene = Scene::builtin("pusher").unwrap();
+    let base = MotionParams {
+        t_manip: t_manip(&scene),
+        ..MotionParams::default()
+    };
+    println!("t_manip {}", base.t_manip);
+    let out = run(scene.clone(), base, 0.5);
+    println!("accumulated: templates {} IoU {:?}", out.templates, out.iou);
+    let out = run(scene, MotionParams { alpha: 0.0, ..base }, 0.5);
+    println!(
+        "no accumulation: templates {} IoU {:?}",
+        out.templates, out.iou
+    );
+}

@@ -1,0 +1,910 @@
+//! Paper 001 (Kenney, Buckley & Brock, section III): interactive segmentation from motion —
+//! motion templates tracked over the pixel model's motion image, new objects from unexplained
+//! motion, accumulation, and max-flow segmentation per template.
+//!
+//! Per frame ([`MotionSegmenter::push`]):
+//!
+//! 1. **Motion**: the [`pixel_model`](crate::pixel_model) turns the colour frame into a motion
+//!    level 0–255 per pixel (after learning the noise from the first frames).
+//! 2. **Template tracking**: each template keeps `n_f` features ([`MotionParams::features`], 50
+//!    in the paper), drawn at random from its high-motion pixels with their colour. Every rigid
+//!    image motion within `±search_px` and `±search_deg` of the template's last pose is scored by
+//!    `½ · (share of features on motion) + ½ · (colour similarity of the features)`, and the best
+//!    becomes the new pose.
+//! 3. **New objects**: the motion the templates explain (their support, grown by
+//!    [`MotionParams::grow_px`]) is removed. Before any template exists, more than `T_manip`
+//!    moving pixels make the first template, the manipulator, from the whole motion image (it
+//!    enters the view gradually); afterwards more than `T_motion` unexplained moving pixels make a
+//!    new template from the unexplained motion minus the previous frame's motion (an object's
+//!    pixels all start moving at once; the manipulator's were moving already).
+//! 4. **Accumulation**: the motion of each moving template's area (its support grown by
+//!    `grow_px`, other templates removed) is blended into the template in the template's own
+//!    frame, `p_acc = (1 − α) p_acc + α p_n`. A template that does not move this frame (its pose
+//!    unchanged) keeps its evidence: a still object shows no motion, which says nothing about its
+//!    extent.
+//! 5. **Segmentation**: per template, a 4-connected grid over its support's bounding box (plus a
+//!    margin) with pairwise weight `w`, pixels whose accumulated level exceeds `T_seg` tied to the
+//!    source with `w_f`, the others to the sink with `w_b`; Boykov–Kolmogorov max-flow
+//!    ([`GridMaxFlow`]) gives the mask. Where masks overlap, the template with the higher
+//!    accumulated level wins.
+//!
+//! # Thresholds and resolution
+//! `T_motion = 400` and `T_manip = 7000` pixels are the paper's, for its 640×480 camera; they are
+//! areas, so [`MotionParams::for_image`] scales them by `width · height / (640 · 480)`.
+//! `search_px` and `grow_px` are lengths: they scale with `width / 640` (and with the frame rate:
+//! the search must cover the largest motion between two frames).
+//!
+//! Steady state allocates nothing: every buffer is sized on the first frame.
+
+use alloc::vec;
+use alloc::vec::Vec;
+use core::fmt;
+
+use crate::image::{ImageView, Rgb8};
+use crate::math;
+use crate::maxflow::{Connectivity, Grid, GridMaxFlow, MaxFlowError, Pairwise};
+use crate::pixel_model::{
+    buffer_len, Channels, Phase, PixelModel, PixelModelError, PixelModelParams,
+};
+
+/// Motion level from which a pixel counts as "high motion" when features are drawn.
+pub const FEATURE_LEVEL: u8 = 128;
+
+/// Parameters of [`MotionSegmenter`]; defaults from paper 001 where it gives them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MotionParams {
+    /// The pixel model (n = 10, T_in = 5, T_out = 15).
+    pub pixel: PixelModelParams,
+    /// Features per template, `n_f` (paper: 50).
+    pub features: usize,
+    /// Translations searched per frame, ±pixels (default 16: the paper does not give its `x`;
+    /// it must cover the fastest image motion between two frames).
+    pub search_px: i32,
+    /// Rotations searched per frame, ±degrees (default 6).
+    pub search_deg: f32,
+    /// Step of the rotation search, degrees (default 2).
+    pub step_deg: f32,
+    /// More unexplained moving pixels than this make a new object (paper: 400 at 640×480).
+    pub t_motion: u32,
+    /// More moving pixels than this, before any template exists, make the manipulator's template
+    /// (paper: 7000 at 640×480).
+    pub t_manip: u32,
+    /// Accumulation weight α of the current frame (paper: 0.2); 0 disables accumulation (a
+    /// template is then its creation frame's motion).
+    pub alpha: f32,
+    /// Growth of a template's area around its support, pixels: the motion it explains and where
+    /// it accumulates (default 4).
+    pub grow_px: usize,
+    /// Accumulated level above which a pixel is tied to the foreground (default 24).
+    pub t_seg: u8,
+    /// Pairwise weight `w` between 4-neighbours (default 20). Motion evidence of an untextured
+    /// object is its outline; the cut fills a closed outline of area `A` and perimeter `P` when
+    /// `A · w_b < P · w`, so `w / w_b` bounds the `A / P` of the objects filled (20: a square of
+    /// up to 80 px).
+    pub w: i32,
+    /// Foreground tie `w_f` (default 20): blobs of evidence with fewer pixels than their
+    /// perimeter are dropped as noise.
+    pub w_f: i32,
+    /// Background tie `w_b` (default 1).
+    pub w_b: i32,
+    /// Most templates (labels 1..=max_templates; at most 255).
+    pub max_templates: usize,
+    /// A moving pixel with fewer moving 8-neighbours than this is sensor noise and is cleared
+    /// (default 2; 0 keeps every pixel). Not in the paper: its model compares each pixel with
+    /// the previous frame's value, so the difference carries the noise of two frames, and with σ
+    /// learned from 10 frames a fraction of a percent of still pixels pass `T_in·σ` in every
+    /// frame — thousands at 640×480, far above `T_motion`. Real motion comes in connected
+    /// regions and survives.
+    pub min_neighbours: u8,
+    /// Share of a template's features that must land on motion for it to count as moving this
+    /// frame, and so to accumulate (default 0.25).
+    pub min_motion_share: f32,
+    /// Seed of the feature draws.
+    pub seed: u64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        Self {
+            pixel: PixelModelParams::default(),
+            features: 50,
+            search_px: 16,
+            search_deg: 6.0,
+            step_deg: 2.0,
+            t_motion: 400,
+            t_manip: 7000,
+            alpha: 0.2,
+            grow_px: 4,
+            t_seg: 24,
+            w: 20,
+            w_f: 20,
+            w_b: 1,
+            max_templates: 32,
+            min_neighbours: 2,
+            min_motion_share: 0.25,
+            seed: 0x5eed,
+        }
+    }
+}
+
+impl MotionParams {
+    /// The defaults with the paper's area thresholds and the lengths scaled from 640×480 to
+    /// `width × height` (module docs).
+    #[must_use]
+    pub fn for_image(width: usize, height: usize) -> Self {
+        let d = Self::default();
+        let area = (width * height) as f32 / (640.0 * 480.0);
+        let length = width as f32 / 640.0;
+        Self {
+            t_motion: math::roundf(d.t_motion as f32 * area).max(1.0) as u32,
+            t_manip: math::roundf(d.t_manip as f32 * area).max(1.0) as u32,
+            search_px: math::roundf(d.search_px as f32 * length).max(1.0) as i32,
+            grow_px: math::roundf(d.grow_px as f32 * length).max(1.0) as usize,
+            ..d
+        }
+    }
+
+    /// Checks the parameters.
+    ///
+    /// # Errors
+    /// [`MotionError::InvalidParams`] naming the first bad field, or the pixel model's error.
+    pub fn validate(&self) -> Result<(), MotionError> {
+        self.pixel.validate().map_err(MotionError::PixelModel)?;
+        let bad = |field: &'static str| Err(MotionError::InvalidParams { field });
+        if self.features == 0 {
+            return bad("features");
+        }
+        if !(0..=64).contains(&self.search_px) {
+            return bad("search_px");
+        }
+        if !(self.search_deg.is_finite() && (0.0..=45.0).contains(&self.search_deg)) {
+            return bad("search_deg");
+        }
+        if !(self.step_deg.is_finite() && self.step_deg > 0.0) {
+            return bad("step_deg");
+        }
+        if !(self.alpha.is_finite() && (0.0..=1.0).contains(&self.alpha)) {
+            return bad("alpha");
+        }
+        if self.grow_px > 64 {
+            return bad("grow_px");
+        }
+        let weight_ok = |w: i32| (0..=crate::maxflow::MAX_PAIRWISE / 8).contains(&w);
+        if !weight_ok(self.w) {
+            return bad("w");
+        }
+        if !weight_ok(self.w_f) {
+            return bad("w_f");
+        }
+        if !weight_ok(self.w_b) {
+            return bad("w_b");
+        }
+        if !(1..=255).contains(&self.max_templates) {
+            return bad("max_templates");
+        }
+        if !(self.min_motion_share.is_finite() && (0.0..=1.0).contains(&self.min_motion_share)) {
+            return bad("min_motion_share");
+        }
+        if self.min_neighbours > 8 {
+            return bad("min_neighbours");
+        }
+        Ok(())
+    }
+}
+
+/// Errors of [`MotionSegmenter`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
+pub enum MotionError {
+    /// A parameter is out of range.
+    InvalidParams {
+        /// The field.
+        field: &'static str,
+    },
+    /// The frame differs in size from the first one.
+    SizeMismatch {
+        /// Size of the first frame.
+        expected: (usize, usize),
+        /// Size of this frame.
+        got: (usize, usize),
+    },
+    /// The image is empty or too large to model.
+    BadSize {
+        /// Its size.
+        size: (usize, usize),
+    },
+    /// The pixel model refused.
+    PixelModel(PixelModelError),
+    /// Max-flow refused (a bug: the grids are built from checked sizes).
+    MaxFlow(MaxFlowError),
+}
+
+impl fmt::Display for MotionError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::InvalidParams { field } => write!(f, "motion segmentation: invalid {field}"),
+            Self::SizeMismatch { expected, got } => write!(
+                f,
+                "motion segmentation: frame is {}x{}, the stream started at {}x{}",
+                got.0, got.1, expected.0, expected.1
+            ),
+            Self::BadSize { size } => {
+                write!(
+                    f,
+                    "motion segmentation: cannot model a {}x{} image",
+                    size.0, size.1
+                )
+            }
+            Self::PixelModel(e) => write!(f, "motion segmentation: {e}"),
+            Self::MaxFlow(e) => write!(f, "motion segmentation: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for MotionError {}
+
+/// A rigid image motion: rotation `theta_rad` about `origin`, then translation `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Pose2 {
+    /// Translation, pixels.
+    pub t: [f32; 2],
+    /// Rotation, radians (image axes: x right, y down).
+    pub theta_rad: f32,
+}
+
+/// One tracked object.
+#[derive(Debug, Clone)]
+struct Template {
+    label: u8,
+    /// Rotation centre, in the template's (creation) frame.
+    origin: [f32; 2],
+    /// Template frame → current frame.
+    pose: Pose2,
+    /// Accumulated motion level per pixel, in the template frame.
+    acc: Vec<u8>,
+    /// Features in the template frame with their colour.
+    features: Vec<([f32; 2], Rgb8)>,
+    /// Pose changed in the last frame.
+    moved: bool,
+    /// Current-frame bounding box of the support `[x0, y0, x1, y1)`, empty when none.
+    bbox: [usize; 4],
+}
+
+/// Report of one frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct MotionReport {
+    /// Still learning the noise model: no motion, no templates.
+    pub learning: bool,
+    /// Pixels with a non-zero motion level.
+    pub moving_pixels: u32,
+    /// Of those, the pixels no template explains.
+    pub unexplained_pixels: u32,
+    /// Label of the template created this frame.
+    pub created: Option<u8>,
+    /// Templates now.
+    pub templates: usize,
+}
+
+/// The segmenter of paper 001 (module docs).
+#[derive(Debug)]
+pub struct MotionSegmenter {
+    params: MotionParams,
+    size: Option<(usize, usize)>,
+    model: Option<PixelModel<Vec<u8>, Vec<u32>>>,
+    /// The pixel model's output, before [`denoise`].
+    raw: Vec<u8>,
+    /// Row sums of moving pixels, for [`denoise`].
+    counts: Vec<u8>,
+    motion: Vec<u8>,
+    previous_motion: Vec<u8>,
+    explained: Vec<bool>,
+    scratch: Vec<u8>,
+    warped: Vec<u8>,
+    owner_level: Vec<u8>,
+    labels: Vec<u8>,
+    templates: Vec<Template>,
+    rng: u64,
+    flow: GridMaxFlow,
+    source: Vec<i32>,
+    sink: Vec<i32>,
+    cut: Vec<u8>,
+    candidates: Vec<u32>,
+}
+
+impl MotionSegmenter {
+    /// A segmenter; buffers are sized on the first frame.
+    ///
+    /// # Errors
+    /// [`MotionParams::validate`]'s.
+    pub fn new(params: MotionParams) -> Result<Self, MotionError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            size: None,
+            model: None,
+            raw: Vec::new(),
+            counts: Vec::new(),
+            motion: Vec::new(),
+            previous_motion: Vec::new(),
+            explained: Vec::new(),
+            scratch: Vec::new(),
+            warped: Vec::new(),
+            owner_level: Vec::new(),
+            labels: Vec::new(),
+            templates: Vec::new(),
+            rng: params.seed ^ 0x9e37_79b9_7f4a_7c15,
+            flow: GridMaxFlow::new(),
+            source: Vec::new(),
+            sink: Vec::new(),
+            cut: Vec::new(),
+            candidates: Vec::new(),
+        })
+    }
+
+    /// The parameters.
+    #[must_use]
+    pub fn params(&self) -> &MotionParams {
+        &self.params
+    }
+
+    /// Labels of the last frame, row-major: 0 background, 1.. templates in order of creation
+    /// (1 is the manipulator). Empty before the first frame.
+    #[must_use]
+    pub fn labels(&self) -> &[u8] {
+        &self.labels
+    }
+
+    /// The last motion image (levels 0–255, row-major).
+    #[must_use]
+    pub fn motion(&self) -> &[u8] {
+        &self.motion
+    }
+
+    /// Number of templates.
+    #[must_use]
+    pub fn template_count(&self) -> usize {
+        self.templates.len()
+    }
+
+    /// Pose of template `label` (template frame → current frame).
+    #[must_use]
+    pub fn pose(&self, label: u8) -> Option<Pose2> {
+        self.templates
+            .iter()
+            .find(|t| t.label == label)
+            .map(|t| t.pose)
+    }
+
+    /// Processes one colour frame (module docs); [`labels`](Self::labels) then holds its
+    /// segmentation.
+    ///
+    /// # Errors
+    /// [`MotionError::SizeMismatch`] for a frame of another size than the first, and
+    /// [`MotionError::BadSize`] for an empty first frame; nothing changes then.
+    pub fn push(&mut self, rgb: ImageView<'_, Rgb8>) -> Result<MotionReport, MotionError> {
+        let (w, h) = (rgb.width(), rgb.height());
+        match self.size {
+            Some(size) if size != (w, h) => {
+                return Err(MotionError::SizeMismatch {
+                    expected: size,
+                    got: (w, h),
+                })
+            }
+            Some(_) => {}
+            None => self.init(w, h)?,
+        }
+        let Some(model) = self.model.as_mut() else {
+            return Err(MotionError::BadSize { size: (w, h) });
+        };
+        core::mem::swap(&mut self.motion, &mut self.previous_motion);
+        let out = crate::image::ImageViewMut::new(w, h, w, &mut self.raw)
+            .map_err(|_| MotionError::BadSize { size: (w, h) })?;
+        let phase = model
+            .update_rgb(rgb, out)
+            .map_err(MotionError::PixelModel)?;
+        let mut report = MotionReport {
+            templates: self.templates.len(),
+            ..MotionReport::default()
+        };
+        let moving = match phase {
+            Phase::Learning { .. } => {
+                report.learning = true;
+                self.labels.fill(0);
+                return Ok(report);
+            }
+            Phase::Detecting { .. } => denoise(
+                &self.raw,
+                w,
+                h,
+                self.params.min_neighbours,
+                &mut self.counts,
+                &mut self.motion,
+            ),
+        };
+        report.moving_pixels = moving;
+
+        for k in 0..self.templates.len() {
+            self.track(k, rgb);
+        }
+        self.explain(None);
+        let unexplained = self
+            .motion
+            .iter()
+            .zip(&self.explained)
+            .filter(|&(&m, &e)| m > 0 && !e)
+            .count() as u32;
+        report.unexplained_pixels = unexplained;
+
+        if self.templates.len() < self.params.max_templates {
+            let create = if self.templates.is_empty() {
+                moving > self.params.t_manip
+            } else {
+                unexplained > self.params.t_motion
+            };
+            if create {
+                report.created = self.create(rgb);
+            }
+        }
+        if self.params.alpha > 0.0 {
+            for k in 0..self.templates.len() {
+                if self.templates[k].moved {
+                    self.accumulate(k);
+                }
+            }
+        }
+        self.segment()?;
+        report.templates = self.templates.len();
+        Ok(report)
+    }
+
+    fn init(&mut self, w: usize, h: usize) -> Result<(), MotionError> {
+        let n = buffer_len(w, h, Channels::Rgb)
+            .filter(|&n| n > 0)
+            .ok_or(MotionError::BadSize { size: (w, h) })?;
+        let model = PixelModel::new(
+            w,
+            h,
+            Channels::Rgb,
+            self.params.pixel,
+            vec![0u8; n],
+            vec![0u32; n],
+        )
+        .map_err(MotionError::PixelModel)?;
+        let pixels = w * h;
+        self.model = Some(model);
+        self.size = Some((w, h));
+        self.raw = vec![0; pixels];
+        self.counts = vec![0; pixels];
+        self.motion = vec![0; pixels];
+        self.previous_motion = vec![0; pixels];
+        self.explained = vec![false; pixels];
+        self.scratch = vec![0; pixels];
+        self.warped = vec![0; pixels];
+        self.owner_level = vec![0; pixels];
+        self.labels = vec![0; pixels];
+        self.source = vec![0; pixels];
+        self.sink = vec![0; pixels];
+        self.cut = vec![0; pixels];
+        self.candidates = Vec::with_capacity(pixels);
+        Ok(())
+    }
+
+    fn dims(&self) -> (usize, usize) {
+        self.size.unwrap_or((0, 0))
+    }
+
+    fn next_random(&mut self) -> u64 {
+        // SplitMix64: deterministic, tiny, good enough to draw features.
+        self.rng = self.rng.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.rng;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Best pose of template `k` near its last one (step 2 of the module docs).
+    fn track(&mut self, k: usize, rgb: ImageView<'_, Rgb8>) {
+        let (w, h) = self.dims();
+        let p = self.params;
+        let t = &self.templates[k];
+        let steps = (p.search_deg / p.step_deg) as i32;
+        let mut best = (f32::NEG_INFINITY, t.pose, true, 0u32);
+        for r in 0..=2 * steps {
+            // 0, +1, −1, +2, … so that ties keep the smallest change.
+            let i = if r % 2 == 1 { r / 2 + 1 } else { -(r / 2) };
+            let theta =
+                t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
+            let (s, c) = math::sin_cosf(theta);
+            // Feature positions under the rotation, before the translation search.
+            for dy in order(p.search_px) {
+                for dx in order(p.search_px) {
+                    let tx = t.pose.t[0] + dx as f32;
+                    let ty = t.pose.t[1] + dy as f32;
+                    let (mut on_motion, mut colour, mut seen) = (0u32, 0u32, 0u32);
+                    for &(f, col) in &t.features {
+                        let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
+                        let x = c * x0 - s * y0 + t.origin[0] + tx;
+                        let y = s * x0 + c * y0 + t.origin[1] + ty;
+                        let (xi, yi) = (math::roundf(x), math::roundf(y));
+                        if xi < 0.0 || yi < 0.0 || xi >= w as f32 || yi >= h as f32 {
+                            continue;
+                        }
+                        let (xi, yi) = (xi as usize, yi as usize);
+                        seen += 1;
+                        if self.motion[yi * w + xi] > 0 {
+                            on_motion += 1;
+                        }
+                        if let Some(q) = rgb.get(xi, yi) {
+                            let d = col
+                                .iter()
+                                .zip(q)
+                                .map(|(&a, b)| u32::from(a.abs_diff(b)))
+                                .sum::<u32>();
+                            colour += 3 * 255 - d;
+                        }
+                    }
+                    // Features that left the image count as neither.
+                    let n = t.features.len().max(1) as f32;
+                    let quality = 0.5 * on_motion as f32 / n
+                        + 0.5 * colour as f32 / (3.0 * 255.0 * n)
+                        - if seen == 0 { 1.0 } else { 0.0 };
+                    if quality > best.0 {
+                        let unchanged = dx == 0 && dy == 0 && i == 0;
+                        best = (
+                            quality,
+                            Pose2 {
+                                t: [tx, ty],
+                                theta_rad: theta,
+                            },
+                            unchanged,
+                            on_motion,
+                        );
+                    }
+                }
+            }
+        }
+        let t = &mut self.templates[k];
+        // A still template's pose may wander by a pixel on colour alone; it moved when it also
+        // lands on motion.
+        let on_motion = best.3 as f32 / t.features.len().max(1) as f32;
+        t.moved = !best.2 && on_motion >= p.min_motion_share;
+        t.pose = best.1;
+    }
+
+    /// Marks in `explained` the pixels within `grow_px` of the supports of all templates but
+    /// `except`, warping each support to the current frame (and refreshing the boxes).
+    fn explain(&mut self, except: Option<usize>) {
+        let (w, h) = self.dims();
+        self.explained.fill(false);
+        for k in 0..self.templates.len() {
+            if Some(k) == except {
+                continue;
+            }
+            warp_to_current(&self.templates[k], w, h, &mut self.warped);
+            let bbox = support_box(&self.warped, w, h);
+            self.templates[k].bbox = bbox;
+            mark_grown(
+                &self.warped,
+                w,
+                h,
+                bbox,
+                self.params.grow_px,
+                &mut self.explained,
+            );
+        }
+    }
+
+    /// A new template from the unexplained motion (step 3).
+    fn create(&mut self, rgb: ImageView<'_, Rgb8>) -> Option<u8> {
+        let (w, h) = self.dims();
+        let first = self.templates.is_empty();
+        // The source image: all motion for the manipulator, else the unexplained motion that was
+        // not moving in the previous frame.
+        for i in 0..w * h {
+            let m = self.motion[i];
+            self.scratch[i] = if first || (!self.explained[i] && self.previous_motion[i] == 0) {
+                m
+            } else {
+                0
+            };
+        }
+        self.candidates.clear();
+        let (mut sx, mut sy, mut count) = (0.0f64, 0.0f64, 0usize);
+        for (i, &m) in self.scratch.iter().enumerate() {
+            if m > 0 {
+                sx += (i % w) as f64;
+                sy += (i / w) as f64;
+                count += 1;
+            }
+            if m >= FEATURE_LEVEL {
+                self.candidates.push(i as u32);
+            }
+        }
+        if count == 0 || self.candidates.is_empty() {
+            return None;
+        }
+        let label = u8::try_from(self.templates.len() + 1).ok()?;
+        let mut features = Vec::with_capacity(self.params.features);
+        for _ in 0..self.params.features {
+            let j = (self.next_random() % self.candidates.len() as u64) as usize;
+            let i = self.candidates[j] as usize;
+            let (x, y) = (i % w, i / w);
+            let colour = rgb.get(x, y).unwrap_or([0; 3]);
+            features.push(([x as f32, y as f32], colour));
+        }
+        let acc = self.scratch.clone();
+        self.templates.push(Template {
+            label,
+            origin: [(sx / count as f64) as f32, (sy / count as f64) as f32],
+            pose: Pose2::default(),
+            acc,
+            features,
+            moved: false,
+            bbox: support_box(&self.scratch, w, h),
+        });
+        Some(label)
+    }
+
+    /// Blends the template's share of the current motion into it (step 4).
+    fn accumulate(&mut self, k: usize) {
+        let (w, h) = self.dims();
+        // The other templates' motion is not this one's.
+        self.explain(Some(k));
+        warp_to_current(&self.templates[k], w, h, &mut self.warped);
+        let bbox = support_box(&self.warped, w, h);
+        // Area = support grown by grow_px: scratch marks it.
+        self.scratch.fill(0);
+        let g = self.params.grow_px;
+        if bbox[0] >= bbox[2] {
+            return;
+        }
+        let (x0, y0) = (bbox[0].saturating_sub(g), bbox[1].saturating_sub(g));
+        let (x1, y1) = ((bbox[2] + g).min(w), (bbox[3] + g).min(h));
+        dilate_into(&self.warped, w, h, bbox, g, &mut self.scratch);
+        let alpha = self.params.alpha;
+        let t = &mut self.templates[k];
+        let (s, c) = math::sin_cosf(-t.pose.theta_rad);
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let i = y * w + x;
+                if self.scratch[i] == 0 || self.explained[i] {
+                    continue;
+                }
+                // Current → template frame.
+                let (u, v) = (
+                    x as f32 - t.pose.t[0] - t.origin[0],
+                    y as f32 - t.pose.t[1] - t.origin[1],
+                );
+                let xr = math::roundf(c * u - s * v + t.origin[0]);
+                let yr = math::roundf(s * u + c * v + t.origin[1]);
+                if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+                    continue;
+                }
+                let j = yr as usize * w + xr as usize;
+                let old = f32::from(t.acc[j]);
+                let new = f32::from(self.motion[i]);
+                t.acc[j] = math::roundf((1.0 - alpha) * old + alpha * new) as u8;
+            }
+        }
+    }
+
+    /// Max-flow segmentation of every template (step 5).
+    fn segment(&mut self) -> Result<(), MotionError> {
+        let (w, h) = self.dims();
+        self.labels.fill(0);
+        self.owner_level.fill(0);
+        let p = self.params;
+        let margin = p.grow_px + 2;
+        for k in 0..self.templates.len() {
+            warp_to_current(&self.templates[k], w, h, &mut self.warped);
+            let bbox = support_box(&self.warped, w, h);
+            self.templates[k].bbox = bbox;
+            if bbox[0] >= bbox[2] {
+                continue;
+            }
+            let (x0, y0) = (
+                bbox[0].saturating_sub(margin),
+                bbox[1].saturating_sub(margin),
+            );
+            let (x1, y1) = ((bbox[2] + margin).min(w), (bbox[3] + margin).min(h));
+            let (bw, bh) = (x1 - x0, y1 - y0);
+            let n = bw * bh;
+            for y in 0..bh {
+                for x in 0..bw {
+                    let level = self.warped[(y + y0) * w + x + x0];
+                    let j = y * bw + x;
+                    if level > p.t_seg {
+                        self.source[j] = p.w_f;
+                        self.sink[j] = 0;
+                    } else {
+                        self.source[j] = 0;
+                        self.sink[j] = p.w_b;
+                    }
+                }
+            }
+            let grid = Grid {
+                width: bw,
+                height: bh,
+                connectivity: Connectivity::Four,
+                source: &self.source[..n],
+                sink: &self.sink[..n],
+                pairwise: Pairwise::Constant(p.w),
+            };
+            self.flow
+                .solve_grid(&grid, &mut self.cut[..n])
+                .map_err(MotionError::MaxFlow)?;
+            let label = self.templates[k].label;
+            for y in 0..bh {
+                for x in 0..bw {
+                    // Label 0 = source side = foreground.
+                    if self.cut[y * bw + x] != 0 {
+                        continue;
+                    }
+                    let i = (y + y0) * w + x + x0;
+                    let level = self.warped[i].max(1);
+                    if self.labels[i] == 0 || level > self.owner_level[i] {
+                        self.labels[i] = label;
+                        self.owner_level[i] = level;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Copies the moving pixels of `raw` with at least `min_neighbours` moving 8-neighbours into
+/// `out` (the others become 0); returns how many there are. `counts` is scratch.
+fn denoise(
+    raw: &[u8],
+    w: usize,
+    h: usize,
+    min_neighbours: u8,
+    counts: &mut [u8],
+    out: &mut [u8],
+) -> u32 {
+    if min_neighbours == 0 {
+        out.copy_from_slice(raw);
+        return raw.iter().filter(|&&v| v > 0).count() as u32;
+    }
+    // Horizontal 3-sums of the moving flags, then vertical ones on the fly.
+    for y in 0..h {
+        let row = &raw[y * w..(y + 1) * w];
+        let sums = &mut counts[y * w..(y + 1) * w];
+        for (x, sum) in sums.iter_mut().enumerate() {
+            let lo = x.saturating_sub(1);
+            let hi = (x + 2).min(w);
+            *sum = row[lo..hi].iter().map(|&v| u8::from(v > 0)).sum();
+        }
+    }
+    let mut moving = 0;
+    for y in 0..h {
+        let (lo, hi) = (y.saturating_sub(1), (y + 2).min(h));
+        for x in 0..w {
+            let i = y * w + x;
+            let v = raw[i];
+            if v == 0 {
+                out[i] = 0;
+                continue;
+            }
+            // The 3×3 count includes the pixel itself.
+            let around: u8 = (lo..hi).map(|yy| counts[yy * w + x]).sum::<u8>() - 1;
+            if around >= min_neighbours {
+                out[i] = v;
+                moving += 1;
+            } else {
+                out[i] = 0;
+            }
+        }
+    }
+    moving
+}
+
+/// Search offsets `0, 1, −1, 2, −2, …` up to `±r`.
+fn order(r: i32) -> impl Iterator<Item = i32> {
+    (0..=2 * r).map(|k| if k % 2 == 1 { k / 2 + 1 } else { -(k / 2) })
+}
+
+/// The template's accumulated levels warped into the current frame (nearest neighbour).
+fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8]) {
+    out.fill(0);
+    let (s, c) = math::sin_cosf(-t.pose.theta_rad);
+    // Only the current-frame box of the template-frame support (rotated) needs visiting.
+    let src = support_box(&t.acc, w, h);
+    if src[0] >= src[2] {
+        return;
+    }
+    let (st, ct) = math::sin_cosf(t.pose.theta_rad);
+    let (mut lo, mut hi) = ([f32::INFINITY; 2], [f32::NEG_INFINITY; 2]);
+    for (x, y) in [
+        (src[0], src[1]),
+        (src[2], src[1]),
+        (src[0], src[3]),
+        (src[2], src[3]),
+    ] {
+        let (u, v) = (x as f32 - t.origin[0], y as f32 - t.origin[1]);
+        let p = [
+            ct * u - st * v + t.origin[0] + t.pose.t[0],
+            st * u + ct * v + t.origin[1] + t.pose.t[1],
+        ];
+        for a in 0..2 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    let clamp = |v: f32, max: usize| -> usize { v.max(0.0).min(max as f32) as usize };
+    let (x0, y0) = (clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h));
+    let (x1, y1) = (clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h));
+    for y in y0..y1 {
+        for x in x0..x1 {
+            let (u, v) = (
+                x as f32 - t.pose.t[0] - t.origin[0],
+                y as f32 - t.pose.t[1] - t.origin[1],
+            );
+            let xr = math::roundf(c * u - s * v + t.origin[0]);
+            let yr = math::roundf(s * u + c * v + t.origin[1]);
+            if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+                continue;
+            }
+            out[y * w + x] = t.acc[yr as usize * w + xr as usize];
+        }
+    }
+}
+
+/// Bounding box `[x0, y0, x1, y1)` of the non-zero pixels; `[0, 0, 0, 0]` when none.
+fn support_box(img: &[u8], w: usize, h: usize) -> [usize; 4] {
+    let mut b = [usize::MAX, usize::MAX, 0, 0];
+    for y in 0..h {
+        let row = &img[y * w..(y + 1) * w];
+        let Some(first) = row.iter().position(|&v| v > 0) else {
+            continue;
+        };
+        let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
+        b[0] = b[0].min(first);
+        b[2] = b[2].max(last + 1);
+        b[1] = b[1].min(y);
+        b[3] = y + 1;
+    }
+    if b[0] == usize::MAX {
+        [0; 4]
+    } else {
+        b
+    }
+}
+
+/// Marks every pixel within Chebyshev distance `g` of a non-zero pixel of `img` inside `bbox`.
+fn mark_grown(img: &[u8], w: usize, h: usize, bbox: [usize; 4], g: usize, out: &mut [bool]) {
+    if bbox[0] >= bbox[2] {
+        return;
+    }
+    for y in bbox[1]..bbox[3] {
+        for x in bbox[0]..bbox[2] {
+            if img[y * w + x] == 0 {
+                continue;
+            }
+            for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
+                let row = &mut out[yy * w..(yy + 1) * w];
+                for v in &mut row[x.saturating_sub(g)..(x + g + 1).min(w)] {
+                    *v = true;
+                }
+            }
+        }
+    }
+}
+
+/// Sets to 1 every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of `img`
+/// (only pixels of `img` inside `bbox` are visited).
+fn dilate_into(img: &[u8], w: usize, h: usize, bbox: [usize; 4], g: usize, out: &mut [u8]) {
+    for y in bbox[1]..bbox[3].min(h) {
+        for x in bbox[0]..bbox[2].min(w) {
+            if img[y * w + x] == 0 {
+                continue;
+            }
+            for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
+                for v in &mut out[yy * w + x.saturating_sub(g)..yy * w + (x + g + 1).min(w)] {
+                    *v = 1;
+                }
+            }
+        }
+    }
+}
