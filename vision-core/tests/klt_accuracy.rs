@@ -4,7 +4,9 @@
 
 mod common;
 
-use common::{median_p95, texture, to_u8, warp_image, Warp};
+use common::{
+    cubic_kernel, median_p95, texture, to_u8, warp_image, ValueNoise, Warp, OPENCV_CUBIC_A,
+};
 use vision_core::corners::{CornerDetector, CornerParams};
 use vision_core::image::ImageView;
 use vision_core::klt::{KltParams, KltTracker, Track, TrackStatus};
@@ -20,6 +22,13 @@ const INTEGER_SHIFT_TOL_PX: f64 = 1e-3;
 /// Points whose true position is closer than this to the border are not counted: their window
 /// leaves the image, where the warped image is made up.
 const MARGIN_PX: f64 = 12.0;
+/// Pure subpixel shifts of the peer texture, which the translation model fits exactly: the
+/// tracker's own error is about 0.011 px median and 0.025 px p95 there (OpenCV's the same), so
+/// these bounds (about twice that) catch any systematic loss of subpixel accuracy.
+const SHIFT_MEDIAN_MAX_PX: f64 = 0.025;
+const SHIFT_P95_MAX_PX: f64 = 0.05;
+/// Largest mean signed error per axis on pure shifts (px).
+const SHIFT_BIAS_MAX_PX: f64 = 0.01;
 
 fn detect(img: &[u8], n: usize) -> Vec<[f32; 2]> {
     let mut det = CornerDetector::new(CornerParams {
@@ -44,16 +53,26 @@ fn track(a: &[u8], b: &[u8], pts: &[[f32; 2]], params: KltParams) -> Vec<Track> 
     out
 }
 
-/// (median, p95, tracked fraction, counted points) of tracking A → warp(A).
-fn rigid_case(seed: u64, deg: f64, shift: [f64; 2], params: KltParams) -> (f64, f64, f64, usize) {
-    let a = texture(W, H, seed);
-    let warp = Warp::rigid(deg, shift, W as f64 / 2.0, H as f64 / 2.0);
-    let b = warp_image(&a, W, H, &warp);
-    let (a8, b8) = (to_u8(&a), to_u8(&b));
+/// Tracking accuracy of one pair against its true warp.
+struct Accuracy {
+    median: f64,
+    p95: f64,
+    /// Fraction of the counted points that were tracked.
+    tracked: f64,
+    /// Points counted (true position inside the margin).
+    counted: usize,
+    /// Mean signed error `tracked − true` per axis (px).
+    bias: [f64; 2],
+}
+
+/// Detects corners in `a`, tracks them into `b` and compares with `warp`.
+fn accuracy(a: &[f64], b: &[f64], warp: &Warp, params: KltParams) -> Accuracy {
+    let (a8, b8) = (to_u8(a), to_u8(b));
     let pts = detect(&a8, 500);
     assert!(pts.len() >= 400, "only {} corners", pts.len());
     let tracks = track(&a8, &b8, &pts, params);
     let mut errs = Vec::new();
+    let mut bias = [0.0f64; 2];
     let (mut counted, mut tracked) = (0usize, 0usize);
     for (p, t) in pts.iter().zip(&tracks) {
         let gt = warp.apply([f64::from(p[0]), f64::from(p[1])]);
@@ -67,14 +86,29 @@ fn rigid_case(seed: u64, deg: f64, shift: [f64; 2], params: KltParams) -> (f64, 
         counted += 1;
         if t.is_tracked() {
             tracked += 1;
-            errs.push(
-                ((f64::from(t.pos[0]) - gt[0]).powi(2) + (f64::from(t.pos[1]) - gt[1]).powi(2))
-                    .sqrt(),
-            );
+            let d = [f64::from(t.pos[0]) - gt[0], f64::from(t.pos[1]) - gt[1]];
+            bias[0] += d[0];
+            bias[1] += d[1];
+            errs.push(d[0].hypot(d[1]));
         }
     }
-    let (med, p95) = median_p95(&mut errs);
-    (med, p95, tracked as f64 / counted as f64, counted)
+    let (median, p95) = median_p95(&mut errs);
+    Accuracy {
+        median,
+        p95,
+        tracked: tracked as f64 / counted as f64,
+        counted,
+        bias: [bias[0] / tracked as f64, bias[1] / tracked as f64],
+    }
+}
+
+/// (median, p95, tracked fraction, counted points) of tracking A → warp(A).
+fn rigid_case(seed: u64, deg: f64, shift: [f64; 2], params: KltParams) -> (f64, f64, f64, usize) {
+    let a = texture(W, H, seed);
+    let warp = Warp::rigid(deg, shift, W as f64 / 2.0, H as f64 / 2.0);
+    let b = warp_image(&a, W, H, &warp);
+    let r = accuracy(&a, &b, &warp, params);
+    (r.median, r.p95, r.tracked, r.counted)
 }
 
 #[test]
@@ -92,6 +126,75 @@ fn subpixel_rigid_warps_meet_the_issue_targets() {
         assert!(p95 <= P95_MAX_PX, "p95 {p95}");
         assert!(frac >= TRACKED_MIN, "tracked {frac}");
     }
+}
+
+/// The issue's warp and its mirror image on the peer script's texture (`benches/peers/
+/// klt_opencv.py`), both frames rendered from the continuous noise, so that the ground truth is
+/// exact. (The script used to resample A with OpenCV's `INTER_CUBIC`, whose kernel moves a ramp
+/// by up to 0.047 px per axis: that bias, not the tracker, put its median at 0.06.)
+#[test]
+fn peer_texture_rigid_warps_meet_the_issue_targets() {
+    for seed in 1..=4u64 {
+        let noise = ValueNoise::new(W, H, seed);
+        for (deg, shift) in [(1.0, [2.3, 1.7]), (-1.0, [-1.7, 2.3])] {
+            let warp = Warp::rigid(deg, shift, W as f64 / 2.0, H as f64 / 2.0);
+            let (a, b) = noise.render_pair(W, H, &warp);
+            let r = accuracy(&a, &b, &warp, KltParams::default());
+            eprintln!(
+                "peer texture seed {seed} rot {deg}° shift {shift:?}: median {:.4} px, p95 {:.4} px, tracked {:.2} % of {}, bias {:.4?}",
+                r.median, r.p95, r.tracked * 100.0, r.counted, r.bias
+            );
+            assert!(r.median <= MEDIAN_MAX_PX, "median {}", r.median);
+            assert!(r.p95 <= P95_MAX_PX, "p95 {}", r.p95);
+            assert!(r.tracked >= TRACKED_MIN, "tracked {}", r.tracked);
+        }
+    }
+}
+
+/// Without rotation the translation model is exact, so what is left is the tracker's own error
+/// (bilinear interpolation, 8-bit frames): on the peer texture it has no systematic part
+/// (fraction-dependent bias, as an interpolation kernel that does not reproduce ramps has).
+#[test]
+fn peer_texture_subpixel_shifts_are_unbiased() {
+    for seed in 1..=4u64 {
+        let noise = ValueNoise::new(W, H, seed);
+        for shift in [[2.3, 1.7], [-0.25, 3.75], [1.5, -0.1]] {
+            let warp = Warp::rigid(0.0, shift, W as f64 / 2.0, H as f64 / 2.0);
+            let (a, b) = noise.render_pair(W, H, &warp);
+            let r = accuracy(&a, &b, &warp, KltParams::default());
+            eprintln!(
+                "peer texture seed {seed} shift {shift:?}: median {:.4} px, p95 {:.4} px, tracked {:.2} % of {}, bias {:.4?}",
+                r.median, r.p95, r.tracked * 100.0, r.counted, r.bias
+            );
+            assert!(r.median <= SHIFT_MEDIAN_MAX_PX, "median {}", r.median);
+            assert!(r.p95 <= SHIFT_P95_MAX_PX, "p95 {}", r.p95);
+            assert!(r.tracked >= TRACKED_MIN, "tracked {}", r.tracked);
+            for b in r.bias {
+                assert!(b.abs() <= SHIFT_BIAS_MAX_PX, "bias {:?}", r.bias);
+            }
+        }
+    }
+}
+
+/// The warps of these tests resample with Catmull-Rom (`a = -0.5`), which reproduces a ramp at
+/// every fraction, so their ground truth has no first-order bias; OpenCV's `a = -0.75` does not
+/// (0.042 px at fraction 0.3, the x fraction of the issue's shift).
+#[test]
+fn catmull_rom_reproduces_ramps_opencv_cubic_does_not() {
+    let ramp_at = |t: f64, a: f64| {
+        (-1..=2i64)
+            .map(|k| cubic_kernel(t - k as f64, a) * k as f64)
+            .sum::<f64>()
+    };
+    for i in 0..=20 {
+        let t = f64::from(i) / 20.0;
+        assert!((ramp_at(t, -0.5) - t).abs() < 1e-12, "fraction {t}");
+    }
+    let bias = ramp_at(0.3, OPENCV_CUBIC_A) - 0.3;
+    assert!(
+        (bias - 0.042).abs() < 1e-9,
+        "OpenCV cubic moves a ramp by {bias}"
+    );
 }
 
 #[test]

@@ -17,9 +17,10 @@ impl Rng {
     }
 }
 
-/// Catmull-Rom style cubic kernel (a = -0.5), the usual "bicubic".
-fn cubic(t: f64) -> f64 {
-    let a = -0.5;
+/// Keys' cubic convolution kernel with parameter `a`. `a = -0.5` (Catmull-Rom) is the only
+/// choice that reproduces linear (and quadratic) functions; OpenCV's `INTER_CUBIC` uses
+/// `a = -0.75`, which moves a ramp sampled at fraction `t` by up to 0.047 px (at `t = 1/4`).
+pub fn cubic_kernel(t: f64, a: f64) -> f64 {
     let t = t.abs();
     if t <= 1.0 {
         (a + 2.0) * t * t * t - (a + 3.0) * t * t + 1.0
@@ -28,6 +29,11 @@ fn cubic(t: f64) -> f64 {
     } else {
         0.0
     }
+}
+
+/// Catmull-Rom cubic kernel (a = -0.5), the usual "bicubic".
+fn cubic(t: f64) -> f64 {
+    cubic_kernel(t, -0.5)
 }
 
 /// Bicubic sample of a float image with clamped borders.
@@ -133,4 +139,83 @@ pub fn median_p95(v: &mut [f64]) -> (f64, f64) {
     v.sort_by(|a, b| a.total_cmp(b));
     let q = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
     (q(0.5), q(0.95))
+}
+
+/// Kernel parameter of OpenCV's `INTER_CUBIC`, which `ValueNoise` upsamples its grids with.
+pub const OPENCV_CUBIC_A: f64 = -0.75;
+
+/// The texture of `benches/peers/klt_opencv.py`'s `synthetic_pair` as a function of continuous
+/// coordinates: value noise over four octaves (cells of 48, 24, 12 and 6 px, amplitude × 0.6 per
+/// octave), each grid upsampled as `cv2.resize(.., INTER_CUBIC)` does (pixel centres at
+/// `(x + 0.5) / cell - 0.5`, kernel `a = -0.75`, clamped borders) and cropped by one cell.
+///
+/// A warped frame is rendered by sampling this function at the warped coordinates
+/// ([`ValueNoise::render`]), so its ground truth is exact: resampling the first frame instead
+/// adds the resampling kernel's own error to the "truth".
+pub struct ValueNoise {
+    /// `(cell, grid width, grid height, grid values)` per octave.
+    octaves: Vec<(f64, usize, usize, Vec<f64>)>,
+}
+
+impl ValueNoise {
+    /// The noise of a `w × h` frame, grids drawn from a seeded generator.
+    pub fn new(w: usize, h: usize, seed: u64) -> Self {
+        let mut rng = Rng(seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1);
+        let octaves = [48usize, 24, 12, 6]
+            .iter()
+            .map(|&cell| {
+                let (gw, gh) = (w / cell + 4, h / cell + 4);
+                let grid = (0..gw * gh).map(|_| rng.unit() * 2.0 - 1.0).collect();
+                (cell as f64, gw, gh, grid)
+            })
+            .collect();
+        Self { octaves }
+    }
+
+    /// The noise at `(x, y)` (pixel coordinates of the frame).
+    pub fn at(&self, x: f64, y: f64) -> f64 {
+        let mut v = 0.0;
+        let mut amp = 1.0;
+        for (cell, gw, gh, grid) in &self.octaves {
+            let sx = (x + cell + 0.5) / cell - 0.5;
+            let sy = (y + cell + 0.5) / cell - 0.5;
+            let (x0, y0) = (sx.floor(), sy.floor());
+            let (fx, fy) = (sx - x0, sy - y0);
+            let mut s = 0.0;
+            for j in -1..=2i64 {
+                let wy = cubic_kernel(fy - j as f64, OPENCV_CUBIC_A);
+                let yy = (y0 as i64 + j).clamp(0, *gh as i64 - 1) as usize;
+                for i in -1..=2i64 {
+                    let wx = cubic_kernel(fx - i as f64, OPENCV_CUBIC_A);
+                    let xx = (x0 as i64 + i).clamp(0, *gw as i64 - 1) as usize;
+                    s += wx * wy * grid[yy * gw + xx];
+                }
+            }
+            v += amp * s;
+            amp *= 0.6;
+        }
+        v
+    }
+
+    /// Frames A and B = A warped by `warp` (`B(x) = A(W⁻¹ x)`), both sampled from the noise and
+    /// stretched to 20..235 by A's range, as the peer script does.
+    pub fn render_pair(&self, w: usize, h: usize, warp: &Warp) -> (Vec<f64>, Vec<f64>) {
+        let inv = warp.inverse();
+        let mut a = vec![0.0; w * h];
+        let mut b = vec![0.0; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                a[y * w + x] = self.at(x as f64, y as f64);
+                let [sx, sy] = inv.apply([x as f64, y as f64]);
+                b[y * w + x] = self.at(sx, sy);
+            }
+        }
+        let (lo, hi) = a
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &v| (l.min(v), h.max(v)));
+        let stretch = |v: &mut f64| *v = 20.0 + 215.0 * (*v - lo) / (hi - lo);
+        a.iter_mut().for_each(stretch);
+        b.iter_mut().for_each(stretch);
+        (a, b)
+    }
 }
