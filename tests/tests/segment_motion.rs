@@ -14,10 +14,21 @@ use vision_core::templates::{MotionParams, MotionSegmenter};
 
 /// The paper's camera rate.
 const RATE: f64 = 12.0;
+/// Issue 7: mask IoU of the pushed block.
+const MIN_IOU: f64 = 0.85;
+/// Masks are scored from this long after a body starts moving: a template needs its object to
+/// move before it exists.
+const SETTLE_SECS: f64 = 0.5;
+/// The manipulator's body id in the scenes, and its template's label.
+const MANIPULATOR: u8 = 1;
 
 struct Outcome {
     /// Per true moving body: (best label, IoU pooled over the frames since it first moved).
     iou: BTreeMap<u8, (u8, f64)>,
+    /// Per true moving body: the share of its labelled pixels that carry its best label, not
+    /// counting, for the pushed objects, the manipulator's label (the finger's mask touches what
+    /// it pushes).
+    share: BTreeMap<u8, f64>,
     templates: usize,
 }
 
@@ -98,6 +109,7 @@ fn run(mut scene: Scene, params: MotionParams, settle_secs: f64) -> Outcome {
         }
     }
     let mut iou = BTreeMap::new();
+    let mut share = BTreeMap::new();
     for &b in first_moved.keys() {
         let best = (1..=u8::try_from(seg.template_count()).unwrap())
             .map(|l| {
@@ -109,10 +121,17 @@ fn run(mut scene: Scene, params: MotionParams, settle_secs: f64) -> Outcome {
             })
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .unwrap_or((0, 0.0));
+        let first = if b == MANIPULATOR { 1 } else { 2 };
+        let labelled: usize = (first..=u8::MAX)
+            .map(|l| both.get(&(l, b)).copied().unwrap_or(0))
+            .sum();
+        let in_best = both.get(&(best.0, b)).copied().unwrap_or(0);
+        share.insert(b, in_best as f64 / labelled.max(1) as f64);
         iou.insert(b, best);
     }
     Outcome {
         iou,
+        share,
         templates: seg.template_count(),
     }
 }
@@ -126,19 +145,62 @@ fn t_manip(scene: &Scene) -> u32 {
     (frame.mask.iter().filter(|&&m| m == 1).count() / 2) as u32
 }
 
-#[test]
-fn pusher_probe() {
+fn pusher(alpha: f32) -> Outcome {
     let scene = Scene::builtin("pusher").unwrap();
-    let base = MotionParams {
+    let params = MotionParams {
         t_manip: t_manip(&scene),
+        alpha,
         ..MotionParams::default()
     };
-    println!("t_manip {}", base.t_manip);
-    let out = run(scene.clone(), base, 0.5);
-    println!("accumulated: templates {} IoU {:?}", out.templates, out.iou);
-    let out = run(scene, MotionParams { alpha: 0.0, ..base }, 0.5);
+    let out = run(scene, params, SETTLE_SECS);
     println!(
-        "no accumulation: templates {} IoU {:?}",
-        out.templates, out.iou
+        "pusher, alpha {alpha}: {} templates, IoU (label, IoU) per body {:?}, best-label share {:?}",
+        out.templates, out.iou, out.share
     );
+    out
+}
+
+/// Issue 7 on `pusher`: the finger (the first mover, the manipulator), the block with the
+/// table's own texture and the striped multi-colour folder each get one template of their own,
+/// in that order, and the folder's stripes are one object (nearly all its segmented pixels carry
+/// one label); accumulation raises the mean IoU over no accumulation. Measured (this version):
+/// accumulated 3 templates, IoU finger 0.49, block 0.36, folder 0.81; without accumulation
+/// 8 templates (the finger and the block are found again), IoU 0.51, 0.06, 0.81.
+#[test]
+fn pusher_templates_and_accumulation() {
+    let acc = pusher(MotionParams::default().alpha);
+    assert_eq!(acc.templates, 3, "one template per moving body");
+    for (body, label) in [(1, 1), (2, 2), (3, 3)] {
+        assert_eq!(acc.iou[&body].0, label, "body {body}'s best template");
+        assert!(
+            acc.iou[&body].1 > 0.2,
+            "body {body}: IoU {:?}",
+            acc.iou[&body]
+        );
+    }
+    assert!(
+        acc.share[&3] >= 0.95,
+        "the folder is one object: {:?}",
+        acc.share
+    );
+    let none = pusher(0.0);
+    let mean = |o: &Outcome| o.iou.values().map(|v| v.1).sum::<f64>() / o.iou.len() as f64;
+    assert!(
+        mean(&acc) > mean(&none),
+        "accumulation {:.3} vs none {:.3}",
+        mean(&acc),
+        mean(&none)
+    );
+}
+
+/// Issue 7's IoU target on `pusher` (≥ 0.85 for the block). Not met: the block wears the table's
+/// smooth texture, so its motion evidence is little more than its leading edge (see the numbers
+/// above).
+#[test]
+#[ignore = "issue 7 open: pusher block IoU 0.36 (target 0.85), finger 0.49"]
+fn pusher_meets_issue_7_iou() {
+    let acc = pusher(MotionParams::default().alpha);
+    for (body, (_, iou)) in &acc.iou {
+        assert!(*iou >= MIN_IOU, "body {body}: IoU {iou:.3}");
+    }
 }

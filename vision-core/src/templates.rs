@@ -99,6 +99,9 @@ pub struct MotionParams {
     /// Share of a template's features that must land on motion for it to count as moving this
     /// frame, and so to accumulate (default 0.25).
     pub min_motion_share: f32,
+    /// A template this many frames old or younger takes in new motion next to it instead of
+    /// letting it make another template (default 3; see [`MotionSegmenter`]'s `absorb`).
+    pub young_frames: u64,
     /// Seed of the feature draws.
     pub seed: u64,
 }
@@ -122,6 +125,7 @@ impl Default for MotionParams {
             max_templates: 32,
             min_neighbours: 2,
             min_motion_share: 0.25,
+            young_frames: 3,
             seed: 0x5eed,
         }
     }
@@ -169,7 +173,8 @@ impl MotionParams {
         if self.grow_px > 64 {
             return bad("grow_px");
         }
-        let weight_ok = |w: i32| (0..=crate::maxflow::MAX_PAIRWISE / 8).contains(&w);
+        // Sink ties reach w_b + 4 w; keep every capacity far from i32's range.
+        let weight_ok = |w: i32| (0..=crate::maxflow::MAX_PAIRWISE / 16).contains(&w);
         if !weight_ok(self.w) {
             return bad("w");
         }
@@ -268,6 +273,8 @@ struct Template {
     moved: bool,
     /// Current-frame bounding box of the support `[x0, y0, x1, y1)`, empty when none.
     bbox: [usize; 4],
+    /// Frame (count of detecting frames) it was made in.
+    created_frame: u64,
 }
 
 /// Report of one frame.
@@ -304,6 +311,8 @@ pub struct MotionSegmenter {
     labels: Vec<u8>,
     templates: Vec<Template>,
     rng: u64,
+    /// Detecting frames so far.
+    frame: u64,
     flow: GridMaxFlow,
     source: Vec<i32>,
     sink: Vec<i32>,
@@ -333,6 +342,7 @@ impl MotionSegmenter {
             labels: Vec::new(),
             templates: Vec::new(),
             rng: params.seed ^ 0x9e37_79b9_7f4a_7c15,
+            frame: 0,
             flow: GridMaxFlow::new(),
             source: Vec::new(),
             sink: Vec::new(),
@@ -422,6 +432,7 @@ impl MotionSegmenter {
             ),
         };
         report.moving_pixels = moving;
+        self.frame += 1;
 
         for k in 0..self.templates.len() {
             self.track(k, rgb);
@@ -623,6 +634,9 @@ impl MotionSegmenter {
         if count == 0 || self.candidates.is_empty() {
             return None;
         }
+        if self.absorb(count) {
+            return None;
+        }
         let label = u8::try_from(self.templates.len() + 1).ok()?;
         let mut features = Vec::with_capacity(self.params.features);
         for _ in 0..self.params.features {
@@ -641,8 +655,59 @@ impl MotionSegmenter {
             features,
             moved: false,
             bbox: support_box(&self.scratch, w, h),
+            created_frame: self.frame,
         });
         Some(label)
+    }
+
+    /// An object whose motion starts gradually shows part of itself in its first frame and the
+    /// rest in the next ones: new motion (in `scratch`, `count` pixels) of which at least half
+    /// lies within `search_px` of the box of a template at most [`MotionParams::young_frames`]
+    /// old is added to that template instead of making another.
+    fn absorb(&mut self, count: usize) -> bool {
+        let (w, h) = self.dims();
+        let r = self.params.search_px.unsigned_abs() as usize;
+        let now = self.frame;
+        let young = self.params.young_frames;
+        let Some(k) = self.templates.iter().position(|t| {
+            now.saturating_sub(t.created_frame) <= young && t.bbox[0] < t.bbox[2] && {
+                let b = grow_box(t.bbox, r, w, h);
+                let inside: usize = (b[1]..b[3])
+                    .map(|y| {
+                        self.scratch[y * w + b[0]..y * w + b[2]]
+                            .iter()
+                            .filter(|&&m| m > 0)
+                            .count()
+                    })
+                    .sum();
+                2 * inside >= count
+            }
+        }) else {
+            return false;
+        };
+        let t = &mut self.templates[k];
+        let b = grow_box(t.bbox, r, w, h);
+        let (s, c) = math::sin_cosf(-t.pose.theta_rad);
+        for y in b[1]..b[3] {
+            for x in b[0]..b[2] {
+                let m = self.scratch[y * w + x];
+                if m == 0 {
+                    continue;
+                }
+                let (u, v) = (
+                    x as f32 - t.pose.t[0] - t.origin[0],
+                    y as f32 - t.pose.t[1] - t.origin[1],
+                );
+                let xr = math::roundf(c * u - s * v + t.origin[0]);
+                let yr = math::roundf(s * u + c * v + t.origin[1]);
+                if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+                    continue;
+                }
+                let j = yr as usize * w + xr as usize;
+                t.acc[j] = t.acc[j].max(m);
+            }
+        }
+        true
     }
 
     /// Blends the template's share of the current motion into it (step 4).
@@ -713,12 +778,19 @@ impl MotionSegmenter {
                 for x in 0..bw {
                     let level = self.warped[(y + y0) * w + x + x0];
                     let j = y * bw + x;
+                    // Pixels outside the box are background: a pixel on the box's edge pays
+                    // `w` for each of its 4-neighbours there when it is foreground.
+                    let outside = usize::from(x == 0 && x0 > 0)
+                        + usize::from(x + 1 == bw && x1 < w)
+                        + usize::from(y == 0 && y0 > 0)
+                        + usize::from(y + 1 == bh && y1 < h);
+                    let edge = p.w * outside as i32;
                     if level > p.t_seg {
                         self.source[j] = p.w_f;
-                        self.sink[j] = 0;
+                        self.sink[j] = edge;
                     } else {
                         self.source[j] = 0;
-                        self.sink[j] = p.w_b;
+                        self.sink[j] = p.w_b + edge;
                     }
                 }
             }
@@ -851,6 +923,16 @@ fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8]) {
     }
 }
 
+/// `b` grown by `r` on every side, within the image.
+fn grow_box(b: [usize; 4], r: usize, w: usize, h: usize) -> [usize; 4] {
+    [
+        b[0].saturating_sub(r),
+        b[1].saturating_sub(r),
+        (b[2] + r).min(w),
+        (b[3] + r).min(h),
+    ]
+}
+
 /// Bounding box `[x0, y0, x1, y1)` of the non-zero pixels; `[0, 0, 0, 0]` when none.
 fn support_box(img: &[u8], w: usize, h: usize) -> [usize; 4] {
     let mut b = [usize::MAX, usize::MAX, 0, 0];
@@ -905,6 +987,151 @@ fn dilate_into(img: &[u8], w: usize, h: usize, bbox: [usize; 4], g: usize, out: 
                     *v = 1;
                 }
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::Image;
+
+    const W: usize = 96;
+    const H: usize = 72;
+    /// Side of the sliding square, pixels.
+    const SIDE: usize = 20;
+
+    /// Hash noise in 0..=255.
+    fn hash(x: usize, y: usize, seed: usize) -> u8 {
+        let mut v = (x as u64).wrapping_mul(0x9e37_79b9) ^ (y as u64).wrapping_mul(0x85eb_ca6b);
+        v ^= seed as u64;
+        v = v.wrapping_mul(0xc2b2_ae35);
+        (v >> 24) as u8
+    }
+
+    /// A textured square at `(x0, y0)` on a dimmer textured background, with ±1 level of noise
+    /// that changes every frame.
+    fn frame(x0: usize, y0: usize, k: usize) -> Image<Rgb8> {
+        let mut img = Image::new(W, H, [0u8; 3]).unwrap();
+        for y in 0..H {
+            for x in 0..W {
+                let inside = (x0..x0 + SIDE).contains(&x) && (y0..y0 + SIDE).contains(&y);
+                let base = if inside {
+                    // Coarse 4-px checks that move with the square.
+                    let c = ((x - x0) / 4 + (y - y0) / 4) % 2;
+                    if c == 0 {
+                        60
+                    } else {
+                        200
+                    }
+                } else {
+                    90 + hash(x / 6, y / 6, 1) / 8
+                };
+                let n = hash(x, y, k) % 3;
+                let v = base.saturating_add(n);
+                img.data_mut()[y * W + x] = [v, v / 2 + 40, 255 - v];
+            }
+        }
+        img
+    }
+
+    fn square_at(k: usize) -> (usize, usize) {
+        // Still while the noise is learned, then 2 px a frame to the right.
+        (10 + 2 * k.saturating_sub(12), 26)
+    }
+
+    #[test]
+    fn a_sliding_square_becomes_the_first_template_with_its_mask() {
+        let params = MotionParams {
+            t_manip: 100,
+            t_motion: 40,
+            ..MotionParams::for_image(W, H)
+        };
+        let mut seg = MotionSegmenter::new(params).unwrap();
+        let mut created = None;
+        for k in 0..40 {
+            let (x0, y0) = square_at(k);
+            let report = seg.push(frame(x0, y0, k).view()).unwrap();
+            assert_eq!(report.learning, k < 10, "frame {k}");
+            created = created.or(report.created);
+        }
+        assert_eq!(created, Some(1));
+        assert_eq!(seg.template_count(), 1, "one object, one template");
+        let (x0, y0) = square_at(39);
+        let (mut both, mut union) = (0, 0);
+        for (i, &l) in seg.labels().iter().enumerate() {
+            let (x, y) = (i % W, i / W);
+            let truth = (x0..x0 + SIDE).contains(&x) && (y0..y0 + SIDE).contains(&y);
+            both += usize::from(truth && l == 1);
+            union += usize::from(truth || l == 1);
+        }
+        let iou = both as f64 / union as f64;
+        let pose = seg.pose(1).unwrap();
+        extern crate std;
+        std::println!(
+            "IoU {iou:.3}, recall {:.3}, pose {pose:?}",
+            both as f64 / (SIDE * SIDE) as f64
+        );
+        assert!(iou >= 0.85, "IoU {iou:.3}");
+        // The pose followed the square: 2 px a frame since the template was made.
+        assert!(pose.t[0] > 10.0 && pose.t[1].abs() <= 1.0, "{pose:?}");
+    }
+
+    #[test]
+    fn bad_input_is_refused() {
+        for (params, field) in [
+            (
+                MotionParams {
+                    features: 0,
+                    ..MotionParams::default()
+                },
+                "features",
+            ),
+            (
+                MotionParams {
+                    alpha: f32::NAN,
+                    ..MotionParams::default()
+                },
+                "alpha",
+            ),
+            (
+                MotionParams {
+                    max_templates: 0,
+                    ..MotionParams::default()
+                },
+                "max_templates",
+            ),
+            (
+                MotionParams {
+                    min_neighbours: 9,
+                    ..MotionParams::default()
+                },
+                "min_neighbours",
+            ),
+        ] {
+            assert_eq!(
+                MotionSegmenter::new(params).err(),
+                Some(MotionError::InvalidParams { field })
+            );
+        }
+        let mut seg = MotionSegmenter::new(MotionParams::default()).unwrap();
+        seg.push(frame(0, 0, 0).view()).unwrap();
+        let small = Image::new(8, 8, [0u8; 3]).unwrap();
+        assert_eq!(
+            seg.push(small.view()),
+            Err(MotionError::SizeMismatch {
+                expected: (W, H),
+                got: (8, 8)
+            })
+        );
+        assert_eq!(seg.labels().len(), W * H);
+        let empty = Image::new(0, 0, [0u8; 3]);
+        if let Ok(empty) = empty {
+            let mut fresh = MotionSegmenter::new(MotionParams::default()).unwrap();
+            assert!(matches!(
+                fresh.push(empty.view()),
+                Err(MotionError::BadSize { .. })
+            ));
         }
     }
 }
