@@ -187,7 +187,7 @@ enum SimAction {
     /// Render a scene to a TUM RGB-D folder with masks, camera.yaml and groundtruth.json.
     Render {
         /// A built-in scene (cabinet, drawer, door, book, umbrella, arm2, laptop, globe, cabinet-book,
-        /// pusher, train, scissors, pliers2) or a scene TOML file.
+        /// pusher, strike, train, scissors, pliers2, flapbox) or a scene TOML file.
         scene: String,
         /// Output directory (created if missing).
         #[arg(long, value_name = "DIR")]

@@ -857,7 +857,7 @@ impl Scene {
 // Built-in scenes. Each also exists as `frontends/sim/scenes/<name>.toml`; a test keeps them equal.
 
 /// Names of the built-in scenes; the first is the default of `ipercept demo`.
-pub const BUILTIN_NAMES: [&str; 14] = [
+pub const BUILTIN_NAMES: [&str; 15] = [
     "cabinet",
     "drawer",
     "door",
@@ -868,13 +868,14 @@ pub const BUILTIN_NAMES: [&str; 14] = [
     "globe",
     "cabinet-book",
     "pusher",
+    "strike",
     "train",
     "scissors",
     "pliers2",
     "flapbox",
 ];
 
-const BUILTIN_TOML: [(&str, &str); 14] = [
+const BUILTIN_TOML: [(&str, &str); 15] = [
     ("cabinet", include_str!("../scenes/cabinet.toml")),
     ("drawer", include_str!("../scenes/drawer.toml")),
     ("door", include_str!("../scenes/door.toml")),
@@ -885,6 +886,7 @@ const BUILTIN_TOML: [(&str, &str); 14] = [
     ("globe", include_str!("../scenes/globe.toml")),
     ("cabinet-book", include_str!("../scenes/cabinet-book.toml")),
     ("pusher", include_str!("../scenes/pusher.toml")),
+    ("strike", include_str!("../scenes/strike.toml")),
     ("train", include_str!("../scenes/train.toml")),
     ("scissors", include_str!("../scenes/scissors.toml")),
     ("pliers2", include_str!("../scenes/pliers2.toml")),
@@ -1891,6 +1893,91 @@ impl Scene {
         )
     }
 
+    /// `strike` (paper 001, Fig. 7: "an object that moves and strikes another object"; top
+    /// view): a finger pushes box A 20 cm along +y (2–5 s); A's front face then meets box B's back
+    /// face and B, struck, slides 10 cm along +y and 4 cm sideways (5–6.5 s) while A and the
+    /// finger rest; the finger then retreats 15 cm (6.5–8 s); 8 s. Everything is still for the
+    /// first 0.8 s (the pixel model learns its noise from the first 10 frames, 0.75 s at 12 Hz).
+    /// Body 1 is the finger (the manipulator, as in `pusher`), 2 box A (blue and yellow blobs),
+    /// 3 box B (red and white checker), all on free joints.
+    #[must_use]
+    pub fn strike() -> Self {
+        let still = Se3::IDENTITY;
+        let shift = |x: f64, y: f64| Se3::from_translation(Vector3::new(x, y, 0.0));
+        // The finger's front (radius 3 cm) reaches A's back face (y = −0.17) at 1.8 s; A's front
+        // face (y = −0.07 + 0.2) reaches B's back face (y = 0.17 − 0.04) at 5 s.
+        let finger = pushed(
+            "finger",
+            Pose::from_translation([0.0, -0.31, 0.06]),
+            &[
+                (0.0, still),
+                (0.8, still),
+                (1.8, shift(0.0, 0.11)),
+                (2.0, shift(0.0, 0.11)),
+                (5.0, shift(0.0, 0.31)),
+                (6.5, shift(0.0, 0.31)),
+                (8.0, shift(0.0, 0.16)),
+            ],
+            vec![shape(
+                Primitive::Cylinder {
+                    radius: 0.03,
+                    height: 0.1,
+                },
+                [0.0, 0.0, 0.0],
+                &Texture::Checker {
+                    a: [30, 30, 30],
+                    b: [230, 120, 30],
+                    cell_m: 0.015,
+                },
+            )],
+        );
+        let box_a = pushed(
+            "box-a",
+            Pose::from_translation([0.0, -0.12, 0.025]),
+            &[
+                (0.0, still),
+                (2.0, still),
+                (5.0, shift(0.0, 0.2)),
+                (8.0, shift(0.0, 0.2)),
+            ],
+            vec![cuboid(
+                [0.1, 0.1, 0.05],
+                [0.0; 3],
+                &Texture::Blobs {
+                    a: [40, 90, 160],
+                    b: [250, 240, 120],
+                    cell_m: 0.025,
+                },
+            )],
+        );
+        let box_b = pushed(
+            "box-b",
+            Pose::from_translation([0.02, 0.17, 0.025]),
+            &[
+                (0.0, still),
+                (5.0, still),
+                (6.5, shift(0.04, 0.1)),
+                (8.0, shift(0.04, 0.1)),
+            ],
+            vec![cuboid(
+                [0.12, 0.08, 0.05],
+                [0.0; 3],
+                &Texture::Checker {
+                    a: [190, 30, 40],
+                    b: [240, 235, 225],
+                    cell_m: 0.02,
+                },
+            )],
+        );
+        top_view(
+            "strike",
+            8.0,
+            [0.0, 0.0],
+            0.8,
+            vec![scenery(room(table_wood())), finger, box_a, box_b],
+        )
+    }
+
     /// `train` (paper 000): a toy engine and car pushed together 15 cm (1–4 s), then the engine
     /// alone turned 30° and moved aside (5–8 s), among static tokens; 9 s. Bodies 1 (engine) and
     /// 2 (car) are on free joints.
@@ -2168,6 +2255,7 @@ impl Scene {
             "globe" => Some(Self::globe()),
             "cabinet-book" => Some(Self::cabinet_book()),
             "pusher" => Some(Self::pusher()),
+            "strike" => Some(Self::strike()),
             "train" => Some(Self::train()),
             "scissors" => Some(Self::scissors()),
             "pliers2" => Some(Self::pliers2()),
@@ -2384,6 +2472,63 @@ mod tests {
             assert_eq!(loaded, built, "{name}");
         }
         assert!(Scene::builtin("nope").is_none());
+    }
+
+    /// `strike`: the finger touches A's back face while it pushes, A's front face meets B's back
+    /// face when B starts, and no body enters another at any time.
+    #[test]
+    fn strike_bodies_touch_face_to_face_and_never_overlap() {
+        const CONTACT_TOL_M: f64 = 1e-9;
+        let s = Scene::strike();
+        assert_eq!(s.duration_secs, 8.0);
+        let (finger, a, b) = (&s.bodies[1], &s.bodies[2], &s.bodies[3]);
+        let radius = match finger.shapes[0].primitive {
+            Primitive::Cylinder { radius, .. } => radius,
+            ref p => panic!("finger is a {p:?}"),
+        };
+        let half = |body: &Body| match body.shapes[0].primitive {
+            Primitive::Box { size } => [size[0] / 2.0, size[1] / 2.0],
+            ref p => panic!("{} is a {p:?}", body.name),
+        };
+        let (ha, hb) = (half(a), half(b));
+        let at = |body: &Body, t: f64| body.parent_from_body(t).translation;
+        // Pure translations on the table: no body turns or lifts.
+        for k in 0..=160 {
+            let t = f64::from(k) * 0.05;
+            for body in [finger, a, b] {
+                let m = body.parent_from_body(t);
+                assert!(m.rotation.angle() < CONTACT_TOL_M, "{} t {t}", body.name);
+                assert!((m.translation.z - body.pose.translation[2]).abs() < CONTACT_TOL_M);
+            }
+            let (f, pa, pb) = (at(finger, t), at(a, t), at(b, t));
+            // The finger is behind A, A behind B (they overlap in x, so y must separate them).
+            assert!(
+                f.y + radius <= pa.y - ha[1] + CONTACT_TOL_M,
+                "finger in A at {t}"
+            );
+            assert!((pa.x - pb.x).abs() < ha[0] + hb[0]);
+            assert!(
+                pa.y + ha[1] <= pb.y - hb[1] + CONTACT_TOL_M,
+                "A in B at {t}"
+            );
+            // The finger drives A: in contact whenever A moves.
+            if (2.0..=5.0).contains(&t) {
+                assert!(
+                    ((pa.y - ha[1]) - (f.y + radius)).abs() < CONTACT_TOL_M,
+                    "t {t}"
+                );
+            }
+        }
+        // A moves 20 cm along +y over 2–5 s; B is still until A strikes it at 5 s.
+        assert_eq!(at(a, 2.0), at(a, 0.0));
+        assert!((at(a, 5.0) - at(a, 2.0) - Vector3::new(0.0, 0.2, 0.0)).norm() < CONTACT_TOL_M);
+        assert_eq!(at(a, 8.0), at(a, 5.0));
+        assert_eq!(at(b, 5.0), at(b, 0.0));
+        assert!(((at(b, 5.0).y - hb[1]) - (at(a, 5.0).y + ha[1])).abs() < CONTACT_TOL_M);
+        assert!(at(b, 5.1).y > at(b, 5.0).y);
+        // B slides 10 cm along +y and 4 cm sideways (5–6.5 s): another motion than A's.
+        let slide = at(b, 8.0) - at(b, 5.0);
+        assert!((slide - Vector3::new(0.04, 0.1, 0.0)).norm() < CONTACT_TOL_M);
     }
 
     #[test]
