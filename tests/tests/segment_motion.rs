@@ -204,3 +204,26 @@ fn pusher_meets_issue_7_iou() {
         assert!(*iou >= MIN_IOU, "body {body}: IoU {iou:.3}");
     }
 }
+
+/// Issue 7 (the paper's Fig. 7): in `strike` the finger pushes box A into box B, which then moves
+/// too; A and B get templates of their own, neither the manipulator's. Measured (this version):
+/// 4 templates, IoU finger 0.53, A 0.35 (label 3), B 0.75 (label 4); the entering finger also
+/// makes a second finger template (label 2), and once A stops
+/// its template drifts toward B's motion.
+#[test]
+fn a_struck_object_gets_its_own_template() {
+    let scene = Scene::builtin("strike").unwrap();
+    let params = MotionParams {
+        t_manip: t_manip(&scene),
+        ..MotionParams::default()
+    };
+    let out = run(scene, params, SETTLE_SECS);
+    println!(
+        "strike: {} templates, IoU (label, IoU) per body {:?}, best-label share {:?}",
+        out.templates, out.iou, out.share
+    );
+    let (a, b) = (out.iou[&2], out.iou[&3]);
+    assert_ne!(a.0, b.0, "A and B share template {}", a.0);
+    assert!(a.0 != MANIPULATOR && b.0 != MANIPULATOR, "{:?}", out.iou);
+    assert!(a.1 > 0.2 && b.1 > 0.2, "{:?}", out.iou);
+}

@@ -50,6 +50,13 @@ use crate::pixel_model::{
 /// Motion level from which a pixel counts as "high motion" when features are drawn.
 pub const FEATURE_LEVEL: u8 = 128;
 
+/// Most features per template [`MotionParams::validate`] accepts.
+pub const MAX_FEATURES: usize = 4096;
+
+/// Most rotation steps either side of the last pose [`MotionParams::validate`] accepts
+/// (`search_deg / step_deg`).
+pub const MAX_ROTATION_STEPS: u32 = 64;
+
 /// Parameters of [`MotionSegmenter`]; defaults from paper 001 where it gives them.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MotionParams {
@@ -155,7 +162,7 @@ impl MotionParams {
     pub fn validate(&self) -> Result<(), MotionError> {
         self.pixel.validate().map_err(MotionError::PixelModel)?;
         let bad = |field: &'static str| Err(MotionError::InvalidParams { field });
-        if self.features == 0 {
+        if !(1..=MAX_FEATURES).contains(&self.features) {
             return bad("features");
         }
         if !(0..=64).contains(&self.search_px) {
@@ -164,7 +171,11 @@ impl MotionParams {
         if !(self.search_deg.is_finite() && (0.0..=45.0).contains(&self.search_deg)) {
             return bad("search_deg");
         }
-        if !(self.step_deg.is_finite() && self.step_deg > 0.0) {
+        // At most MAX_ROTATION_STEPS rotations either side: the search stays bounded.
+        if !(self.step_deg.is_finite()
+            && self.step_deg > 0.0
+            && self.search_deg <= self.step_deg * MAX_ROTATION_STEPS as f32)
+        {
             return bad("step_deg");
         }
         if !(self.alpha.is_finite() && (0.0..=1.0).contains(&self.alpha)) {
@@ -536,7 +547,7 @@ impl MotionSegmenter {
                         let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
                         let x = c * x0 - s * y0 + t.origin[0] + tx;
                         let y = s * x0 + c * y0 + t.origin[1] + ty;
-                        let (xi, yi) = (math::roundf(x), math::roundf(y));
+                        let (xi, yi) = (nearest(x), nearest(y));
                         if xi < 0.0 || yi < 0.0 || xi >= w as f32 || yi >= h as f32 {
                             continue;
                         }
@@ -698,8 +709,8 @@ impl MotionSegmenter {
                     x as f32 - t.pose.t[0] - t.origin[0],
                     y as f32 - t.pose.t[1] - t.origin[1],
                 );
-                let xr = math::roundf(c * u - s * v + t.origin[0]);
-                let yr = math::roundf(s * u + c * v + t.origin[1]);
+                let xr = nearest(c * u - s * v + t.origin[0]);
+                let yr = nearest(s * u + c * v + t.origin[1]);
                 if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
                     continue;
                 }
@@ -740,15 +751,15 @@ impl MotionSegmenter {
                     x as f32 - t.pose.t[0] - t.origin[0],
                     y as f32 - t.pose.t[1] - t.origin[1],
                 );
-                let xr = math::roundf(c * u - s * v + t.origin[0]);
-                let yr = math::roundf(s * u + c * v + t.origin[1]);
+                let xr = nearest(c * u - s * v + t.origin[0]);
+                let yr = nearest(s * u + c * v + t.origin[1]);
                 if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
                     continue;
                 }
                 let j = yr as usize * w + xr as usize;
                 let old = f32::from(t.acc[j]);
                 let new = f32::from(self.motion[i]);
-                t.acc[j] = math::roundf((1.0 - alpha) * old + alpha * new) as u8;
+                t.acc[j] = nearest((1.0 - alpha) * old + alpha * new) as u8;
             }
         }
     }
@@ -913,13 +924,28 @@ fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8]) {
                 x as f32 - t.pose.t[0] - t.origin[0],
                 y as f32 - t.pose.t[1] - t.origin[1],
             );
-            let xr = math::roundf(c * u - s * v + t.origin[0]);
-            let yr = math::roundf(s * u + c * v + t.origin[1]);
+            let xr = nearest(c * u - s * v + t.origin[0]);
+            let yr = nearest(s * u + c * v + t.origin[1]);
             if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
                 continue;
             }
             out[y * w + x] = t.acc[yr as usize * w + xr as usize];
         }
+    }
+}
+
+/// `x` rounded to the nearest integer (halves up), as `f32`; without a libm call, so the inner
+/// loops stay inlined. Exact for `|x| < 2²³`; callers bound-check the result.
+#[inline]
+fn nearest(x: f32) -> f32 {
+    let t = x + 0.5;
+    // Truncation, corrected to floor for negative values.
+    let i = t as i32;
+    let f = i as f32;
+    if f > t {
+        f - 1.0
+    } else {
+        f
     }
 }
 
