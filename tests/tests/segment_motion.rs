@@ -164,8 +164,8 @@ fn pusher(alpha: f32) -> Outcome {
 /// table's own texture and the striped multi-colour folder each get one template of their own,
 /// in that order, and the folder's stripes are one object (nearly all its segmented pixels carry
 /// one label); accumulation raises the mean IoU over no accumulation. Measured (this version):
-/// accumulated 3 templates, IoU finger 0.49, block 0.36, folder 0.81; without accumulation
-/// 8 templates (the finger and the block are found again), IoU 0.51, 0.06, 0.81.
+/// accumulated 3 templates, IoU finger 0.49, block 0.36, folder 0.85; without accumulation
+/// 8 templates (the finger and the block are found again), IoU 0.48, 0.01, 0.82.
 #[test]
 fn pusher_templates_and_accumulation() {
     let acc = pusher(MotionParams::default().alpha);
@@ -207,7 +207,7 @@ fn pusher_meets_issue_7_iou() {
 
 /// Issue 7 (the paper's Fig. 7): in `strike` the finger pushes box A into box B, which then moves
 /// too; A and B get templates of their own, neither the manipulator's. Measured (this version):
-/// 4 templates, IoU finger 0.53, A 0.35 (label 3), B 0.75 (label 4); the entering finger also
+/// 4 templates, IoU finger 0.56, A 0.36 (label 3), B 0.73 (label 4); the entering finger also
 /// makes a second finger template (label 2), and once A stops
 /// its template drifts toward B's motion.
 #[test]

@@ -109,6 +109,9 @@ pub struct MotionParams {
     /// A template this many frames old or younger takes in new motion next to it instead of
     /// letting it make another template (default 3; see [`MotionSegmenter`]'s `absorb`).
     pub young_frames: u64,
+    /// A new template keeps only the connected pieces of motion with at least this many pixels
+    /// (default 16; scales with the image area like `T_motion`).
+    pub min_blob: usize,
     /// Seed of the feature draws.
     pub seed: u64,
 }
@@ -133,6 +136,7 @@ impl Default for MotionParams {
             min_neighbours: 2,
             min_motion_share: 0.25,
             young_frames: 3,
+            min_blob: 16,
             seed: 0x5eed,
         }
     }
@@ -151,6 +155,7 @@ impl MotionParams {
             t_manip: math::roundf(d.t_manip as f32 * area).max(1.0) as u32,
             search_px: math::roundf(d.search_px as f32 * length).max(1.0) as i32,
             grow_px: math::roundf(d.grow_px as f32 * length).max(1.0) as usize,
+            min_blob: math::roundf(d.min_blob as f32 * area).max(1.0) as usize,
             ..d
         }
     }
@@ -278,6 +283,8 @@ struct Template {
     pose: Pose2,
     /// Accumulated motion level per pixel, in the template frame.
     acc: Vec<u8>,
+    /// Bounding box of `acc`'s non-zero pixels.
+    acc_box: [usize; 4],
     /// Features in the template frame with their colour.
     features: Vec<([f32; 2], Rgb8)>,
     /// Pose changed in the last frame.
@@ -318,6 +325,8 @@ pub struct MotionSegmenter {
     explained: Vec<bool>,
     scratch: Vec<u8>,
     warped: Vec<u8>,
+    /// Where `warped` may be non-zero.
+    warped_box: [usize; 4],
     owner_level: Vec<u8>,
     labels: Vec<u8>,
     templates: Vec<Template>,
@@ -329,6 +338,11 @@ pub struct MotionSegmenter {
     sink: Vec<i32>,
     cut: Vec<u8>,
     candidates: Vec<u32>,
+    /// Rounded rotated feature positions of the template being tracked.
+    rotated: Vec<(i32, i32)>,
+    /// Flood-fill scratch of [`Self::drop_small_blobs`].
+    visited: Vec<bool>,
+    component: Vec<u32>,
 }
 
 impl MotionSegmenter {
@@ -349,6 +363,7 @@ impl MotionSegmenter {
             explained: Vec::new(),
             scratch: Vec::new(),
             warped: Vec::new(),
+            warped_box: [0; 4],
             owner_level: Vec::new(),
             labels: Vec::new(),
             templates: Vec::new(),
@@ -359,6 +374,9 @@ impl MotionSegmenter {
             sink: Vec::new(),
             cut: Vec::new(),
             candidates: Vec::new(),
+            rotated: Vec::new(),
+            visited: Vec::new(),
+            component: Vec::new(),
         })
     }
 
@@ -508,6 +526,9 @@ impl MotionSegmenter {
         self.sink = vec![0; pixels];
         self.cut = vec![0; pixels];
         self.candidates = Vec::with_capacity(pixels);
+        self.rotated = Vec::with_capacity(self.params.features);
+        self.visited = vec![false; pixels];
+        self.component = Vec::with_capacity(pixels);
         Ok(())
     }
 
@@ -531,42 +552,44 @@ impl MotionSegmenter {
         let t = &self.templates[k];
         let steps = (p.search_deg / p.step_deg) as i32;
         let mut best = (f32::NEG_INFINITY, t.pose, true, 0u32);
+        // Translations are whole pixels (the pose starts at 0 and moves by whole steps), so the
+        // rounded position of a feature under rotation plus translation is its rounded rotated
+        // position plus the translation: rotate and round once per rotation.
+        let (tx0, ty0) = (t.pose.t[0] as i32, t.pose.t[1] as i32);
+        let (data, stride) = (rgb.data(), rgb.stride());
+        let n = t.features.len().max(1) as f32;
         for r in 0..=2 * steps {
             // 0, +1, −1, +2, … so that ties keep the smallest change.
             let i = if r % 2 == 1 { r / 2 + 1 } else { -(r / 2) };
             let theta =
                 t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
             let (s, c) = math::sin_cosf(theta);
-            // Feature positions under the rotation, before the translation search.
+            self.rotated.clear();
+            self.rotated.extend(t.features.iter().map(|&(f, _)| {
+                let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
+                (
+                    nearest(c * x0 - s * y0 + t.origin[0]) as i32,
+                    nearest(s * x0 + c * y0 + t.origin[1]) as i32,
+                )
+            }));
             for dy in order(p.search_px) {
                 for dx in order(p.search_px) {
-                    let tx = t.pose.t[0] + dx as f32;
-                    let ty = t.pose.t[1] + dy as f32;
+                    let (ox, oy) = (tx0 + dx, ty0 + dy);
                     let (mut on_motion, mut colour, mut seen) = (0u32, 0u32, 0u32);
-                    for &(f, col) in &t.features {
-                        let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
-                        let x = c * x0 - s * y0 + t.origin[0] + tx;
-                        let y = s * x0 + c * y0 + t.origin[1] + ty;
-                        let (xi, yi) = (nearest(x), nearest(y));
-                        if xi < 0.0 || yi < 0.0 || xi >= w as f32 || yi >= h as f32 {
+                    for (&(rx, ry), &(_, col)) in self.rotated.iter().zip(&t.features) {
+                        let (xi, yi) = (rx + ox, ry + oy);
+                        if xi < 0 || yi < 0 || xi as usize >= w || yi as usize >= h {
                             continue;
                         }
                         let (xi, yi) = (xi as usize, yi as usize);
                         seen += 1;
-                        if self.motion[yi * w + xi] > 0 {
-                            on_motion += 1;
-                        }
-                        if let Some(q) = rgb.get(xi, yi) {
-                            let d = col
-                                .iter()
-                                .zip(q)
-                                .map(|(&a, b)| u32::from(a.abs_diff(b)))
-                                .sum::<u32>();
+                        on_motion += u32::from(self.motion[yi * w + xi] > 0);
+                        if let Some(q) = data.get(yi * stride + xi) {
+                            let d: u32 = (0..3).map(|ch| u32::from(col[ch].abs_diff(q[ch]))).sum();
                             colour += 3 * 255 - d;
                         }
                     }
                     // Features that left the image count as neither.
-                    let n = t.features.len().max(1) as f32;
                     let quality = 0.5 * on_motion as f32 / n
                         + 0.5 * colour as f32 / (3.0 * 255.0 * n)
                         - if seen == 0 { 1.0 } else { 0.0 };
@@ -575,7 +598,7 @@ impl MotionSegmenter {
                         best = (
                             quality,
                             Pose2 {
-                                t: [tx, ty],
+                                t: [ox as f32, oy as f32],
                                 theta_rad: theta,
                             },
                             unchanged,
@@ -602,8 +625,14 @@ impl MotionSegmenter {
             if Some(k) == except {
                 continue;
             }
-            warp_to_current(&self.templates[k], w, h, &mut self.warped);
-            let bbox = support_box(&self.warped, w, h);
+            warp_to_current(
+                &self.templates[k],
+                w,
+                h,
+                &mut self.warped,
+                &mut self.warped_box,
+            );
+            let bbox = support_box_in(&self.warped, w, self.warped_box);
             self.templates[k].bbox = bbox;
             mark_grown(
                 &self.warped,
@@ -630,6 +659,7 @@ impl MotionSegmenter {
                 0
             };
         }
+        self.drop_small_blobs();
         self.candidates.clear();
         let (mut sx, mut sy, mut count) = (0.0f64, 0.0f64, 0usize);
         for (i, &m) in self.scratch.iter().enumerate() {
@@ -658,17 +688,59 @@ impl MotionSegmenter {
             features.push(([x as f32, y as f32], colour));
         }
         let acc = self.scratch.clone();
+        let acc_box = support_box(&acc, w, h);
         self.templates.push(Template {
             label,
             origin: [(sx / count as f64) as f32, (sy / count as f64) as f32],
             pose: Pose2::default(),
             acc,
+            acc_box,
             features,
             moved: false,
             bbox: support_box(&self.scratch, w, h),
             created_frame: self.frame,
         });
         Some(label)
+    }
+
+    /// Clears the connected pieces (8-neighbours) of `scratch` smaller than
+    /// [`MotionParams::min_blob`]: what survived [`denoise`] by chance, which would otherwise
+    /// widen the new template's box to the whole image.
+    fn drop_small_blobs(&mut self) {
+        let (w, h) = self.dims();
+        let min = self.params.min_blob;
+        if min <= 1 {
+            return;
+        }
+        self.visited.fill(false);
+        for start in 0..w * h {
+            if self.scratch[start] == 0 || self.visited[start] {
+                continue;
+            }
+            self.visited[start] = true;
+            self.component.clear();
+            self.component.push(start as u32);
+            let mut head = 0;
+            while head < self.component.len() {
+                let i = self.component[head] as usize;
+                head += 1;
+                let (x, y) = (i % w, i / w);
+                for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let j = yy * w + xx;
+                        if self.scratch[j] > 0 && !self.visited[j] {
+                            self.visited[j] = true;
+                            self.component.push(j as u32);
+                        }
+                    }
+                }
+            }
+            if self.component.len() < min {
+                for &i in &self.component {
+                    self.scratch[i as usize] = 0;
+                }
+            }
+        }
     }
 
     /// An object whose motion starts gradually shows part of itself in its first frame and the
@@ -718,6 +790,7 @@ impl MotionSegmenter {
                 t.acc[j] = t.acc[j].max(m);
             }
         }
+        t.acc_box = support_box(&t.acc, w, h);
         true
     }
 
@@ -726,8 +799,14 @@ impl MotionSegmenter {
         let (w, h) = self.dims();
         // The other templates' motion is not this one's.
         self.explain(Some(k));
-        warp_to_current(&self.templates[k], w, h, &mut self.warped);
-        let bbox = support_box(&self.warped, w, h);
+        warp_to_current(
+            &self.templates[k],
+            w,
+            h,
+            &mut self.warped,
+            &mut self.warped_box,
+        );
+        let bbox = support_box_in(&self.warped, w, self.warped_box);
         // Area = support grown by grow_px: scratch marks it.
         self.scratch.fill(0);
         let g = self.params.grow_px;
@@ -759,9 +838,12 @@ impl MotionSegmenter {
                 let j = yr as usize * w + xr as usize;
                 let old = f32::from(t.acc[j]);
                 let new = f32::from(self.motion[i]);
-                t.acc[j] = nearest((1.0 - alpha) * old + alpha * new) as u8;
+                // Rounded down, so that evidence no longer seen decays to nothing and the
+                // template's support does not creep.
+                t.acc[j] = ((1.0 - alpha) * old + alpha * new) as u8;
             }
         }
+        t.acc_box = support_box(&t.acc, w, h);
     }
 
     /// Max-flow segmentation of every template (step 5).
@@ -772,8 +854,14 @@ impl MotionSegmenter {
         let p = self.params;
         let margin = p.grow_px + 2;
         for k in 0..self.templates.len() {
-            warp_to_current(&self.templates[k], w, h, &mut self.warped);
-            let bbox = support_box(&self.warped, w, h);
+            warp_to_current(
+                &self.templates[k],
+                w,
+                h,
+                &mut self.warped,
+                &mut self.warped_box,
+            );
+            let bbox = support_box_in(&self.warped, w, self.warped_box);
             self.templates[k].bbox = bbox;
             if bbox[0] >= bbox[2] {
                 continue;
@@ -889,11 +977,16 @@ fn order(r: i32) -> impl Iterator<Item = i32> {
 }
 
 /// The template's accumulated levels warped into the current frame (nearest neighbour).
-fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8]) {
-    out.fill(0);
+/// `out` must be zero outside `dirty`, the box the previous warp wrote; on return it holds the
+/// warp, zero outside the new `dirty`.
+fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8], dirty: &mut [usize; 4]) {
+    for y in dirty[1]..dirty[3] {
+        out[y * w + dirty[0]..y * w + dirty[2]].fill(0);
+    }
+    *dirty = [0; 4];
     let (s, c) = math::sin_cosf(-t.pose.theta_rad);
     // Only the current-frame box of the template-frame support (rotated) needs visiting.
-    let src = support_box(&t.acc, w, h);
+    let src = t.acc_box;
     if src[0] >= src[2] {
         return;
     }
@@ -918,6 +1011,9 @@ fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8]) {
     let clamp = |v: f32, max: usize| -> usize { v.max(0.0).min(max as f32) as usize };
     let (x0, y0) = (clamp(lo[0] - 1.0, w), clamp(lo[1] - 1.0, h));
     let (x1, y1) = (clamp(hi[0] + 2.0, w), clamp(hi[1] + 2.0, h));
+    if x0 < x1 && y0 < y1 {
+        *dirty = [x0, y0, x1, y1];
+    }
     for y in y0..y1 {
         for x in x0..x1 {
             let (u, v) = (
@@ -961,15 +1057,20 @@ fn grow_box(b: [usize; 4], r: usize, w: usize, h: usize) -> [usize; 4] {
 
 /// Bounding box `[x0, y0, x1, y1)` of the non-zero pixels; `[0, 0, 0, 0]` when none.
 fn support_box(img: &[u8], w: usize, h: usize) -> [usize; 4] {
+    support_box_in(img, w, [0, 0, w, h])
+}
+
+/// [`support_box`] of the part of `img` inside `region` (nothing is non-zero outside it).
+fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     let mut b = [usize::MAX, usize::MAX, 0, 0];
-    for y in 0..h {
-        let row = &img[y * w..(y + 1) * w];
+    for y in region[1]..region[3] {
+        let row = &img[y * w + region[0]..y * w + region[2]];
         let Some(first) = row.iter().position(|&v| v > 0) else {
             continue;
         };
         let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
-        b[0] = b[0].min(first);
-        b[2] = b[2].max(last + 1);
+        b[0] = b[0].min(first + region[0]);
+        b[2] = b[2].max(last + 1 + region[0]);
         b[1] = b[1].min(y);
         b[3] = y + 1;
     }
