@@ -528,6 +528,17 @@ impl MotionSegmenter {
         self.candidates = Vec::with_capacity(pixels);
         self.rotated = Vec::with_capacity(self.params.features);
         self.visited = vec![false; pixels];
+        // Size the max-flow buffers for the largest box (the whole image) once, so that the
+        // boxes of later frames, whatever their size, allocate nothing.
+        let grid = Grid {
+            width: w,
+            height: h,
+            connectivity: Connectivity::Four,
+            source: &self.source,
+            sink: &self.sink,
+            pairwise: Pairwise::Constant(0),
+        };
+        self.flow.build(&grid).map_err(MotionError::MaxFlow)?;
         self.component = Vec::with_capacity(pixels);
         Ok(())
     }

@@ -18,6 +18,7 @@ use vision_core::image::{ImageView, ImageViewMut};
 use vision_core::klt::{KltParams, KltTracker, Track};
 use vision_core::maxflow::{Connectivity, Grid, GridMaxFlow, MaxFlow, Pairwise};
 use vision_core::pixel_model::{buffer_len, Channels, Phase, PixelModel, PixelModelParams};
+use vision_core::templates::{MotionParams, MotionSegmenter};
 
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
@@ -28,6 +29,7 @@ fn main() {
     fixation_segmentation_allocates_nothing_per_frame();
     pixel_model_allocates_nothing();
     maxflow_allocates_nothing_once_sized();
+    motion_segmentation_allocates_nothing_per_frame();
     println!("alloc_free: ok");
 }
 
@@ -302,4 +304,59 @@ fn maxflow_allocates_nothing_once_sized() {
         per_frame[2..].iter().all(|&n| n == 0),
         "maxflow allocates once sized: {per_frame:?}"
     );
+}
+
+/// Paper 001's segmenter: once its template exists, a frame (motion, tracking, accumulation,
+/// max-flow) allocates nothing. Creating a template allocates its buffers, once.
+fn motion_segmentation_allocates_nothing_per_frame() {
+    let (w, h, side) = (96usize, 72usize, 20usize);
+    let background = common::to_u8(&common::texture(w, h, 7));
+    let frames: Vec<Vec<[u8; 3]>> = (0..40usize)
+        .map(|k| {
+            // Still while the noise is learned, then 2 px a frame to the right.
+            let x0 = 10 + 2 * k.saturating_sub(12);
+            (0..w * h)
+                .map(|i| {
+                    let (x, y) = (i % w, i / w);
+                    let v = if (x0..x0 + side).contains(&x) && (26..26 + side).contains(&y) {
+                        if ((x - x0) / 4 + (y - 26) / 4) % 2 == 0 {
+                            60
+                        } else {
+                            200
+                        }
+                    } else {
+                        90 + background[i] / 8
+                    };
+                    let v = v + ((i * 7 + k * 13) % 3) as u8;
+                    [v, v / 2 + 40, 255 - v]
+                })
+                .collect()
+        })
+        .collect();
+    let params = MotionParams {
+        t_manip: 100,
+        t_motion: 40,
+        ..MotionParams::for_image(w, h)
+    };
+    let mut seg = MotionSegmenter::new(params).unwrap();
+    let mut measured = 0;
+    for (k, f) in frames.iter().enumerate() {
+        let view = ImageView::new(w, h, w, f).unwrap();
+        if k < 20 {
+            seg.push(view).unwrap();
+            continue;
+        }
+        let region = Region::new(GLOBAL);
+        let report = seg.push(view).unwrap();
+        let stats = region.change();
+        assert!(report.created.is_none(), "frame {k}: {report:?}");
+        assert_eq!(
+            stats.allocations + stats.reallocations,
+            0,
+            "motion segmentation frame {k}: {stats:?}"
+        );
+        measured += 1;
+    }
+    assert_eq!(seg.template_count(), 1);
+    assert!(measured >= 15);
 }
