@@ -788,16 +788,9 @@ impl MotionSegmenter {
                 if m == 0 {
                     continue;
                 }
-                let (u, v) = (
-                    x as f32 - t.pose.t[0] - t.origin[0],
-                    y as f32 - t.pose.t[1] - t.origin[1],
-                );
-                let xr = nearest(c * u - s * v + t.origin[0]);
-                let yr = nearest(s * u + c * v + t.origin[1]);
-                if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+                let Some(j) = to_template(t, (s, c), x, y, w, h) else {
                     continue;
-                }
-                let j = yr as usize * w + xr as usize;
+                };
                 t.acc[j] = t.acc[j].max(m);
             }
         }
@@ -836,17 +829,9 @@ impl MotionSegmenter {
                 if self.scratch[i] == 0 || self.explained[i] {
                     continue;
                 }
-                // Current → template frame.
-                let (u, v) = (
-                    x as f32 - t.pose.t[0] - t.origin[0],
-                    y as f32 - t.pose.t[1] - t.origin[1],
-                );
-                let xr = nearest(c * u - s * v + t.origin[0]);
-                let yr = nearest(s * u + c * v + t.origin[1]);
-                if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+                let Some(j) = to_template(t, (s, c), x, y, w, h) else {
                     continue;
-                }
-                let j = yr as usize * w + xr as usize;
+                };
                 let old = f32::from(t.acc[j]);
                 let new = f32::from(self.motion[i]);
                 // Rounded down, so that evidence no longer seen decays to nothing and the
@@ -1027,18 +1012,35 @@ fn warp_to_current(t: &Template, w: usize, h: usize, out: &mut [u8], dirty: &mut
     }
     for y in y0..y1 {
         for x in x0..x1 {
-            let (u, v) = (
-                x as f32 - t.pose.t[0] - t.origin[0],
-                y as f32 - t.pose.t[1] - t.origin[1],
-            );
-            let xr = nearest(c * u - s * v + t.origin[0]);
-            let yr = nearest(s * u + c * v + t.origin[1]);
-            if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
-                continue;
+            if let Some(j) = to_template(t, (s, c), x, y, w, h) {
+                out[y * w + x] = t.acc[j];
             }
-            out[y * w + x] = t.acc[yr as usize * w + xr as usize];
         }
     }
+}
+
+/// Index in the template frame of current-frame pixel `(x, y)`, if inside the image; `sc` is
+/// `sin_cos(−θ)` of the template's pose.
+#[inline]
+fn to_template(
+    t: &Template,
+    sc: (f32, f32),
+    x: usize,
+    y: usize,
+    w: usize,
+    h: usize,
+) -> Option<usize> {
+    let (s, c) = sc;
+    let (u, v) = (
+        x as f32 - t.pose.t[0] - t.origin[0],
+        y as f32 - t.pose.t[1] - t.origin[1],
+    );
+    let xr = nearest(c * u - s * v + t.origin[0]);
+    let yr = nearest(s * u + c * v + t.origin[1]);
+    if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
+        return None;
+    }
+    Some(yr as usize * w + xr as usize)
 }
 
 /// `x` rounded to the nearest integer (halves up), as `f32`; without a libm call, so the inner
