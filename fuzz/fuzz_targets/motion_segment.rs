@@ -31,7 +31,7 @@ const MAX_OPS: usize = 60;
 /// Moving rectangles in a generated scene, at most.
 const MAX_RECTS: usize = 3;
 /// Largest weight `MotionParams::validate` accepts (`maxflow::MAX_PAIRWISE / 8`).
-const MAX_WEIGHT: i32 = vision_core::maxflow::MAX_PAIRWISE / 8;
+const MAX_WEIGHT: i32 = vision_core::maxflow::MAX_PAIRWISE / 16;
 /// Feature look-ups per template and frame (translations × rotations × features) above which a
 /// valid parameter set is not run: `validate` bounds `search_px` and `search_deg` but not the
 /// rotation step or the feature count, and a search of hours per frame tells libFuzzer nothing.
@@ -78,6 +78,8 @@ fn params(b: &mut Bytes<'_>) -> MotionParams {
             max_templates: usize::from(b.u16() % 512),
             min_neighbours: b.u8(),
             min_motion_share: raw_f32(b),
+            young_frames: u64::from(b.u8()),
+            min_blob: usize::from(b.u16()),
             seed: raw_u64(b),
         };
     }
@@ -117,6 +119,8 @@ fn params(b: &mut Bytes<'_>) -> MotionParams {
         },
         min_neighbours: b.below_or_eq(9) as u8,
         min_motion_share: f32_in(b, -0.1, 1.1),
+        young_frames: b.below_or_eq(4) as u64,
+        min_blob: b.below_or_eq(24),
         seed: raw_u64(b),
     }
 }
