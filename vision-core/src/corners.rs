@@ -170,6 +170,11 @@ pub struct CornerDetector {
     cell_next: Vec<u32>,
     quality_best: Vec<f32>,
     col_cell: Vec<u32>,
+    /// Non-maximum suppression: three rows of horizontal 3-maxima, their 3×3 maxima, and the
+    /// per-column score thresholds of the current row.
+    nms_rows: Vec<f32>,
+    nms_max: Vec<f32>,
+    thresholds: Vec<f32>,
     /// Size of the image the scores are of (`(0, 0)` before the first detection).
     scored: (usize, usize),
 }
@@ -467,37 +472,63 @@ impl CornerDetector {
         // Local maxima above the threshold, keyed by score relative to their cell's best
         // (positive f32 bits sort as integers) and index, so that sorting keys sorts by score.
         self.candidates.clear();
-        for y in 1..h - 1 {
-            let (r0, r1, r2) = (
-                &self.eig[(y - 1) * w..y * w],
-                &self.eig[y * w..(y + 1) * w],
-                &self.eig[(y + 1) * w..(y + 2) * w],
-            );
-            let mrow = mask.as_ref().and_then(|m| m.row(y));
-            let bests = &self.quality_best[row_base(y)..];
+        // Row y's 3-tap horizontal maxima in slot y % 3; a pixel is a local maximum when it is at
+        // least the largest of the three slots (the 3×3 maximum, itself included), which the
+        // loops below test without a branch per neighbour.
+        let hmax = |row: &[f32], out: &mut [f32]| {
             for x in 1..w - 1 {
+                out[x] = row[x - 1].max(row[x]).max(row[x + 1]);
+            }
+        };
+        self.nms_rows.resize(3 * w, 0.0);
+        self.nms_max.resize(w, 0.0);
+        self.thresholds.resize(w, 0.0);
+        for y in 0..2.min(h) {
+            let (row, slot) = (
+                &self.eig[y * w..(y + 1) * w],
+                &mut self.nms_rows[(y % 3) * w..(y % 3 + 1) * w],
+            );
+            hmax(row, slot);
+        }
+        let mut threshold_base = usize::MAX;
+        for y in 1..h - 1 {
+            {
+                let slot = ((y + 1) % 3) * w;
+                let row = &self.eig[(y + 1) * w..(y + 2) * w];
+                hmax(row, &mut self.nms_rows[slot..slot + w]);
+            }
+            let base = row_base(y);
+            if base != threshold_base {
+                // Per column: above the cell's quality level and the global floor.
+                let bests = &self.quality_best[base..];
+                for (t, &c) in self.thresholds.iter_mut().zip(&self.col_cell) {
+                    *t = (bests[c as usize] * self.params.quality_level).max(floor);
+                }
+                threshold_base = base;
+            }
+            let (a, rest) = self.nms_rows.split_at(w);
+            let (b, c) = rest.split_at(w);
+            for x in 1..w - 1 {
+                self.nms_max[x] = a[x].max(b[x]).max(c[x]);
+            }
+            let r1 = &self.eig[y * w..(y + 1) * w];
+            let mrow = mask.as_ref().and_then(|m| m.row(y));
+            let bests = &self.quality_best[base..];
+            for x in 1..w - 1 {
+                let v = r1[x];
+                // Scores come from integers and are never NaN.
+                if !((v > self.thresholds[x]) & (v >= self.nms_max[x])) {
+                    continue;
+                }
                 if mrow.is_some_and(|m| m[x] == 0) {
                     continue;
                 }
-                let v = r1[x];
-                let best = bests[self.col_cell[x] as usize];
-                // Scores come from integers and are never NaN.
-                if v <= best * self.params.quality_level || v <= floor {
-                    continue;
-                }
-                if v < r1[x - 1]
-                    || v < r1[x + 1]
-                    || v < r0[x - 1]
-                    || v < r0[x]
-                    || v < r0[x + 1]
-                    || v < r2[x - 1]
-                    || v < r2[x]
-                    || v < r2[x + 1]
-                {
-                    continue;
-                }
                 let idx = (y * w + x) as u32;
-                let key = if local { v / best } else { v };
+                let key = if local {
+                    v / bests[self.col_cell[x] as usize]
+                } else {
+                    v
+                };
                 // Ties: the lower index first (the inverted index sorts descending with the score).
                 self.candidates
                     .push((u64::from(key.to_bits()) << 32) | u64::from(!idx));
