@@ -340,6 +340,11 @@ pub struct MotionSegmenter {
     candidates: Vec<u32>,
     /// Rounded rotated feature positions of the template being tracked.
     rotated: Vec<(i32, i32)>,
+    /// Per translation of the search window: features on motion, colour similarity, features
+    /// inside the image.
+    score_motion: Vec<u32>,
+    score_colour: Vec<u32>,
+    score_seen: Vec<u32>,
     /// Flood-fill scratch of [`Self::drop_small_blobs`].
     visited: Vec<bool>,
     component: Vec<u32>,
@@ -375,6 +380,9 @@ impl MotionSegmenter {
             cut: Vec::new(),
             candidates: Vec::new(),
             rotated: Vec::new(),
+            score_motion: Vec::new(),
+            score_colour: Vec::new(),
+            score_seen: Vec::new(),
             visited: Vec::new(),
             component: Vec::new(),
         })
@@ -527,6 +535,10 @@ impl MotionSegmenter {
         self.cut = vec![0; pixels];
         self.candidates = Vec::with_capacity(pixels);
         self.rotated = Vec::with_capacity(self.params.features);
+        let side = (2 * self.params.search_px + 1) as usize;
+        self.score_motion = Vec::with_capacity(side * side);
+        self.score_colour = Vec::with_capacity(side * side);
+        self.score_seen = Vec::with_capacity(side * side);
         self.visited = vec![false; pixels];
         // Size the max-flow buffers for the largest box (the whole image) once, so that the
         // boxes of later frames, whatever their size, allocate nothing.
@@ -583,23 +595,58 @@ impl MotionSegmenter {
                     nearest(s * x0 + c * y0 + t.origin[1]) as i32,
                 )
             }));
-            for dy in order(p.search_px) {
-                for dx in order(p.search_px) {
-                    let (ox, oy) = (tx0 + dx, ty0 + dy);
-                    let (mut on_motion, mut colour, mut seen) = (0u32, 0u32, 0u32);
-                    for (&(rx, ry), &(_, col)) in self.rotated.iter().zip(&t.features) {
-                        let (xi, yi) = (rx + ox, ry + oy);
-                        if xi < 0 || yi < 0 || xi as usize >= w || yi as usize >= h {
-                            continue;
-                        }
-                        let (xi, yi) = (xi as usize, yi as usize);
-                        seen += 1;
-                        on_motion += u32::from(self.motion[yi * w + xi] > 0);
-                        if let Some(q) = data.get(yi * stride + xi) {
-                            let d: u32 = (0..3).map(|ch| u32::from(col[ch].abs_diff(q[ch]))).sum();
-                            colour += 3 * 255 - d;
-                        }
+            // Scores of every translation at once: each feature adds its row of the search
+            // window (contiguous pixels, so the sums vectorise), then the translations are
+            // ranked in the search order.
+            let r = p.search_px;
+            let side = (2 * r + 1) as usize;
+            for v in [
+                &mut self.score_motion,
+                &mut self.score_colour,
+                &mut self.score_seen,
+            ] {
+                v.clear();
+                v.resize(side * side, 0);
+            }
+            for (&(rx, ry), &(_, col)) in self.rotated.iter().zip(&t.features) {
+                let (fx, fy) = (rx + tx0, ry + ty0);
+                // Offsets that keep the feature inside the image.
+                let dx0 = (-r).max(-fx);
+                let dx1 = r.min(w as i32 - 1 - fx);
+                if dx0 > dx1 {
+                    continue;
+                }
+                let len = (dx1 - dx0 + 1) as usize;
+                for dy in (-r).max(-fy)..=r.min(h as i32 - 1 - fy) {
+                    let (yi, x0) = ((fy + dy) as usize, (fx + dx0) as usize);
+                    let at = (dy + r) as usize * side + (dx0 + r) as usize;
+                    let motion = &self.motion[yi * w + x0..yi * w + x0 + len];
+                    let pixels = &data[yi * stride + x0..yi * stride + x0 + len];
+                    let m = &mut self.score_motion[at..at + len];
+                    for (acc, &v) in m.iter_mut().zip(motion) {
+                        *acc += u32::from(v > 0);
                     }
+                    let c = &mut self.score_colour[at..at + len];
+                    for (acc, q) in c.iter_mut().zip(pixels) {
+                        let d = u32::from(col[0].abs_diff(q[0]))
+                            + u32::from(col[1].abs_diff(q[1]))
+                            + u32::from(col[2].abs_diff(q[2]));
+                        *acc += 3 * 255 - d;
+                    }
+                    for acc in &mut self.score_seen[at..at + len] {
+                        *acc += 1;
+                    }
+                }
+            }
+            for dy in order(r) {
+                for dx in order(r) {
+                    let (ox, oy) = (tx0 + dx, ty0 + dy);
+                    let j = (dy + r) as usize * side + (dx + r) as usize;
+                    let (on_motion, colour, seen) = (
+                        self.score_motion[j],
+                        self.score_colour[j],
+                        self.score_seen[j],
+                    );
                     // Features that left the image count as neither.
                     let quality = 0.5 * on_motion as f32 / n
                         + 0.5 * colour as f32 / (3.0 * 255.0 * n)
