@@ -769,19 +769,22 @@ fn is_psd<const N: usize>(cov: &SMatrix<f64, N, N>) -> bool {
         }
         largest = largest.max(d);
     }
+    // With all variances zero, PSD means the zero matrix: |c_ij| ≤ √(c_ii c_jj) = 0, and there
+    // is no scale on which another entry would be negligible.
+    if largest == 0.0 {
+        return cov.iter().all(|&v| v == 0.0);
+    }
     // Entries are divided by the largest variance first (no underflow with subnormal ones),
     // and a zero variance is scaled as if it were the tolerance: PSD then needs its covariances
     // to be negligible on the scale of the others (a covariance of 5e-324 beside variances of
-    // 1e-321 is not). With all variances zero, the rows stay unscaled.
-    let unit = if largest > 0.0 { largest } else { 1.0 };
+    // 1e-321 is not).
+    let unit = largest;
     for i in 0..N {
         let d = cov[(i, i)] / unit;
         inv_std[i] = if d > 0.0 {
             1.0 / math::sqrt(d)
-        } else if largest > 0.0 {
-            1.0 / math::sqrt(PSD_REL_TOL)
         } else {
-            1.0
+            1.0 / math::sqrt(PSD_REL_TOL)
         };
     }
     let mut corr = SMatrix::<f64, N, N>::identity() * PSD_REL_TOL;
@@ -1006,6 +1009,21 @@ mod tests {
             cov[(2, i)] = 0.0;
         }
         assert_eq!(super::validate_covariance(&cov), Ok(()));
+    }
+
+    /// Fuzz finding (ekf_update): all variances zero but a covariance of 3.6e-308 between two
+    /// states is indefinite (eigenvalue −3.6e-308), and was accepted because with no variance to
+    /// scale by, the covariance looked negligible next to the tolerance.
+    #[test]
+    fn zero_variances_with_a_covariance_are_not_psd() {
+        let mut cov = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+        assert_eq!(super::validate_covariance(&cov), Ok(()));
+        cov[(1, 4)] = 3.615_745_020_074_202e-308;
+        cov[(4, 1)] = cov[(1, 4)];
+        assert_eq!(
+            super::validate_covariance(&cov),
+            Err(super::EkfError::NotPositiveDefinite { dim: 6 })
+        );
     }
 
     extern crate std;
