@@ -650,11 +650,15 @@ impl SegmentGrid {
         }
         let (w, h) = (hi[0] - lo[0], hi[1] - lo[1]);
         let target_cells = (self.boxes.len() as f64 * CELLS_PER_EDGE).max(1.0);
+        // No more than `target_cells` cells along either side: a thin, long cloud (one side
+        // many orders below the other) would otherwise get a cell far below its long side's
+        // share, and a segment along it millions of cells (fuzz finding, a 10 s timeout).
         let cell = if w > 0.0 && h > 0.0 {
             (w * h / target_cells).sqrt()
         } else {
-            w.max(h) / target_cells
-        };
+            0.0
+        }
+        .max(w.max(h) / target_cells);
         if !(cell > 0.0 && cell.is_finite()) {
             // Every endpoint at one spot: one cell, the brute-force check.
             return GridFrame {
@@ -730,6 +734,10 @@ impl SegmentGrid {
                 let (c0, c1) = (frame.index(x_lo - margin, 0), frame.index(x_hi + margin, 0));
                 for c in c0..=c1 {
                     self.spans.push((r * frame.cols as u32 + c, s as u32));
+                }
+                // Give up on this grid as soon as it is over budget, not after the segment.
+                if self.spans.len() > budget && !single {
+                    return false;
                 }
             }
             if self.spans.len() > budget && !single {
@@ -1067,6 +1075,24 @@ mod tests {
                     *p = [x, y];
                 }
             }
+            grid_equals_oracle(&at_t, &at_t1);
+        }
+    }
+
+    /// Fuzz finding (feature_graph, a 10 s timeout): a cloud far longer than it is wide gave the
+    /// segment grid cells sized for its area, so a segment along it spanned millions of cells.
+    /// Such clouds are listed within the cell budget and agree with the oracle.
+    #[test]
+    fn thin_long_clouds_agree_with_the_oracle() {
+        for spread in [1e-3f32, 1e-6, 0.0] {
+            let at_t: Vec<[f32; 2]> = (0..40)
+                .map(|i| [i as f32 * 2.5e5, (i % 3) as f32 * spread])
+                .collect();
+            let at_t1: Vec<[f32; 2]> = at_t
+                .iter()
+                .enumerate()
+                .map(|(i, p)| [p[0] + if i % 7 == 0 { 4e5 } else { 1.0 }, p[1] + spread])
+                .collect();
             grid_equals_oracle(&at_t, &at_t1);
         }
     }
