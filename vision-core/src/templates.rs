@@ -692,12 +692,13 @@ impl MotionSegmenter {
             );
             let bbox = support_box_in(&self.warped, w, self.warped_box);
             self.templates[k].bbox = bbox;
-            mark_grown(
+            dilate_into(
                 &self.warped,
                 w,
                 h,
                 bbox,
                 self.params.grow_px,
+                true,
                 &mut self.explained,
             );
         }
@@ -866,7 +867,7 @@ impl MotionSegmenter {
         }
         let (x0, y0) = (bbox[0].saturating_sub(g), bbox[1].saturating_sub(g));
         let (x1, y1) = ((bbox[2] + g).min(w), (bbox[3] + g).min(h));
-        dilate_into(&self.warped, w, h, bbox, g, &mut self.scratch);
+        dilate_into(&self.warped, w, h, bbox, g, 1u8, &mut self.scratch);
         let alpha = self.params.alpha;
         let t = &mut self.templates[k];
         let (s, c) = math::sin_cosf(-t.pose.theta_rad);
@@ -1141,38 +1142,24 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     }
 }
 
-/// Marks every pixel within Chebyshev distance `g` of a non-zero pixel of `img` inside `bbox`.
-fn mark_grown(img: &[u8], w: usize, h: usize, bbox: [usize; 4], g: usize, out: &mut [bool]) {
-    if bbox[0] >= bbox[2] {
-        return;
-    }
-    for y in bbox[1]..bbox[3] {
-        for x in bbox[0]..bbox[2] {
-            if img[y * w + x] == 0 {
-                continue;
-            }
-            for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
-                let row = &mut out[yy * w..(yy + 1) * w];
-                for v in &mut row[x.saturating_sub(g)..(x + g + 1).min(w)] {
-                    *v = true;
-                }
-            }
-        }
-    }
-}
-
-/// Sets to 1 every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of `img`
-/// (only pixels of `img` inside `bbox` are visited).
-fn dilate_into(img: &[u8], w: usize, h: usize, bbox: [usize; 4], g: usize, out: &mut [u8]) {
+/// Sets to `mark` every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of
+/// `img` (only pixels of `img` inside `bbox` are visited).
+fn dilate_into<T: Copy>(
+    img: &[u8],
+    w: usize,
+    h: usize,
+    bbox: [usize; 4],
+    g: usize,
+    mark: T,
+    out: &mut [T],
+) {
     for y in bbox[1]..bbox[3].min(h) {
         for x in bbox[0]..bbox[2].min(w) {
             if img[y * w + x] == 0 {
                 continue;
             }
             for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
-                for v in &mut out[yy * w + x.saturating_sub(g)..yy * w + (x + g + 1).min(w)] {
-                    *v = 1;
-                }
+                out[yy * w + x.saturating_sub(g)..yy * w + (x + g + 1).min(w)].fill(mark);
             }
         }
     }

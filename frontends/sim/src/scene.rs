@@ -946,6 +946,28 @@ fn child(
 
 /// A body on a free joint (parent: the scenery) following `poses`: `[t, world-frame
 /// displacement]` keyframes, each displacement turned into the twist `log(D)` of the free joint.
+/// The top-view scenes' manipulator: a checkered cylinder 6 cm across and 10 cm tall, on a free
+/// joint following `poses`.
+fn finger(pose: Pose, poses: &[(f64, Se3)]) -> Body {
+    pushed(
+        "finger",
+        pose,
+        poses,
+        vec![shape(
+            Primitive::Cylinder {
+                radius: 0.03,
+                height: 0.1,
+            },
+            [0.0, 0.0, 0.0],
+            &Texture::Checker {
+                a: [30, 30, 30],
+                b: [230, 120, 30],
+                cell_m: 0.015,
+            },
+        )],
+    )
+}
+
 fn pushed(name: &str, pose: Pose, poses: &[(f64, Se3)], shapes: Vec<Shape>) -> Body {
     let free_keyframes = poses
         .iter()
@@ -1828,8 +1850,7 @@ impl Scene {
     pub fn pusher() -> Self {
         let still = Se3::IDENTITY;
         let shift = |x: f64, y: f64| Se3::from_translation(Vector3::new(x, y, 0.0));
-        let finger = pushed(
-            "finger",
+        let finger = finger(
             Pose::from_translation([-0.2, -0.25, 0.06]),
             &[
                 (0.0, still),
@@ -1842,18 +1863,6 @@ impl Scene {
                 (9.0, shift(0.46, 0.2)),
                 (10.0, shift(0.34, 0.2)),
             ],
-            vec![shape(
-                Primitive::Cylinder {
-                    radius: 0.03,
-                    height: 0.1,
-                },
-                [0.0, 0.0, 0.0],
-                &Texture::Checker {
-                    a: [30, 30, 30],
-                    b: [230, 120, 30],
-                    cell_m: 0.015,
-                },
-            )],
         );
         let block = pushed(
             "block",
@@ -1906,8 +1915,7 @@ impl Scene {
         let shift = |x: f64, y: f64| Se3::from_translation(Vector3::new(x, y, 0.0));
         // The finger's front (radius 3 cm) reaches A's back face (y = −0.17) at 1.8 s; A's front
         // face (y = −0.07 + 0.2) reaches B's back face (y = 0.17 − 0.04) at 5 s.
-        let finger = pushed(
-            "finger",
+        let finger = finger(
             Pose::from_translation([0.0, -0.31, 0.06]),
             &[
                 (0.0, still),
@@ -1918,18 +1926,6 @@ impl Scene {
                 (6.5, shift(0.0, 0.31)),
                 (8.0, shift(0.0, 0.16)),
             ],
-            vec![shape(
-                Primitive::Cylinder {
-                    radius: 0.03,
-                    height: 0.1,
-                },
-                [0.0, 0.0, 0.0],
-                &Texture::Checker {
-                    a: [30, 30, 30],
-                    b: [230, 120, 30],
-                    cell_m: 0.015,
-                },
-            )],
         );
         let box_a = pushed(
             "box-a",
