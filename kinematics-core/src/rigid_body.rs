@@ -153,8 +153,15 @@ impl Default for RigidBodyParams {
 /// Noise model of a 3-D feature measured by an RGB-D camera.
 ///
 /// The paper sets the covariance proportional to depth² and inversely proportional to the tracking
-/// score. This model is isotropic: `σ = (sigma_floor_m + sigma_per_m2 · z²) / quality`, with the
-/// quality clamped to `[min_quality, 1]`.
+/// score, isotropic: `σ = (sigma_floor_m + sigma_per_m2 · z²) / quality`, with the quality clamped
+/// to `[min_quality, 1]` ([`FeatureNoise::covariance`]).
+///
+/// An RGB-D feature is not isotropic, though: its depth error moves it along the viewing ray,
+/// while across the ray it is only as uncertain as the tracked pixel, `z · σ_px / f` — at half a
+/// metre a tenth of a pixel is a tenth of a millimetre, against a millimetre or more of depth
+/// noise. With [`FeatureNoise::lateral_sigma_px`] set, [`FeatureNoise::covariance_along`] gives
+/// that ray-aligned covariance: the paper's σ along the ray, the pixel's across it. Bodies then
+/// see the precise image motion for what it is, and small motions stand out of the noise sooner.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FeatureNoise {
     /// Depth-independent part of σ (m), from pixel tracking noise (default 0.001).
@@ -163,6 +170,16 @@ pub struct FeatureNoise {
     pub sigma_per_m2: f64,
     /// Lower clamp on the tracking quality (default 0.1).
     pub min_quality: f64,
+    /// Standard deviation (px) of a tracked position across the viewing ray, tracking drift
+    /// included, for the ray-aligned model of [`FeatureNoise::covariance_along`]; `None` (the
+    /// default) keeps the paper's isotropic model there too.
+    ///
+    /// Experimental, hence off: with `Some(0.7)` the whole KLT pipeline finds the book's cover
+    /// sooner and the door, drawer, umbrella and cabinet axes and values come out tighter, but a
+    /// door turning away from the camera loses its features (their drift no longer fits the
+    /// tight lateral σ) and arm2's first link is mistaken; the rigid-body gates need to learn
+    /// that drift first.
+    pub lateral_sigma_px: Option<f64>,
 }
 
 impl Default for FeatureNoise {
@@ -171,26 +188,70 @@ impl Default for FeatureNoise {
             sigma_floor_m: 0.001,
             sigma_per_m2: 0.0029,
             min_quality: 0.1,
+            lateral_sigma_px: None,
         }
     }
 }
 
 impl FeatureNoise {
-    /// Covariance of a feature at depth `depth_m` tracked with `quality ∈ (0, 1]` (1 = perfect).
-    #[must_use]
-    pub fn covariance(&self, depth_m: f64, quality: f64) -> Matrix3<f64> {
-        let q = if quality.is_finite() {
+    fn quality(&self, quality: f64) -> f64 {
+        if quality.is_finite() {
             quality.clamp(self.min_quality, 1.0)
         } else {
             self.min_quality
-        };
+        }
+    }
+
+    fn depth_sigma(&self, depth_m: f64) -> f64 {
         let z = if depth_m.is_finite() {
             depth_m.abs()
         } else {
             0.0
         };
-        let sigma = (self.sigma_floor_m + self.sigma_per_m2 * z * z) / q;
+        self.sigma_floor_m + self.sigma_per_m2 * z * z
+    }
+
+    /// Isotropic covariance of a feature at depth `depth_m` tracked with `quality ∈ (0, 1]`
+    /// (1 = perfect): the paper's model.
+    #[must_use]
+    pub fn covariance(&self, depth_m: f64, quality: f64) -> Matrix3<f64> {
+        let sigma = self.depth_sigma(depth_m) / self.quality(quality);
         Matrix3::identity() * (sigma * sigma)
+    }
+
+    /// Covariance of a feature at `point` (camera frame, m; the camera centre at the origin)
+    /// tracked with `quality` by a camera of focal length `focal_px`: along the viewing ray the
+    /// isotropic model's σ, across it `z · lateral_sigma_px / focal_px / quality`, never more than
+    /// along it. Without [`FeatureNoise::lateral_sigma_px`], a degenerate point (at the origin,
+    /// not finite) or a focal length that is not positive, the isotropic
+    /// [`FeatureNoise::covariance`] at the point's depth.
+    #[must_use]
+    pub fn covariance_along(
+        &self,
+        point: &Vector3<f64>,
+        quality: f64,
+        focal_px: f64,
+    ) -> Matrix3<f64> {
+        let iso = || self.covariance(point.z, quality);
+        let Some(px) = self.lateral_sigma_px else {
+            return iso();
+        };
+        let range = point.norm();
+        let usable = range.is_finite()
+            && range > 0.0
+            && focal_px.is_finite()
+            && focal_px > 0.0
+            && px.is_finite()
+            && px >= 0.0;
+        if !usable {
+            return iso();
+        }
+        let q = self.quality(quality);
+        let along = self.depth_sigma(point.z) / q;
+        let across = (point.z.abs() * px / focal_px / q).min(along);
+        let ray = point / range;
+        let rr = ray * ray.transpose();
+        rr * (along * along) + (Matrix3::identity() - rr) * (across * across)
     }
 }
 
@@ -1183,6 +1244,36 @@ mod tests {
         // Bad inputs give a finite, conservative covariance instead of NaN.
         assert!(s(f64::NAN, f64::NAN).is_finite());
         assert_eq!(s(1.0, 0.0), s(1.0, n.min_quality));
+    }
+
+    #[test]
+    fn ray_aligned_noise_is_the_depth_sigma_along_the_ray_and_the_pixel_across_it() {
+        let iso = FeatureNoise::default();
+        let p = Vector3::new(0.2, -0.1, 0.8);
+        // Without a lateral σ the model stays the paper's isotropic one.
+        assert_eq!(
+            iso.covariance_along(&p, 0.7, 525.0),
+            iso.covariance(0.8, 0.7)
+        );
+        let n = FeatureNoise {
+            lateral_sigma_px: Some(0.25),
+            ..iso
+        };
+        let (q, f) = (0.5, 525.0);
+        let c = n.covariance_along(&p, q, f);
+        let ray = p / p.norm();
+        let along = (ray.transpose() * c * ray)[(0, 0)].sqrt();
+        assert!((along - iso.covariance(0.8, q)[(0, 0)].sqrt()).abs() < 1e-12);
+        let across_dir = ray.cross(&Vector3::x()).try_normalize(1e-12).unwrap();
+        let across = (across_dir.transpose() * c * across_dir)[(0, 0)].sqrt();
+        assert!((across - 0.8 * 0.25 / f / q).abs() < 1e-12, "{across}");
+        assert!((c - c.transpose()).norm() < 1e-18);
+        assert!(c.cholesky().is_some());
+        // Degenerate inputs fall back to the isotropic model, never NaN.
+        for bad in [Vector3::zeros(), Vector3::new(f64::NAN, 0.0, 1.0)] {
+            assert!(n.covariance_along(&bad, q, f).iter().all(|x| x.is_finite()));
+        }
+        assert_eq!(n.covariance_along(&p, q, 0.0), n.covariance(0.8, q));
     }
 
     #[test]

@@ -62,7 +62,8 @@ impl core::fmt::Display for DepthReject {
 
 /// The 3-D feature (camera frame, m) at sub-pixel `(u, v)` with tracking `quality ∈ (0, 1]`:
 /// depth interpolated bilinearly from the four pixels around `(u, v)`, the window around it
-/// free of discontinuities, covariance from [`FeatureNoise`].
+/// free of discontinuities, covariance from [`FeatureNoise::covariance_along`] (isotropic unless
+/// the noise model has a lateral σ).
 ///
 /// # Errors
 /// [`DepthReject`].
@@ -123,7 +124,10 @@ pub fn feature_from_depth(
     let p = camera
         .unproject(u, v, z)
         .map_err(|_| DepthReject::OutOfRange)?;
-    Ok((Vector3::from(p), params.noise.covariance(z, quality)))
+    let p = Vector3::from(p);
+    let [fx, fy, _, _] = camera.intrinsics();
+    let cov = params.noise.covariance_along(&p, quality, 0.5 * (fx + fy));
+    Ok((p, cov))
 }
 
 /// Marks in `out` (resized to the image, row-major) where features may be: 1 = at least
