@@ -284,7 +284,9 @@ impl KinematicModel {
     }
 
     /// Every pair (once both references are known) with its probabilities and the estimate of
-    /// its most likely type.
+    /// its most likely type, up to the latest update: a pair whose bodies were not measured
+    /// since its last step reports its joint value predicted over the gap, with the grown
+    /// uncertainty.
     pub fn joints(&self) -> impl Iterator<Item = JointSummary> + '_ {
         self.pairs.iter().filter_map(|p| {
             let filters = p.filters.as_ref()?;
@@ -294,7 +296,8 @@ impl KinematicModel {
                 child: p.child,
                 kind,
                 probabilities: filters.probabilities(),
-                estimate: filters.estimate(kind),
+                // Up to now: a pair not measured lately has its estimate predicted over the gap.
+                estimate: filters.estimate_ahead(kind, p.pending_dt),
                 frames: filters.frames(),
             })
         })
@@ -489,6 +492,52 @@ mod tests {
         assert!(
             model.predict_child(1, 2, &Se3::IDENTITY, DT).is_none(),
             "disconnected"
+        );
+    }
+
+    /// A door that goes unobserved while it turns: the model's report moves its value on at
+    /// the estimated rate and widens its uncertainty, instead of holding the last value with the
+    /// confidence it had when last seen.
+    #[test]
+    fn an_unobserved_joint_is_reported_predicted_with_growing_uncertainty() {
+        let axis = Vector3::new(0.0, 1.0, 0.0);
+        let hinge = Vector3::new(-0.3, 0.0, 1.5);
+        let centres = [Vector3::new(0.0, 0.0, 1.6), Vector3::new(-0.1, -0.2, 1.45)];
+        // Still turning at the end of the run (half-way along its smoothstep).
+        let mut model = run(&centres, |t| {
+            let door = rotation_about(axis, hinge, smooth(t, 0.0, 2.0 * FRAMES as f64 * DT));
+            alloc::vec![Se3::IDENTITY, door]
+        });
+        let report = |m: &KinematicModel| m.joints().find(|j| j.child == 1).unwrap();
+        let seen = report(&model);
+        assert_eq!(seen.kind, JointKind::Revolute);
+        assert!(seen.estimate.rate > 0.1, "rate {}", seen.estimate.rate);
+        let gap = 1.0;
+        for _ in 0..30 {
+            let env = BodyMeasurement {
+                pose: Se3::IDENTITY,
+                cov: Matrix6::identity() * 1e-8,
+            };
+            model.update(gap / 30.0, &[(0, env)]).unwrap();
+        }
+        let unseen = report(&model);
+        let moved = unseen.estimate.value - seen.estimate.value;
+        assert!(
+            (moved - seen.estimate.rate * gap).abs() < 1e-9,
+            "moved {moved}, rate {}",
+            seen.estimate.rate
+        );
+        assert!(
+            unseen.estimate.value_std > 2.0 * seen.estimate.value_std,
+            "std {} then {}",
+            seen.estimate.value_std,
+            unseen.estimate.value_std
+        );
+        // The filters themselves are untouched: one new measurement resumes from them.
+        let pair = model.pair(0, 1).unwrap();
+        assert_eq!(
+            pair.estimate(JointKind::Revolute).value,
+            seen.estimate.value
         );
     }
 

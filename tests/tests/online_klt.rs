@@ -254,11 +254,12 @@ fn assert_calibrated(scene: &str, r: &Report) {
 }
 
 /// Issue 5 asks for a revolute book from 0.5 s of motion on and axis < 2°, point < 1 cm from
-/// 1 s on. On this scene (the cover opens at 12°/s, a point 10 cm from the spine moves 1 cm in
-/// the first 0.5 s, about the noise-limited gate) the body is found 1.0 s and classified 1.3 s
-/// after the motion starts; the test holds the measured latency, with a margin, until that
-/// improves.
-const BOOK_REVOLUTE_AFTER_S: f64 = 1.5;
+/// 1 s on. On this scene the cover starts from rest along a smoothstep, so after 0.5 s it has
+/// turned 1.7° and its far edge has moved 6 mm, a few times the depth noise of one feature; the
+/// body is found 1.0 s and classified 1.2 s after the motion starts (1.3 s before a pair found
+/// moving stopped scoring its first measurement). The test holds the measured latency, with a
+/// margin, until that improves.
+const BOOK_REVOLUTE_AFTER_S: f64 = 1.35;
 /// See [`BOOK_REVOLUTE_AFTER_S`]: the issue's tolerances, held from this long after the motion
 /// starts (the issue: 1 s).
 const BOOK_ACCURATE_AFTER_S: f64 = 2.0;

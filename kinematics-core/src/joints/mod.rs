@@ -457,6 +457,7 @@ pub struct JointPair {
     parent_reference_cov: Matrix6<f64>,
     rest_offset: Option<RestOffset>,
     rest_frozen: bool,
+    born_moving: bool,
     slack: Matrix6<f64>,
 }
 
@@ -481,6 +482,7 @@ impl JointPair {
             parent_reference_cov: Matrix6::zeros(),
             rest_offset: None,
             rest_frozen: false,
+            born_moving: false,
             slack: params.slack_cov(&finite_or_origin(reference_point)),
         }
     }
@@ -512,10 +514,12 @@ impl JointPair {
 
     /// For a pair whose relative motion has already begun at its first measurement (a body
     /// found once it moved): no rest offset is learnt from the first frames, which are not at
-    /// rest. Call before the first step.
+    /// rest, and the first measurement sets the models up without scoring them. Call before
+    /// the first step.
     #[must_use]
     pub fn moving_from_start(mut self) -> Self {
         self.rest_frozen = true;
+        self.born_moving = true;
         self
     }
 
@@ -592,10 +596,17 @@ impl JointPair {
         let ll = [rigid_ll, prismatic_ll, revolute_ll, disconnected_ll];
         self.rest_offset = rest_offset;
         self.rest_frozen = rest_frozen;
-        let best = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let lambda = self.selection.forgetting.clamp(0.0, 1.0);
-        for (e, l) in self.log_evidence.iter_mut().zip(ll) {
-            *e = lambda * *e + l.max(best - self.selection.outlier_nats);
+        // A pair found once it had moved sets every model up from its first measurement (the
+        // displacement since rest) and scores none: it already refutes "rigid since rest", but
+        // scoring it would weigh the rigid model's tight prior against the joints' broad axis
+        // priors — a head start for rigid that the motion then needs many frames to undo.
+        let scored = !(self.frames == 0 && self.born_moving);
+        if scored {
+            let best = ll.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            let lambda = self.selection.forgetting.clamp(0.0, 1.0);
+            for (e, l) in self.log_evidence.iter_mut().zip(ll) {
+                *e = lambda * *e + l.max(best - self.selection.outlier_nats);
+            }
         }
         self.frames += 1;
         Ok(self.probabilities())
@@ -654,10 +665,18 @@ impl JointPair {
     /// The estimate of the filter of `kind`.
     #[must_use]
     pub fn estimate(&self, kind: JointKind) -> JointEstimate {
+        self.estimate_ahead(kind, 0.0)
+    }
+
+    /// The estimate of the filter of `kind` predicted `dt_secs` past the pair's last step (a
+    /// pair whose bodies went unobserved): the joint value moves on at its rate and its
+    /// uncertainty grows, instead of standing still with the confidence it had when last seen.
+    #[must_use]
+    pub fn estimate_ahead(&self, kind: JointKind, dt_secs: f64) -> JointEstimate {
         let mut e = match kind {
             JointKind::Rigid => self.rigid.estimate(),
-            JointKind::Prismatic => self.prismatic.estimate(),
-            JointKind::Revolute => self.revolute.estimate(),
+            JointKind::Prismatic => self.prismatic.estimate_ahead(dt_secs),
+            JointKind::Revolute => self.revolute.estimate_ahead(dt_secs),
             JointKind::Disconnected => self.disconnected.estimate(),
         };
         // The axis is expressed in the parent's frame at the reference time, itself uncertain.
@@ -899,6 +918,49 @@ mod tests {
             );
         }
         assert!(pair.step(1.0 / 30.0, &m).is_ok());
+    }
+
+    /// A pair found moving: its first measurement (the displacement since rest) sets the models
+    /// up but scores none, so a revolute motion that goes on is revolute within a few frames
+    /// instead of first losing to a rigid model that absorbed the displacement.
+    #[test]
+    fn a_pair_found_moving_scores_from_its_second_measurement() {
+        let axis = Vector3::new(0.0, 0.0, 1.0);
+        let point = Vector3::new(0.1, 0.0, 0.5);
+        let at = |q: f64| {
+            let r = Se3::exp(&crate::se3::Twist::new(axis * q, Vector3::zeros()));
+            RelativeMotion {
+                pose: Se3::from_translation(point) * r * Se3::from_translation(-point),
+                cov: Matrix6::identity() * 1e-6,
+            }
+        };
+        let mut pair = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            point + Vector3::new(0.1, 0.0, 0.0),
+        )
+        .moving_from_start();
+        let p = pair.step(1.0, &at(0.1)).unwrap();
+        assert_eq!(p, [0.25; 4], "the first measurement scores no model");
+        assert_eq!(pair.log_evidence(), [0.0; 4]);
+        for k in 1..=5 {
+            pair.step(1.0 / 30.0, &at(0.1 + 0.01 * f64::from(k)))
+                .unwrap();
+        }
+        assert_eq!(
+            pair.most_likely(),
+            JointKind::Revolute,
+            "{:?}",
+            pair.probabilities()
+        );
+        // A pair formed at rest scores its first measurement as usual.
+        let mut rest = JointPair::new(
+            JointParams::default(),
+            SelectionParams::default(),
+            Vector3::zeros(),
+        );
+        rest.step(1.0 / 30.0, &at(0.0)).unwrap();
+        assert_ne!(rest.log_evidence(), [0.0; 4]);
     }
 
     /// Fuzz finding: an absurd but finite motion left NaN in the pair.

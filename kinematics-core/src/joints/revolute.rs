@@ -211,6 +211,24 @@ impl RevoluteFilter {
             cov: h * cov * h.transpose(),
         })
     }
+    /// The estimate predicted `dt_secs` past the last measurement (constant rate, the value's
+    /// variance grown by the joint's acceleration noise): what the filter knows now of a joint
+    /// whose bodies went unobserved. [`Self::estimate`] for `dt_secs ≤ 0`, a `dt_secs` that is
+    /// not finite, or an uninitialised axis.
+    #[must_use]
+    pub fn estimate_ahead(&self, dt_secs: f64) -> JointEstimate {
+        if !(dt_secs.is_finite() && dt_secs > 0.0 && self.initialized) {
+            return self.estimate();
+        }
+        let (q, rate, cov) = self.predict_state(dt_secs);
+        Self {
+            q,
+            rate,
+            cov,
+            ..*self
+        }
+        .estimate()
+    }
 
     /// The current estimate; the point is the one on the axis closest to the reference point.
     #[must_use]
