@@ -371,7 +371,10 @@ fn cabinet_book_door_is_found_and_kept() {
 }
 
 #[test]
-#[ignore = "issue 5, open: the book that appears behind the door is not found (about 3 % of the view)"]
+#[ignore = "issue 5, open: the book behind the door is not found. Its cover (3 % of the view, \
+            seen grazing, 1.5 % at 30°) gets no feature: it comes into view while the door's \
+            extra features fill the set. Given every feature it can take, it loses them all by \
+            6.3 s to the drift test and depth edges; see cabinet_book_visibility.rs"]
 fn cabinet_book_book_is_found() {
     let r = run(Scene::cabinet_book());
     let door = r.check("cabinet-book door", 1, 2.0, 0.01);
