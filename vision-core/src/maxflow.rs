@@ -45,6 +45,18 @@
 //! as added and sorts them into CSR order (counting sort, `O(n + m)`) at each [`MaxFlow::solve`].
 //! Both own every buffer: solving again at a size already seen allocates nothing.
 //!
+//! # Warm starts
+//!
+//! A video segmentation solves nearly the same grid every frame. [`GridMaxFlow::solve_grid_warm`]
+//! starts from the neighbour-arc flows of an earlier solve ([`GridFlows`], shifted by an offset)
+//! instead of zero. Any such flow within the arcs' capacities is a valid start: a node's
+//! imbalance goes to its terminal arcs, after adding the same constant to both of them where
+//! needed, which changes every cut's value by that constant and so not the minimum cut. The
+//! result does not depend on the start: the flow is the minimum cut value, and the labels are
+//! those of a cold solve, because the sink side — the nodes that can reach the sink in the final
+//! residual graph — is the same for every maximum flow. A start close to the final flow only
+//! saves augmentations.
+//!
 //! # Example
 //! ```
 //! use vision_core::maxflow::MaxFlow;
@@ -1220,6 +1232,166 @@ impl GridMaxFlow {
     }
 }
 
+/// Arc slots of [`GRID_DIRS`] that point forward in row-major order (right, down, down right,
+/// down left), the ones a [`GridFlows`] stores.
+const FORWARD_DIRS: [usize; 4] = [1, 3, 5, 7];
+
+/// The neighbour-arc flows of a solved [`Grid`], to warm-start a later solve of a similar grid
+/// ([`GridMaxFlow::solve_grid_warm`], module docs).
+///
+/// Per pixel, the flow on each forward arc (right, down, and for [`Connectivity::Eight`] down
+/// right and down left; negative when it runs backwards), stored as `i16`: a flow beyond that
+/// range is clamped, which only moves the start.
+#[derive(Debug, Clone, Default)]
+pub struct GridFlows {
+    width: usize,
+    height: usize,
+    connectivity: Connectivity,
+    flow: Vec<i16>,
+}
+
+impl GridFlows {
+    /// No flows: a warm solve from it is a cold one.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// No flows, with room for grids of up to `pixels` pixels with `connectivity`, so that
+    /// [`GridMaxFlow::solve_grid_warm`] never reallocates it for them.
+    #[must_use]
+    pub fn with_capacity(pixels: usize, connectivity: Connectivity) -> Self {
+        Self {
+            flow: Vec::with_capacity(pixels.saturating_mul(connectivity.neighbours() / 2)),
+            connectivity,
+            ..Self::default()
+        }
+    }
+
+    /// Forgets the flows (keeps the buffer).
+    pub fn clear(&mut self) {
+        self.flow.clear();
+        self.width = 0;
+        self.height = 0;
+    }
+
+    /// Size `(width, height)` of the grid the flows are from; `(0, 0)` when empty.
+    #[must_use]
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+}
+
+impl GridMaxFlow {
+    /// [`solve_grid`](Self::solve_grid) starting from the flows of an earlier solve: pixel
+    /// `(x, y)` of `grid` starts with the flows `previous` holds for pixel
+    /// `(x + offset[0], y + offset[1])` of its grid (none outside it, or when the connectivity
+    /// differs), clipped to this grid's capacities. Returns the same flow and writes the same
+    /// labels as `solve_grid` (module docs), then stores this solve's flows in `previous`.
+    ///
+    /// # Errors
+    /// Those of [`solve_grid`](Self::solve_grid); `previous` is then unchanged.
+    pub fn solve_grid_warm(
+        &mut self,
+        grid: &Grid<'_>,
+        labels: &mut [u8],
+        previous: &mut GridFlows,
+        offset: [isize; 2],
+    ) -> Result<i64, MaxFlowError> {
+        self.build(grid)?;
+        check_len("labels", labels, self.core.len())?;
+        if previous.connectivity == grid.connectivity && !previous.flow.is_empty() {
+            // A start whose imbalance overflows a node's terminal capacity is dropped.
+            if !self.push_flows(grid, previous, offset) {
+                self.build(grid)?;
+            }
+        }
+        let flow = self.solve();
+        self.labels(labels)?;
+        self.save_flows(grid, previous);
+        Ok(flow)
+    }
+
+    /// Pushes `previous`'s flows into the freshly built `grid` (see
+    /// [`solve_grid_warm`](Self::solve_grid_warm)); `false` if a node's residual terminal
+    /// capacity would leave `i32`.
+    fn push_flows(&mut self, grid: &Grid<'_>, previous: &GridFlows, offset: [isize; 2]) -> bool {
+        let (w, h) = (grid.width, grid.height);
+        let k = grid.connectivity.neighbours();
+        let half = k / 2;
+        let (pw, ph) = (previous.width, previous.height);
+        let Core { nodes, arcs, .. } = &mut self.core;
+        for y in 0..h {
+            let Some(py) = y.checked_add_signed(offset[1]).filter(|&py| py < ph) else {
+                continue;
+            };
+            for x in 0..w {
+                let Some(px) = x.checked_add_signed(offset[0]).filter(|&px| px < pw) else {
+                    continue;
+                };
+                let p = y * w + x;
+                let from = &previous.flow[(py * pw + px) * half..(py * pw + px + 1) * half];
+                for (&dir, &f) in FORWARD_DIRS.iter().zip(from) {
+                    if f == 0 {
+                        continue;
+                    }
+                    let a = p * k + dir;
+                    let arc = arcs[a];
+                    let s = arc.sister as usize;
+                    // Inert border slots are their own sister: nothing to push.
+                    if s == a {
+                        continue;
+                    }
+                    // Within the capacities: 0 <= residual of both arcs.
+                    let f = i32::from(f).clamp(-arcs[s].r_cap, arc.r_cap);
+                    let q = arc.head as usize;
+                    let (Some(tp), Some(tq)) = (
+                        nodes[p].tr_cap.checked_sub(f),
+                        nodes[q].tr_cap.checked_add(f),
+                    ) else {
+                        return false;
+                    };
+                    arcs[a].r_cap -= f;
+                    arcs[s].r_cap += f;
+                    nodes[p].tr_cap = tp;
+                    nodes[q].tr_cap = tq;
+                }
+            }
+        }
+        // Per node, min(cap_source, cap_sink + net outflow) = cap_source - max(tr_cap, 0) is
+        // flow already (module docs; the cold build's min(cap_source, cap_sink)).
+        let base = grid
+            .source
+            .iter()
+            .zip(nodes.iter())
+            .map(|(&src, node)| i64::from(src) - i64::from(node.tr_cap.max(0)))
+            .sum();
+        self.core.base_flow = base;
+        true
+    }
+
+    /// Stores the solved grid's forward-arc flows in `out`.
+    fn save_flows(&self, grid: &Grid<'_>, out: &mut GridFlows) {
+        let k = grid.connectivity.neighbours();
+        out.width = grid.width;
+        out.height = grid.height;
+        out.connectivity = grid.connectivity;
+        let half = k / 2;
+        let arcs = &self.core.arcs;
+        out.flow.clear();
+        out.flow.resize(arcs.len() / 2, 0);
+        for (slots, flows) in arcs.chunks_exact(k).zip(out.flow.chunks_exact_mut(half)) {
+            for (&dir, f) in FORWARD_DIRS[..half].iter().zip(flows) {
+                let arc = slots[dir];
+                // Both arcs of a pair start at the same capacity, so the flow is half their
+                // residual difference (0 for an inert slot).
+                let flow = (i64::from(arcs[arc.sister as usize].r_cap) - i64::from(arc.r_cap)) / 2;
+                *f = flow.clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i16;
+            }
+        }
+    }
+}
+
 fn check_len<T>(buffer: &'static str, s: &[T], expected: usize) -> Result<(), MaxFlowError> {
     if s.len() == expected {
         Ok(())
@@ -1538,6 +1710,80 @@ mod tests {
             prop_assert_eq!(solver.solve_grid(&grid, &mut again).unwrap(), flow);
             prop_assert_eq!(again, labels);
         }
+
+        /// Any start gives the cold solve's flow and labels: flows of any size, shift and
+        /// connectivity, beyond the capacities too, then the warm solve's own flows.
+        #[test]
+        fn maxflow_grid_warm_start_changes_nothing(
+            case in arb_grid(),
+            (pw, ph) in (1usize..=5, 1usize..=4),
+            offset in [-2isize..=2, -2isize..=2],
+            eight in any::<bool>(),
+            start in proptest::collection::vec(-40i16..=40, 5 * 4 * 4),
+        ) {
+            let grid = grid_of(&case);
+            let n = grid.width * grid.height;
+            let mut cold = GridMaxFlow::new();
+            let mut labels = vec![0u8; n];
+            let flow = cold.solve_grid(&grid, &mut labels).unwrap();
+            let connectivity = if eight { Connectivity::Eight } else { grid.connectivity };
+            let half = connectivity.neighbours() / 2;
+            let mut previous = GridFlows {
+                width: pw,
+                height: ph,
+                connectivity,
+                flow: start[..pw * ph * half].to_vec(),
+            };
+            let mut warm = GridMaxFlow::new();
+            let mut warm_labels = vec![0u8; n];
+            let warm_flow = warm
+                .solve_grid_warm(&grid, &mut warm_labels, &mut previous, offset)
+                .unwrap();
+            prop_assert_eq!(warm_flow, flow);
+            prop_assert_eq!(&warm_labels, &labels);
+            prop_assert_eq!(previous.size(), (grid.width, grid.height));
+            // From its own result: a maximum flow already.
+            let again = warm
+                .solve_grid_warm(&grid, &mut warm_labels, &mut previous, [0, 0])
+                .unwrap();
+            prop_assert_eq!(again, flow);
+            prop_assert_eq!(&warm_labels, &labels);
+        }
+    }
+
+    #[test]
+    fn maxflow_grid_warm_start_overflow_falls_back_to_cold() {
+        // A start pushing i16::MAX through each of a pixel's arcs into a node whose sink
+        // capacity is near i32::MAX would overflow its terminal residual.
+        let (w, h) = (3, 3);
+        let source = vec![0; w * h];
+        let mut sink = vec![0; w * h];
+        sink[4] = i32::MAX;
+        let grid = Grid {
+            width: w,
+            height: h,
+            connectivity: Connectivity::Four,
+            source: &source,
+            sink: &sink,
+            pairwise: Pairwise::Constant(MAX_PAIRWISE),
+        };
+        let mut flows = vec![0i16; w * h * 2];
+        // Pixel 4's right and down arcs carry flow out of it: its tr_cap = -i32::MAX - 2 f.
+        flows[4 * 2] = i16::MAX;
+        flows[4 * 2 + 1] = i16::MAX;
+        let mut previous = GridFlows {
+            width: w,
+            height: h,
+            connectivity: Connectivity::Four,
+            flow: flows,
+        };
+        let mut labels = vec![0u8; w * h];
+        let cold = GridMaxFlow::new().solve_grid(&grid, &mut labels).unwrap();
+        let mut warm_labels = vec![0u8; w * h];
+        let warm = GridMaxFlow::new()
+            .solve_grid_warm(&grid, &mut warm_labels, &mut previous, [0, 0])
+            .unwrap();
+        assert_eq!((warm, &warm_labels), (cold, &labels));
     }
 
     #[test]
@@ -1864,6 +2110,13 @@ mod tests {
             let mut again = vec![0u8; w * h];
             assert_eq!(solver.solve_grid(&grid, &mut again), Ok(flow));
             assert_eq!(again, labels);
+            // So does a warm start from this solve's flows, shifted.
+            let mut flows = GridFlows::new();
+            for offset in [[0, 0], [3, -2], [0, 0]] {
+                let warm = solver.solve_grid_warm(&grid, &mut again, &mut flows, offset);
+                assert_eq!(warm, Ok(flow), "{connectivity:?} {offset:?}");
+                assert_eq!(again, labels);
+            }
         }
     }
 }
