@@ -26,7 +26,9 @@
 //!    margin) with pairwise weight `w`, pixels whose accumulated level exceeds `T_seg` tied to the
 //!    source with `w_f`, the others to the sink with `w_b`; Boykov–Kolmogorov max-flow
 //!    ([`GridMaxFlow`]) gives the mask. Where masks overlap, the template with the higher
-//!    accumulated level wins.
+//!    accumulated level wins. Each template's cut starts from the flows of its previous one,
+//!    shifted with its motion ([`GridMaxFlow::solve_grid_warm`]): the same mask, found with few
+//!    augmentations instead of thousands.
 //!
 //! # Thresholds and resolution
 //! `T_motion = 400` and `T_manip = 7000` pixels are the paper's, for its 640×480 camera; they are
@@ -42,7 +44,7 @@ use core::fmt;
 
 use crate::image::{ImageView, Rgb8};
 use crate::math;
-use crate::maxflow::{Connectivity, Grid, GridMaxFlow, MaxFlowError, Pairwise};
+use crate::maxflow::{Connectivity, Grid, GridFlows, GridMaxFlow, MaxFlowError, Pairwise};
 use crate::pixel_model::{
     buffer_len, Channels, Phase, PixelModel, PixelModelError, PixelModelParams,
 };
@@ -293,6 +295,12 @@ struct Template {
     bbox: [usize; 4],
     /// Frame (count of detecting frames) it was made in.
     created_frame: u64,
+    /// Flows of its last cut, to warm-start the next one (the same labels, fewer augmentations:
+    /// see [`GridMaxFlow::solve_grid_warm`]).
+    flows: GridFlows,
+    /// Top-left corner of the last cut's box, and the pose translation then.
+    cut_origin: [usize; 2],
+    cut_t: [f32; 2],
 }
 
 /// Report of one frame.
@@ -758,6 +766,9 @@ impl MotionSegmenter {
             moved: false,
             bbox: support_box(&self.scratch, w, h),
             created_frame: self.frame,
+            flows: GridFlows::with_capacity(w * h, Connectivity::Four),
+            cut_origin: [0; 2],
+            cut_t: [0.0; 2],
         });
         Some(label)
     }
@@ -945,10 +956,18 @@ impl MotionSegmenter {
                 sink: &self.sink[..n],
                 pairwise: Pairwise::Constant(p.w),
             };
+            // The last cut's pixel under this one's: the box moved with the template.
+            let t = &mut self.templates[k];
+            let offset = [0, 1].map(|a| {
+                let moved = (t.pose.t[a] - t.cut_t[a]) as isize;
+                [x0, y0][a] as isize - moved - t.cut_origin[a] as isize
+            });
             self.flow
-                .solve_grid(&grid, &mut self.cut[..n])
+                .solve_grid_warm(&grid, &mut self.cut[..n], &mut t.flows, offset)
                 .map_err(MotionError::MaxFlow)?;
-            let label = self.templates[k].label;
+            t.cut_origin = [x0, y0];
+            t.cut_t = t.pose.t;
+            let label = t.label;
             for y in 0..bh {
                 for x in 0..bw {
                     // Label 0 = source side = foreground.
