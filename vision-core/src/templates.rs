@@ -326,7 +326,7 @@ pub struct MotionSegmenter {
     model: Option<PixelModel<Vec<u8>, Vec<u32>>>,
     /// The pixel model's output, before [`denoise`].
     raw: Vec<u8>,
-    /// Row sums of moving pixels, for [`denoise`].
+    /// Horizontal 3-sums of the moving flags, plus a zero row, for [`denoise`].
     counts: Vec<u8>,
     motion: Vec<u8>,
     previous_motion: Vec<u8>,
@@ -530,7 +530,7 @@ impl MotionSegmenter {
         self.model = Some(model);
         self.size = Some((w, h));
         self.raw = vec![0; pixels];
-        self.counts = vec![0; pixels];
+        self.counts = vec![0; pixels + w];
         self.motion = vec![0; pixels];
         self.previous_motion = vec![0; pixels];
         self.explained = vec![false; pixels];
@@ -988,7 +988,8 @@ impl MotionSegmenter {
 }
 
 /// Copies the moving pixels of `raw` with at least `min_neighbours` moving 8-neighbours into
-/// `out` (the others become 0); returns how many there are. `counts` is scratch.
+/// `out` (the others become 0); returns how many there are. `counts` is scratch of `w · (h + 1)`
+/// entries whose last row stays zero.
 fn denoise(
     raw: &[u8],
     w: usize,
@@ -1001,37 +1002,46 @@ fn denoise(
         out.copy_from_slice(raw);
         return raw.iter().filter(|&&v| v > 0).count() as u32;
     }
-    // Horizontal 3-sums of the moving flags, then vertical ones on the fly.
-    for y in 0..h {
-        let row = &raw[y * w..(y + 1) * w];
-        let sums = &mut counts[y * w..(y + 1) * w];
-        for (x, sum) in sums.iter_mut().enumerate() {
-            let lo = x.saturating_sub(1);
-            let hi = (x + 2).min(w);
-            *sum = row[lo..hi].iter().map(|&v| u8::from(v > 0)).sum();
+    // Horizontal 3-sums of the moving flags, then vertical ones; branch-free, so that both
+    // vectorise.
+    let moving = |v: u8| u8::from(v > 0);
+    for (row, sums) in raw.chunks_exact(w).zip(counts[..w * h].chunks_exact_mut(w)) {
+        if w == 1 {
+            sums[0] = moving(row[0]);
+            continue;
+        }
+        sums[0] = moving(row[0]) + moving(row[1]);
+        sums[w - 1] = moving(row[w - 2]) + moving(row[w - 1]);
+        let triples = row[..w - 2].iter().zip(&row[1..w - 1]).zip(&row[2..]);
+        for (sum, ((&a, &b), &c)) in sums[1..w - 1].iter_mut().zip(triples) {
+            *sum = moving(a) + moving(b) + moving(c);
         }
     }
-    let mut moving = 0;
+    let counts = &counts[..];
+    let mut kept = 0;
     for y in 0..h {
-        let (lo, hi) = (y.saturating_sub(1), (y + 2).min(h));
-        for x in 0..w {
-            let i = y * w + x;
-            let v = raw[i];
-            if v == 0 {
-                out[i] = 0;
-                continue;
-            }
+        // Row `h` of `counts` is zero: the rows beyond the image.
+        let row = |r: usize| &counts[r * w..(r + 1) * w];
+        let (up, mid, down) = (
+            row(if y > 0 { y - 1 } else { h }),
+            row(y),
+            row(if y + 1 < h { y + 1 } else { h }),
+        );
+        let sums = up.iter().zip(mid).zip(down);
+        let mut kept_row = 0u32;
+        for ((o, &v), ((&a, &b), &c)) in out[y * w..(y + 1) * w]
+            .iter_mut()
+            .zip(&raw[y * w..(y + 1) * w])
+            .zip(sums)
+        {
             // The 3×3 count includes the pixel itself.
-            let around: u8 = (lo..hi).map(|yy| counts[yy * w + x]).sum::<u8>() - 1;
-            if around >= min_neighbours {
-                out[i] = v;
-                moving += 1;
-            } else {
-                out[i] = 0;
-            }
+            let keep = (v > 0) & (a + b + c > min_neighbours);
+            *o = if keep { v } else { 0 };
+            kept_row += u32::from(keep);
         }
+        kept += kept_row;
     }
-    moving
+    kept
 }
 
 /// Search offsets `0, 1, −1, 2, −2, …` up to `±r`.
@@ -1268,6 +1278,42 @@ mod tests {
         assert!(iou >= 0.85, "IoU {iou:.3}");
         // The pose followed the square: 2 px a frame since the template was made.
         assert!(pose.t[0] > 10.0 && pose.t[1].abs() <= 1.0, "{pose:?}");
+    }
+
+    #[test]
+    fn denoise_keeps_the_pixels_with_enough_moving_neighbours() {
+        for (w, h) in [(1, 1), (1, 5), (6, 1), (2, 2), (9, 7)] {
+            let raw: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    if hash(i, w, h).is_multiple_of(3) {
+                        0
+                    } else {
+                        hash(i, 7, 1)
+                    }
+                })
+                .collect();
+            for min in 0..=8 {
+                let (mut counts, mut out) = (vec![0; w * (h + 1)], vec![0; w * h]);
+                let kept = denoise(&raw, w, h, min, &mut counts, &mut out);
+                let mut expected = 0;
+                for i in 0..w * h {
+                    let (x, y) = ((i % w) as isize, (i / w) as isize);
+                    let around = (-1..=1)
+                        .flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy)))
+                        .filter(|&(xx, yy)| (xx, yy) != (x, y))
+                        .filter(|&(xx, yy)| {
+                            (0..w as isize).contains(&xx)
+                                && (0..h as isize).contains(&yy)
+                                && raw[yy as usize * w + xx as usize] > 0
+                        })
+                        .count();
+                    let keep = raw[i] > 0 && around >= usize::from(min);
+                    assert_eq!(out[i], if keep { raw[i] } else { 0 }, "{w}x{h} {min} {i}");
+                    expected += u32::from(keep);
+                }
+                assert_eq!(kept, expected, "{w}x{h} min {min}");
+            }
+        }
     }
 
     #[test]
