@@ -295,12 +295,26 @@ struct Template {
     bbox: [usize; 4],
     /// Frame (count of detecting frames) it was made in.
     created_frame: u64,
+    /// Its accumulated levels warped to the current frame, kept while pose and levels stay.
+    warp: Warp,
     /// Flows of its last cut, to warm-start the next one (the same labels, fewer augmentations:
     /// see [`GridMaxFlow::solve_grid_warm`]).
     flows: GridFlows,
     /// Top-left corner of the last cut's box, and the pose translation then.
     cut_origin: [usize; 2],
     cut_t: [f32; 2],
+}
+
+/// A template's levels in the current frame ([`warp_to_current`]), valid until its pose or its
+/// levels change.
+#[derive(Debug, Clone, Default)]
+struct Warp {
+    levels: Vec<u8>,
+    /// Where `levels` may be non-zero.
+    dirty: [usize; 4],
+    /// Bounding box of the non-zero levels.
+    support: [usize; 4],
+    valid: bool,
 }
 
 /// Report of one frame.
@@ -330,11 +344,13 @@ pub struct MotionSegmenter {
     counts: Vec<u8>,
     motion: Vec<u8>,
     previous_motion: Vec<u8>,
-    explained: Vec<bool>,
+    /// 1 where a template explains the motion.
+    explained: Vec<u8>,
+    /// Where `explained` may be non-zero.
+    explained_box: [usize; 4],
     scratch: Vec<u8>,
-    warped: Vec<u8>,
-    /// Where `warped` may be non-zero.
-    warped_box: [usize; 4],
+    /// Horizontal pass of [`dilate_into`].
+    dilated_rows: Vec<u8>,
     owner_level: Vec<u8>,
     labels: Vec<u8>,
     templates: Vec<Template>,
@@ -374,9 +390,9 @@ impl MotionSegmenter {
             motion: Vec::new(),
             previous_motion: Vec::new(),
             explained: Vec::new(),
+            explained_box: [0; 4],
             scratch: Vec::new(),
-            warped: Vec::new(),
-            warped_box: [0; 4],
+            dilated_rows: Vec::new(),
             owner_level: Vec::new(),
             labels: Vec::new(),
             templates: Vec::new(),
@@ -487,8 +503,8 @@ impl MotionSegmenter {
             .motion
             .iter()
             .zip(&self.explained)
-            .filter(|&(&m, &e)| m > 0 && !e)
-            .count() as u32;
+            .map(|(&m, &e)| u32::from((m > 0) & (e == 0)))
+            .sum();
         report.unexplained_pixels = unexplained;
 
         if self.templates.len() < self.params.max_templates {
@@ -533,9 +549,9 @@ impl MotionSegmenter {
         self.counts = vec![0; pixels + w];
         self.motion = vec![0; pixels];
         self.previous_motion = vec![0; pixels];
-        self.explained = vec![false; pixels];
+        self.explained = vec![0; pixels];
         self.scratch = vec![0; pixels];
-        self.warped = vec![0; pixels];
+        self.dilated_rows = vec![0; pixels];
         self.owner_level = vec![0; pixels];
         self.labels = vec![0; pixels];
         self.source = vec![0; pixels];
@@ -679,36 +695,58 @@ impl MotionSegmenter {
         // lands on motion.
         let on_motion = best.3 as f32 / t.features.len().max(1) as f32;
         t.moved = !best.2 && on_motion >= p.min_motion_share;
-        t.pose = best.1;
+        if t.pose != best.1 {
+            t.pose = best.1;
+            t.warp.valid = false;
+        }
+    }
+
+    /// Warps template `k` to the current frame unless its warp is still valid, and refreshes its
+    /// box.
+    fn refresh_warp(&mut self, k: usize) {
+        let (w, h) = self.dims();
+        let t = &mut self.templates[k];
+        if t.warp.valid {
+            return;
+        }
+        // Taken out for the call (an empty `Warp` allocates nothing).
+        let mut warp = core::mem::take(&mut t.warp);
+        warp_to_current(t, w, h, &mut warp.levels, &mut warp.dirty);
+        warp.support = support_box_in(&warp.levels, w, warp.dirty);
+        warp.valid = true;
+        t.bbox = warp.support;
+        t.warp = warp;
     }
 
     /// Marks in `explained` the pixels within `grow_px` of the supports of all templates but
-    /// `except`, warping each support to the current frame (and refreshing the boxes).
+    /// `except` in the current frame (and refreshes their boxes).
     fn explain(&mut self, except: Option<usize>) {
         let (w, h) = self.dims();
-        self.explained.fill(false);
+        let g = self.params.grow_px;
+        let b = self.explained_box;
+        for y in b[1]..b[3] {
+            self.explained[y * w + b[0]..y * w + b[2]].fill(0);
+        }
+        self.explained_box = [0; 4];
         for k in 0..self.templates.len() {
             if Some(k) == except {
                 continue;
             }
-            warp_to_current(
-                &self.templates[k],
-                w,
-                h,
-                &mut self.warped,
-                &mut self.warped_box,
-            );
-            let bbox = support_box_in(&self.warped, w, self.warped_box);
-            self.templates[k].bbox = bbox;
+            self.refresh_warp(k);
+            let warp = &self.templates[k].warp;
+            if warp.support[0] >= warp.support[2] {
+                continue;
+            }
             dilate_into(
-                &self.warped,
+                &warp.levels,
                 w,
                 h,
-                bbox,
-                self.params.grow_px,
-                true,
+                warp.support,
+                g,
+                &mut self.dilated_rows,
                 &mut self.explained,
             );
+            self.explained_box = union_box(self.explained_box, grow_box(warp.support, g, w, h));
         }
     }
 
@@ -720,7 +758,7 @@ impl MotionSegmenter {
         // not moving in the previous frame.
         for i in 0..w * h {
             let m = self.motion[i];
-            self.scratch[i] = if first || (!self.explained[i] && self.previous_motion[i] == 0) {
+            self.scratch[i] = if first || (self.explained[i] == 0 && self.previous_motion[i] == 0) {
                 m
             } else {
                 0
@@ -766,6 +804,10 @@ impl MotionSegmenter {
             moved: false,
             bbox: support_box(&self.scratch, w, h),
             created_frame: self.frame,
+            warp: Warp {
+                levels: vec![0; w * h],
+                ..Warp::default()
+            },
             flows: GridFlows::with_capacity(w * h, Connectivity::Four),
             cut_origin: [0; 2],
             cut_t: [0.0; 2],
@@ -854,6 +896,7 @@ impl MotionSegmenter {
             }
         }
         t.acc_box = support_box(&t.acc, w, h);
+        t.warp.valid = false;
         true
     }
 
@@ -862,30 +905,33 @@ impl MotionSegmenter {
         let (w, h) = self.dims();
         // The other templates' motion is not this one's.
         self.explain(Some(k));
-        warp_to_current(
-            &self.templates[k],
-            w,
-            h,
-            &mut self.warped,
-            &mut self.warped_box,
-        );
-        let bbox = support_box_in(&self.warped, w, self.warped_box);
-        // Area = support grown by grow_px: scratch marks it.
-        self.scratch.fill(0);
+        self.refresh_warp(k);
+        let bbox = self.templates[k].warp.support;
         let g = self.params.grow_px;
         if bbox[0] >= bbox[2] {
             return;
         }
-        let (x0, y0) = (bbox[0].saturating_sub(g), bbox[1].saturating_sub(g));
-        let (x1, y1) = ((bbox[2] + g).min(w), (bbox[3] + g).min(h));
-        dilate_into(&self.warped, w, h, bbox, g, 1u8, &mut self.scratch);
+        // Area = support grown by grow_px: scratch marks it (the loop below reads only the box).
+        let [x0, y0, x1, y1] = grow_box(bbox, g, w, h);
+        for y in y0..y1 {
+            self.scratch[y * w + x0..y * w + x1].fill(0);
+        }
+        dilate_into(
+            &self.templates[k].warp.levels,
+            w,
+            h,
+            bbox,
+            g,
+            &mut self.dilated_rows,
+            &mut self.scratch,
+        );
         let alpha = self.params.alpha;
         let t = &mut self.templates[k];
         let (s, c) = math::sin_cosf(-t.pose.theta_rad);
         for y in y0..y1 {
             for x in x0..x1 {
                 let i = y * w + x;
-                if self.scratch[i] == 0 || self.explained[i] {
+                if self.scratch[i] == 0 || self.explained[i] != 0 {
                     continue;
                 }
                 let Some(j) = to_template(t, (s, c), x, y, w, h) else {
@@ -899,6 +945,7 @@ impl MotionSegmenter {
             }
         }
         t.acc_box = support_box(&t.acc, w, h);
+        t.warp.valid = false;
     }
 
     /// Max-flow segmentation of every template (step 5).
@@ -909,15 +956,8 @@ impl MotionSegmenter {
         let p = self.params;
         let margin = p.grow_px + 2;
         for k in 0..self.templates.len() {
-            warp_to_current(
-                &self.templates[k],
-                w,
-                h,
-                &mut self.warped,
-                &mut self.warped_box,
-            );
-            let bbox = support_box_in(&self.warped, w, self.warped_box);
-            self.templates[k].bbox = bbox;
+            self.refresh_warp(k);
+            let bbox = self.templates[k].warp.support;
             if bbox[0] >= bbox[2] {
                 continue;
             }
@@ -930,7 +970,7 @@ impl MotionSegmenter {
             let n = bw * bh;
             for y in 0..bh {
                 for x in 0..bw {
-                    let level = self.warped[(y + y0) * w + x + x0];
+                    let level = self.templates[k].warp.levels[(y + y0) * w + x + x0];
                     let j = y * bw + x;
                     // Pixels outside the box are background: a pixel on the box's edge pays
                     // `w` for each of its 4-neighbours there when it is foreground.
@@ -975,7 +1015,7 @@ impl MotionSegmenter {
                         continue;
                     }
                     let i = (y + y0) * w + x + x0;
-                    let level = self.warped[i].max(1);
+                    let level = t.warp.levels[i].max(1);
                     if self.labels[i] == 0 || level > self.owner_level[i] {
                         self.labels[i] = label;
                         self.owner_level[i] = level;
@@ -1171,27 +1211,64 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     }
 }
 
-/// Sets to `mark` every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of
-/// `img` (only pixels of `img` inside `bbox` are visited).
-fn dilate_into<T: Copy>(
+/// Sets to 1 every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of `img`,
+/// which is zero outside `bbox` (within the image). Separable: rows first (into `rows`, scratch
+/// of the image's size), then columns, each an OR of shifted slices.
+fn dilate_into(
     img: &[u8],
     w: usize,
     h: usize,
     bbox: [usize; 4],
     g: usize,
-    mark: T,
-    out: &mut [T],
+    rows: &mut [u8],
+    out: &mut [u8],
 ) {
-    for y in bbox[1]..bbox[3].min(h) {
-        for x in bbox[0]..bbox[2].min(w) {
-            if img[y * w + x] == 0 {
+    let [bx0, by0, bx1, by1] = bbox;
+    if bx0 >= bx1 || by0 >= by1 {
+        return;
+    }
+    let [ox0, oy0, ox1, oy1] = grow_box(bbox, g, w, h);
+    for y in by0..by1 {
+        let src = &img[y * w..(y + 1) * w];
+        let dst = &mut rows[y * w..(y + 1) * w];
+        dst[ox0..ox1].fill(0);
+        // dst[x] |= src[x + d − g] != 0 over the x where x + d − g falls in the box.
+        for d in 0..=2 * g {
+            let lo = (bx0 + g).saturating_sub(d).max(ox0);
+            let hi = (bx1 + g).saturating_sub(d).min(ox1);
+            if lo >= hi {
                 continue;
             }
-            for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
-                out[yy * w + x.saturating_sub(g)..yy * w + (x + g + 1).min(w)].fill(mark);
+            let from = lo + d - g;
+            for (o, &v) in dst[lo..hi].iter_mut().zip(&src[from..from + hi - lo]) {
+                *o |= u8::from(v != 0);
             }
         }
     }
+    for yy in oy0..oy1 {
+        let dst = &mut out[yy * w + ox0..yy * w + ox1];
+        for y in yy.saturating_sub(g).max(by0)..(yy + g + 1).min(by1) {
+            for (o, &v) in dst.iter_mut().zip(&rows[y * w + ox0..y * w + ox1]) {
+                *o |= v;
+            }
+        }
+    }
+}
+
+/// Smallest box holding `a` and `b` (empty boxes hold nothing).
+fn union_box(a: [usize; 4], b: [usize; 4]) -> [usize; 4] {
+    if a[0] >= a[2] || a[1] >= a[3] {
+        return b;
+    }
+    if b[0] >= b[2] || b[1] >= b[3] {
+        return a;
+    }
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[2].max(b[2]),
+        a[3].max(b[3]),
+    ]
 }
 
 #[cfg(test)]
@@ -1312,6 +1389,27 @@ mod tests {
                     expected += u32::from(keep);
                 }
                 assert_eq!(kept, expected, "{w}x{h} min {min}");
+            }
+        }
+    }
+
+    #[test]
+    fn dilation_marks_the_chebyshev_ball_of_the_support() {
+        for (w, h) in [(1, 1), (7, 1), (1, 6), (12, 9)] {
+            let img: Vec<u8> = (0..w * h)
+                .map(|i| u8::from(hash(i, w, 3).is_multiple_of(7)))
+                .collect();
+            let bbox = support_box(&img, w, h);
+            for g in 0..4 {
+                let (mut rows, mut out) = (vec![0; w * h], vec![0; w * h]);
+                dilate_into(&img, w, h, bbox, g, &mut rows, &mut out);
+                for (i, &marked) in out.iter().enumerate() {
+                    let (x, y) = (i % w, i / w);
+                    let near = (0..w * h).any(|j| {
+                        img[j] != 0 && (j % w).abs_diff(x) <= g && (j / w).abs_diff(y) <= g
+                    });
+                    assert_eq!(marked, u8::from(near), "{w}x{h} g {g} ({x}, {y})");
+                }
             }
         }
     }
