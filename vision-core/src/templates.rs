@@ -52,6 +52,9 @@ use crate::pixel_model::{
 /// Motion level from which a pixel counts as "high motion" when features are drawn.
 pub const FEATURE_LEVEL: u8 = 128;
 
+/// Features whose colour similarities (at most `3 · 255` each) a `u16` sum holds.
+const U16_FEATURES: usize = u16::MAX as usize / (3 * 255);
+
 /// Most features per template [`MotionParams::validate`] accepts.
 pub const MAX_FEATURES: usize = 4096;
 
@@ -362,13 +365,20 @@ pub struct MotionSegmenter {
     sink: Vec<i32>,
     cut: Vec<u8>,
     candidates: Vec<u32>,
-    /// Rounded rotated feature positions of the template being tracked.
+    /// Rounded rotated feature positions plus the last translation of the template being
+    /// tracked, for every rotation searched (rotation-major).
     rotated: Vec<(i32, i32)>,
     /// Per translation of the search window: features on motion, colour similarity, features
     /// inside the image.
     score_motion: Vec<u32>,
     score_colour: Vec<u32>,
     score_seen: Vec<u32>,
+    /// The same sums over one chunk of at most [`U16_FEATURES`] features.
+    part_motion: Vec<u16>,
+    part_colour: Vec<u16>,
+    part_seen: Vec<u16>,
+    /// Red, green and blue planes of the pixels a template's search reaches.
+    planes: Vec<u8>,
     /// Flood-fill scratch of [`Self::drop_small_blobs`].
     visited: Vec<bool>,
     component: Vec<u32>,
@@ -407,6 +417,10 @@ impl MotionSegmenter {
             score_motion: Vec::new(),
             score_colour: Vec::new(),
             score_seen: Vec::new(),
+            part_motion: Vec::new(),
+            part_colour: Vec::new(),
+            part_seen: Vec::new(),
+            planes: Vec::new(),
             visited: Vec::new(),
             component: Vec::new(),
         })
@@ -558,11 +572,16 @@ impl MotionSegmenter {
         self.sink = vec![0; pixels];
         self.cut = vec![0; pixels];
         self.candidates = Vec::with_capacity(pixels);
-        self.rotated = Vec::with_capacity(self.params.features);
+        let rotations = 2 * (self.params.search_deg / self.params.step_deg) as usize + 1;
+        self.rotated = Vec::with_capacity(self.params.features * rotations);
+        self.planes = vec![0; 3 * pixels];
         let side = (2 * self.params.search_px + 1) as usize;
         self.score_motion = Vec::with_capacity(side * side);
         self.score_colour = Vec::with_capacity(side * side);
         self.score_seen = Vec::with_capacity(side * side);
+        self.part_motion = Vec::with_capacity(side * side);
+        self.part_colour = Vec::with_capacity(side * side);
+        self.part_seen = Vec::with_capacity(side * side);
         self.visited = vec![false; pixels];
         // Size the max-flow buffers for the largest box (the whole image) once, so that the
         // boxes of later frames, whatever their size, allocate nothing.
@@ -603,27 +622,72 @@ impl MotionSegmenter {
         // rounded position of a feature under rotation plus translation is its rounded rotated
         // position plus the translation: rotate and round once per rotation.
         let (tx0, ty0) = (t.pose.t[0] as i32, t.pose.t[1] as i32);
-        let (data, stride) = (rgb.data(), rgb.stride());
         let n = t.features.len().max(1) as f32;
-        for r in 0..=2 * steps {
-            // 0, +1, −1, +2, … so that ties keep the smallest change.
+        // Rotation `i` of the search order 0, +1, −1, +2, … (so that ties keep the smallest
+        // change) and its angle.
+        let rotation = |r: i32| {
             let i = if r % 2 == 1 { r / 2 + 1 } else { -(r / 2) };
             let theta =
                 t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
-            let (s, c) = math::sin_cosf(theta);
-            self.rotated.clear();
+            (i, theta)
+        };
+        self.rotated.clear();
+        for r in 0..=2 * steps {
+            let (s, c) = math::sin_cosf(rotation(r).1);
             self.rotated.extend(t.features.iter().map(|&(f, _)| {
                 let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
                 (
-                    nearest(c * x0 - s * y0 + t.origin[0]) as i32,
-                    nearest(s * x0 + c * y0 + t.origin[1]) as i32,
+                    nearest(c * x0 - s * y0 + t.origin[0]) as i32 + tx0,
+                    nearest(s * x0 + c * y0 + t.origin[1]) as i32 + ty0,
                 )
             }));
+        }
+        // The pixels any translation of any rotation can reach, as colour planes: the colour
+        // sums then read three contiguous rows instead of interleaved RGB.
+        let r = p.search_px;
+        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
+        for &(x, y) in &self.rotated {
+            lo = [lo[0].min(x), lo[1].min(y)];
+            hi = [hi[0].max(x), hi[1].max(y)];
+        }
+        let clamp = |v: i32, max: usize| v.clamp(0, max as i32) as usize;
+        let (wx0, wy0) = (
+            clamp(lo[0].saturating_sub(r), w),
+            clamp(lo[1].saturating_sub(r), h),
+        );
+        let (wx1, wy1) = (
+            clamp(hi[0].saturating_add(r + 1), w),
+            clamp(hi[1].saturating_add(r + 1), h),
+        );
+        let (ww, wh) = (wx1.saturating_sub(wx0), wy1.saturating_sub(wy0));
+        let plane = ww * wh;
+        {
+            let (data, stride) = (rgb.data(), rgb.stride());
+            let (red, rest) = self.planes[..3 * plane].split_at_mut(plane);
+            let (green, blue) = rest.split_at_mut(plane);
+            for y in 0..wh {
+                let src = &data[(y + wy0) * stride + wx0..(y + wy0) * stride + wx0 + ww];
+                let at = y * ww..(y + 1) * ww;
+                for (((q, r), g), b) in src
+                    .iter()
+                    .zip(&mut red[at.clone()])
+                    .zip(&mut green[at.clone()])
+                    .zip(&mut blue[at])
+                {
+                    [*r, *g, *b] = *q;
+                }
+            }
+        }
+        let (red, rest) = self.planes[..3 * plane].split_at(plane);
+        let (green, blue) = rest.split_at(plane);
+        let side = (2 * r + 1) as usize;
+        let features = t.features.len();
+        for (ri, rotated) in self.rotated.chunks_exact(features.max(1)).enumerate() {
+            let (i, theta) = rotation(ri as i32);
             // Scores of every translation at once: each feature adds its row of the search
             // window (contiguous pixels, so the sums vectorise), then the translations are
-            // ranked in the search order.
-            let r = p.search_px;
-            let side = (2 * r + 1) as usize;
+            // ranked in the search order. The sums run in u16 over chunks of features small
+            // enough not to overflow, then go to the u32 totals.
             for v in [
                 &mut self.score_motion,
                 &mut self.score_colour,
@@ -632,33 +696,67 @@ impl MotionSegmenter {
                 v.clear();
                 v.resize(side * side, 0);
             }
-            for (&(rx, ry), &(_, col)) in self.rotated.iter().zip(&t.features) {
-                let (fx, fy) = (rx + tx0, ry + ty0);
-                // Offsets that keep the feature inside the image.
-                let dx0 = (-r).max(-fx);
-                let dx1 = r.min(w as i32 - 1 - fx);
-                if dx0 > dx1 {
-                    continue;
+            // When one feature stays in the image under every translation, every translation
+            // sees a feature, and `seen` need not be counted.
+            let mut all_seen = false;
+            for (chunk, colours) in rotated
+                .chunks(U16_FEATURES)
+                .zip(t.features.chunks(U16_FEATURES))
+            {
+                for v in [
+                    &mut self.part_motion,
+                    &mut self.part_colour,
+                    &mut self.part_seen,
+                ] {
+                    v.clear();
+                    v.resize(side * side, 0);
                 }
-                let len = (dx1 - dx0 + 1) as usize;
-                for dy in (-r).max(-fy)..=r.min(h as i32 - 1 - fy) {
-                    let (yi, x0) = ((fy + dy) as usize, (fx + dx0) as usize);
-                    let at = (dy + r) as usize * side + (dx0 + r) as usize;
-                    let motion = &self.motion[yi * w + x0..yi * w + x0 + len];
-                    let pixels = &data[yi * stride + x0..yi * stride + x0 + len];
-                    let m = &mut self.score_motion[at..at + len];
-                    for (acc, &v) in m.iter_mut().zip(motion) {
-                        *acc += u32::from(v > 0);
+                for (&(fx, fy), &(_, col)) in chunk.iter().zip(colours) {
+                    // Offsets that keep the feature inside the image.
+                    let dx0 = (-r).max(-fx);
+                    let dx1 = r.min(w as i32 - 1 - fx);
+                    let dy0 = (-r).max(-fy);
+                    let dy1 = r.min(h as i32 - 1 - fy);
+                    if dx0 > dx1 || dy0 > dy1 {
+                        continue;
                     }
-                    let c = &mut self.score_colour[at..at + len];
-                    for (acc, q) in c.iter_mut().zip(pixels) {
-                        let d = u32::from(col[0].abs_diff(q[0]))
-                            + u32::from(col[1].abs_diff(q[1]))
-                            + u32::from(col[2].abs_diff(q[2]));
-                        *acc += 3 * 255 - d;
+                    let full = dx0 == -r && dx1 == r && dy0 == -r && dy1 == r;
+                    all_seen |= full;
+                    let len = (dx1 - dx0 + 1) as usize;
+                    for dy in dy0..=dy1 {
+                        let (yi, x0) = ((fy + dy) as usize, (fx + dx0) as usize);
+                        let at = (dy + r) as usize * side + (dx0 + r) as usize;
+                        let motion = &self.motion[yi * w + x0..yi * w + x0 + len];
+                        let m = &mut self.part_motion[at..at + len];
+                        for (acc, &v) in m.iter_mut().zip(motion) {
+                            *acc += u16::from(v > 0);
+                        }
+                        let q = (yi - wy0) * ww + x0 - wx0;
+                        let c = &mut self.part_colour[at..at + len];
+                        let planes = red[q..q + len]
+                            .iter()
+                            .zip(&green[q..q + len])
+                            .zip(&blue[q..q + len]);
+                        for (acc, ((&r, &g), &b)) in c.iter_mut().zip(planes) {
+                            let d = u16::from(col[0].abs_diff(r))
+                                + u16::from(col[1].abs_diff(g))
+                                + u16::from(col[2].abs_diff(b));
+                            *acc += 3 * 255 - d;
+                        }
+                        if !all_seen {
+                            for acc in &mut self.part_seen[at..at + len] {
+                                *acc += 1;
+                            }
+                        }
                     }
-                    for acc in &mut self.score_seen[at..at + len] {
-                        *acc += 1;
+                }
+                for (total, part) in [
+                    (&mut self.score_motion, &self.part_motion),
+                    (&mut self.score_colour, &self.part_colour),
+                    (&mut self.score_seen, &self.part_seen),
+                ] {
+                    for (t, &v) in total.iter_mut().zip(part.iter()) {
+                        *t += u32::from(v);
                     }
                 }
             }
@@ -669,12 +767,12 @@ impl MotionSegmenter {
                     let (on_motion, colour, seen) = (
                         self.score_motion[j],
                         self.score_colour[j],
-                        self.score_seen[j],
+                        all_seen || self.score_seen[j] > 0,
                     );
                     // Features that left the image count as neither.
                     let quality = 0.5 * on_motion as f32 / n
                         + 0.5 * colour as f32 / (3.0 * 255.0 * n)
-                        - if seen == 0 { 1.0 } else { 0.0 };
+                        - if seen { 0.0 } else { 1.0 };
                     if quality > best.0 {
                         let unchanged = dx == 0 && dy == 0 && i == 0;
                         best = (
@@ -1411,6 +1509,138 @@ mod tests {
                     assert_eq!(marked, u8::from(near), "{w}x{h} g {g} ({x}, {y})");
                 }
             }
+        }
+    }
+
+    /// The pose search written plainly (every rotation, translation and feature, `u32` sums,
+    /// interleaved RGB): the pose `track` must choose, whether it is the last one, and its
+    /// features on motion.
+    fn reference_track(
+        seg: &MotionSegmenter,
+        k: usize,
+        rgb: ImageView<'_, Rgb8>,
+    ) -> (Pose2, bool, u32) {
+        let (w, h) = seg.dims();
+        let p = seg.params;
+        let t = &seg.templates[k];
+        let steps = (p.search_deg / p.step_deg) as i32;
+        let r = p.search_px;
+        let n = t.features.len().max(1) as f32;
+        let mut best = (f32::NEG_INFINITY, t.pose, true, 0);
+        for ri in 0..=2 * steps {
+            let i = if ri % 2 == 1 { ri / 2 + 1 } else { -(ri / 2) };
+            let theta =
+                t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
+            let (s, c) = math::sin_cosf(theta);
+            for dy in order(r) {
+                for dx in order(r) {
+                    let (ox, oy) = (t.pose.t[0] as i32 + dx, t.pose.t[1] as i32 + dy);
+                    let (mut on_motion, mut colour, mut seen) = (0u32, 0u32, 0u32);
+                    for &(f, col) in &t.features {
+                        let (u, v) = (f[0] - t.origin[0], f[1] - t.origin[1]);
+                        let x = nearest(c * u - s * v + t.origin[0]) as i32 + ox;
+                        let y = nearest(s * u + c * v + t.origin[1]) as i32 + oy;
+                        if x < 0 || y < 0 || x >= w as i32 || y >= h as i32 {
+                            continue;
+                        }
+                        let (x, y) = (x as usize, y as usize);
+                        seen += 1;
+                        on_motion += u32::from(seg.motion[y * w + x] > 0);
+                        let q = rgb.get(x, y).unwrap();
+                        let d: u32 = (0..3).map(|a| u32::from(col[a].abs_diff(q[a]))).sum();
+                        colour += 3 * 255 - d;
+                    }
+                    let quality = 0.5 * on_motion as f32 / n
+                        + 0.5 * colour as f32 / (3.0 * 255.0 * n)
+                        - if seen == 0 { 1.0 } else { 0.0 };
+                    if quality > best.0 {
+                        let pose = Pose2 {
+                            t: [ox as f32, oy as f32],
+                            theta_rad: theta,
+                        };
+                        best = (quality, pose, dx == 0 && dy == 0 && i == 0, on_motion);
+                    }
+                }
+            }
+        }
+        (best.1, best.2, best.3)
+    }
+
+    #[test]
+    fn tracking_matches_the_plain_search() {
+        // 200 features: three u16 chunks; poses that put features outside the image, so that
+        // `seen` is counted, or all of them, so that nothing is seen.
+        for features in [50, 200] {
+            let params = MotionParams {
+                t_manip: 100,
+                t_motion: 40,
+                features,
+                search_px: 5,
+                ..MotionParams::for_image(W, H)
+            };
+            let mut seg = MotionSegmenter::new(params).unwrap();
+            let mut checked = 0;
+            for k in 0..30 {
+                let (x0, y0) = square_at(k);
+                let f = frame(x0, y0, k);
+                seg.push(f.view()).unwrap();
+                if seg.template_count() == 0 {
+                    continue;
+                }
+                let kept = seg.templates[0].pose;
+                let shifts = [
+                    [0.0, 0.0],
+                    [-40.0, 3.0],
+                    [30.0, -30.0],
+                    [0.0, 60.0],
+                    [-500.0, 0.0],
+                ];
+                // The square's top edge (y 26) near the bottom of the image (72): some
+                // translations see features, others none.
+                let edges = (40..52).map(|d| [0.0, d as f32]);
+                for shift in shifts.into_iter().chain(edges) {
+                    seg.templates[0].pose.t = [kept.t[0] + shift[0], kept.t[1] + shift[1]];
+                    let expected = reference_track(&seg, 0, f.view());
+                    seg.track(0, f.view());
+                    let t = &seg.templates[0];
+                    assert_eq!(
+                        t.pose, expected.0,
+                        "{features} features, frame {k}, {shift:?}"
+                    );
+                    let share = expected.2 as f32 / features as f32;
+                    let moved = !expected.1 && share >= params.min_motion_share;
+                    assert_eq!(t.moved, moved, "{features} features, frame {k}, {shift:?}");
+                    checked += 1;
+                }
+                seg.templates[0].pose = kept;
+                seg.templates[0].warp.valid = false;
+            }
+            assert!(checked >= 50, "{checked}");
+            // Ties at quality 0, where only the penalty of seeing no feature decides: white
+            // features on a black, still image score 0 wherever one is seen. At the last pose
+            // (the first candidate) they all lie just below the image.
+            let black = Image::new(W, H, [0u8; 3]).unwrap();
+            seg.motion.fill(0);
+            let t = &mut seg.templates[0];
+            for f in &mut t.features {
+                f.1 = [255; 3];
+            }
+            let top = t
+                .features
+                .iter()
+                .map(|f| f.0[1])
+                .fold(f32::INFINITY, f32::min);
+            t.pose = Pose2 {
+                t: [0.0, H as f32 - top],
+                theta_rad: 0.0,
+            };
+            let expected = reference_track(&seg, 0, black.view());
+            seg.track(0, black.view());
+            assert_eq!(seg.templates[0].pose, expected.0, "{features} features");
+            assert!(
+                seg.templates[0].pose.t[1] < H as f32 - top,
+                "a pose that sees"
+            );
         }
     }
 
