@@ -1026,23 +1026,29 @@ impl MotionSegmenter {
         let alpha = self.params.alpha;
         let t = &mut self.templates[k];
         let (s, c) = math::sin_cosf(-t.pose.theta_rad);
+        let mut written = [0; 4];
         for y in y0..y1 {
             for x in x0..x1 {
                 let i = y * w + x;
                 if self.scratch[i] == 0 || self.explained[i] != 0 {
                     continue;
                 }
-                let Some(j) = to_template(t, (s, c), x, y, w, h) else {
+                let Some((xr, yr)) = to_template_xy(t, (s, c), x, y, w, h) else {
                     continue;
                 };
+                let j = yr * w + xr;
                 let old = f32::from(t.acc[j]);
                 let new = f32::from(self.motion[i]);
                 // Rounded down, so that evidence no longer seen decays to nothing and the
                 // template's support does not creep.
                 t.acc[j] = ((1.0 - alpha) * old + alpha * new) as u8;
+                if t.acc[j] > 0 {
+                    written = union_box(written, [xr, yr, xr + 1, yr + 1]);
+                }
             }
         }
-        t.acc_box = support_box(&t.acc, w, h);
+        // Zero outside the old support and the pixels made non-zero.
+        t.acc_box = support_box_in(&t.acc, w, union_box(t.acc_box, written));
         t.warp.valid = false;
     }
 
@@ -1245,17 +1251,35 @@ fn to_template(
     w: usize,
     h: usize,
 ) -> Option<usize> {
+    to_template_xy(t, sc, x, y, w, h).map(|(xr, yr)| yr * w + xr)
+}
+
+/// [`to_template`]'s pixel as `(x, y)`.
+#[inline]
+fn to_template_xy(
+    t: &Template,
+    sc: (f32, f32),
+    x: usize,
+    y: usize,
+    w: usize,
+    h: usize,
+) -> Option<(usize, usize)> {
     let (s, c) = sc;
     let (u, v) = (
         x as f32 - t.pose.t[0] - t.origin[0],
         y as f32 - t.pose.t[1] - t.origin[1],
     );
-    let xr = nearest(c * u - s * v + t.origin[0]);
-    let yr = nearest(s * u + c * v + t.origin[1]);
-    if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
-        return None;
-    }
-    Some(yr as usize * w + xr as usize)
+    let xr = usize::try_from(nearest_i32(c * u - s * v + t.origin[0])).ok()?;
+    let yr = usize::try_from(nearest_i32(s * u + c * v + t.origin[1])).ok()?;
+    (xr < w && yr < h).then_some((xr, yr))
+}
+
+/// [`nearest`] as an integer (saturating), without the float round trip.
+#[inline]
+fn nearest_i32(x: f32) -> i32 {
+    let t = x + 0.5;
+    let i = t as i32;
+    i.saturating_sub(i32::from(i as f32 > t))
 }
 
 /// `x` rounded to the nearest integer (halves up), as `f32`; without a libm call, so the inner
@@ -1293,10 +1317,10 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     let mut b = [usize::MAX, usize::MAX, 0, 0];
     for y in region[1]..region[3] {
         let row = &img[y * w + region[0]..y * w + region[2]];
-        let Some(first) = row.iter().position(|&v| v > 0) else {
+        let Some(first) = first_non_zero(row) else {
             continue;
         };
-        let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
+        let last = last_non_zero(row).unwrap_or(first);
         b[0] = b[0].min(first + region[0]);
         b[2] = b[2].max(last + 1 + region[0]);
         b[1] = b[1].min(y);
@@ -1307,6 +1331,41 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     } else {
         b
     }
+}
+
+/// Bytes tested at once by [`first_non_zero`] and [`last_non_zero`].
+const SCAN_CHUNK: usize = 16;
+
+/// Index of the first non-zero byte; whole chunks are tested with one OR each.
+fn first_non_zero(row: &[u8]) -> Option<usize> {
+    let chunks = row.chunks_exact(SCAN_CHUNK);
+    let tail = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        if chunk.iter().fold(0, |a, &v| a | v) != 0 {
+            return chunk
+                .iter()
+                .position(|&v| v != 0)
+                .map(|i| c * SCAN_CHUNK + i);
+        }
+    }
+    let start = row.len() - tail.len();
+    tail.iter().position(|&v| v != 0).map(|i| start + i)
+}
+
+/// Index of the last non-zero byte (as [`first_non_zero`]).
+fn last_non_zero(row: &[u8]) -> Option<usize> {
+    let chunks = row.rchunks_exact(SCAN_CHUNK);
+    let head = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        if chunk.iter().fold(0, |a, &v| a | v) != 0 {
+            let end = row.len() - c * SCAN_CHUNK;
+            return chunk
+                .iter()
+                .rposition(|&v| v != 0)
+                .map(|i| end - SCAN_CHUNK + i);
+        }
+    }
+    head.iter().rposition(|&v| v != 0)
 }
 
 /// Sets to 1 every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of `img`,
@@ -1642,6 +1701,23 @@ mod tests {
                 "a pose that sees"
             );
         }
+    }
+
+    #[test]
+    fn chunked_scans_find_the_first_and_last_non_zero_bytes() {
+        for len in [0, 1, 15, 16, 17, 40, 64, 70] {
+            for seed in 0..40 {
+                let row: Vec<u8> = (0..len)
+                    .map(|i| u8::from(hash(i, seed, len).is_multiple_of(23)) * 3)
+                    .collect();
+                assert_eq!(first_non_zero(&row), row.iter().position(|&v| v != 0));
+                assert_eq!(last_non_zero(&row), row.iter().rposition(|&v| v != 0));
+            }
+        }
+        assert_eq!(nearest_i32(-0.5), 0);
+        assert_eq!(nearest_i32(-0.51), -1);
+        assert_eq!(nearest_i32(2.5), 3);
+        assert_eq!(nearest_i32(-3e10), i32::MIN);
     }
 
     #[test]
