@@ -26,7 +26,9 @@
 //!    margin) with pairwise weight `w`, pixels whose accumulated level exceeds `T_seg` tied to the
 //!    source with `w_f`, the others to the sink with `w_b`; Boykov–Kolmogorov max-flow
 //!    ([`GridMaxFlow`]) gives the mask. Where masks overlap, the template with the higher
-//!    accumulated level wins.
+//!    accumulated level wins. Each template's cut starts from the flows of its previous one,
+//!    shifted with its motion ([`GridMaxFlow::solve_grid_warm`]): the same mask, found with few
+//!    augmentations instead of thousands.
 //!
 //! # Thresholds and resolution
 //! `T_motion = 400` and `T_manip = 7000` pixels are the paper's, for its 640×480 camera; they are
@@ -42,13 +44,16 @@ use core::fmt;
 
 use crate::image::{ImageView, Rgb8};
 use crate::math;
-use crate::maxflow::{Connectivity, Grid, GridMaxFlow, MaxFlowError, Pairwise};
+use crate::maxflow::{Connectivity, Grid, GridFlows, GridMaxFlow, MaxFlowError, Pairwise};
 use crate::pixel_model::{
     buffer_len, Channels, Phase, PixelModel, PixelModelError, PixelModelParams,
 };
 
 /// Motion level from which a pixel counts as "high motion" when features are drawn.
 pub const FEATURE_LEVEL: u8 = 128;
+
+/// Features whose colour similarities (at most `3 · 255` each) a `u16` sum holds.
+const U16_FEATURES: usize = u16::MAX as usize / (3 * 255);
 
 /// Most features per template [`MotionParams::validate`] accepts.
 pub const MAX_FEATURES: usize = 4096;
@@ -293,6 +298,26 @@ struct Template {
     bbox: [usize; 4],
     /// Frame (count of detecting frames) it was made in.
     created_frame: u64,
+    /// Its accumulated levels warped to the current frame, kept while pose and levels stay.
+    warp: Warp,
+    /// Flows of its last cut, to warm-start the next one (the same labels, fewer augmentations:
+    /// see [`GridMaxFlow::solve_grid_warm`]).
+    flows: GridFlows,
+    /// Top-left corner of the last cut's box, and the pose translation then.
+    cut_origin: [usize; 2],
+    cut_t: [f32; 2],
+}
+
+/// A template's levels in the current frame ([`warp_to_current`]), valid until its pose or its
+/// levels change.
+#[derive(Debug, Clone, Default)]
+struct Warp {
+    levels: Vec<u8>,
+    /// Where `levels` may be non-zero.
+    dirty: [usize; 4],
+    /// Bounding box of the non-zero levels.
+    support: [usize; 4],
+    valid: bool,
 }
 
 /// Report of one frame.
@@ -318,15 +343,17 @@ pub struct MotionSegmenter {
     model: Option<PixelModel<Vec<u8>, Vec<u32>>>,
     /// The pixel model's output, before [`denoise`].
     raw: Vec<u8>,
-    /// Row sums of moving pixels, for [`denoise`].
+    /// Horizontal 3-sums of the moving flags, plus a zero row, for [`denoise`].
     counts: Vec<u8>,
     motion: Vec<u8>,
     previous_motion: Vec<u8>,
-    explained: Vec<bool>,
+    /// 1 where a template explains the motion.
+    explained: Vec<u8>,
+    /// Where `explained` may be non-zero.
+    explained_box: [usize; 4],
     scratch: Vec<u8>,
-    warped: Vec<u8>,
-    /// Where `warped` may be non-zero.
-    warped_box: [usize; 4],
+    /// Horizontal pass of [`dilate_into`].
+    dilated_rows: Vec<u8>,
     owner_level: Vec<u8>,
     labels: Vec<u8>,
     templates: Vec<Template>,
@@ -338,13 +365,20 @@ pub struct MotionSegmenter {
     sink: Vec<i32>,
     cut: Vec<u8>,
     candidates: Vec<u32>,
-    /// Rounded rotated feature positions of the template being tracked.
+    /// Rounded rotated feature positions plus the last translation of the template being
+    /// tracked, for every rotation searched (rotation-major).
     rotated: Vec<(i32, i32)>,
     /// Per translation of the search window: features on motion, colour similarity, features
     /// inside the image.
     score_motion: Vec<u32>,
     score_colour: Vec<u32>,
     score_seen: Vec<u32>,
+    /// The same sums over one chunk of at most [`U16_FEATURES`] features.
+    part_motion: Vec<u16>,
+    part_colour: Vec<u16>,
+    part_seen: Vec<u16>,
+    /// Red, green and blue planes of the pixels a template's search reaches.
+    planes: Vec<u8>,
     /// Flood-fill scratch of [`Self::drop_small_blobs`].
     visited: Vec<bool>,
     component: Vec<u32>,
@@ -366,9 +400,9 @@ impl MotionSegmenter {
             motion: Vec::new(),
             previous_motion: Vec::new(),
             explained: Vec::new(),
+            explained_box: [0; 4],
             scratch: Vec::new(),
-            warped: Vec::new(),
-            warped_box: [0; 4],
+            dilated_rows: Vec::new(),
             owner_level: Vec::new(),
             labels: Vec::new(),
             templates: Vec::new(),
@@ -383,6 +417,10 @@ impl MotionSegmenter {
             score_motion: Vec::new(),
             score_colour: Vec::new(),
             score_seen: Vec::new(),
+            part_motion: Vec::new(),
+            part_colour: Vec::new(),
+            part_seen: Vec::new(),
+            planes: Vec::new(),
             visited: Vec::new(),
             component: Vec::new(),
         })
@@ -479,8 +517,8 @@ impl MotionSegmenter {
             .motion
             .iter()
             .zip(&self.explained)
-            .filter(|&(&m, &e)| m > 0 && !e)
-            .count() as u32;
+            .map(|(&m, &e)| u32::from((m > 0) & (e == 0)))
+            .sum();
         report.unexplained_pixels = unexplained;
 
         if self.templates.len() < self.params.max_templates {
@@ -522,23 +560,28 @@ impl MotionSegmenter {
         self.model = Some(model);
         self.size = Some((w, h));
         self.raw = vec![0; pixels];
-        self.counts = vec![0; pixels];
+        self.counts = vec![0; pixels + w];
         self.motion = vec![0; pixels];
         self.previous_motion = vec![0; pixels];
-        self.explained = vec![false; pixels];
+        self.explained = vec![0; pixels];
         self.scratch = vec![0; pixels];
-        self.warped = vec![0; pixels];
+        self.dilated_rows = vec![0; pixels];
         self.owner_level = vec![0; pixels];
         self.labels = vec![0; pixels];
         self.source = vec![0; pixels];
         self.sink = vec![0; pixels];
         self.cut = vec![0; pixels];
         self.candidates = Vec::with_capacity(pixels);
-        self.rotated = Vec::with_capacity(self.params.features);
+        let rotations = 2 * (self.params.search_deg / self.params.step_deg) as usize + 1;
+        self.rotated = Vec::with_capacity(self.params.features * rotations);
+        self.planes = vec![0; 3 * pixels];
         let side = (2 * self.params.search_px + 1) as usize;
         self.score_motion = Vec::with_capacity(side * side);
         self.score_colour = Vec::with_capacity(side * side);
         self.score_seen = Vec::with_capacity(side * side);
+        self.part_motion = Vec::with_capacity(side * side);
+        self.part_colour = Vec::with_capacity(side * side);
+        self.part_seen = Vec::with_capacity(side * side);
         self.visited = vec![false; pixels];
         // Size the max-flow buffers for the largest box (the whole image) once, so that the
         // boxes of later frames, whatever their size, allocate nothing.
@@ -579,27 +622,72 @@ impl MotionSegmenter {
         // rounded position of a feature under rotation plus translation is its rounded rotated
         // position plus the translation: rotate and round once per rotation.
         let (tx0, ty0) = (t.pose.t[0] as i32, t.pose.t[1] as i32);
-        let (data, stride) = (rgb.data(), rgb.stride());
         let n = t.features.len().max(1) as f32;
-        for r in 0..=2 * steps {
-            // 0, +1, −1, +2, … so that ties keep the smallest change.
+        // Rotation `i` of the search order 0, +1, −1, +2, … (so that ties keep the smallest
+        // change) and its angle.
+        let rotation = |r: i32| {
             let i = if r % 2 == 1 { r / 2 + 1 } else { -(r / 2) };
             let theta =
                 t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
-            let (s, c) = math::sin_cosf(theta);
-            self.rotated.clear();
+            (i, theta)
+        };
+        self.rotated.clear();
+        for r in 0..=2 * steps {
+            let (s, c) = math::sin_cosf(rotation(r).1);
             self.rotated.extend(t.features.iter().map(|&(f, _)| {
                 let (x0, y0) = (f[0] - t.origin[0], f[1] - t.origin[1]);
                 (
-                    nearest(c * x0 - s * y0 + t.origin[0]) as i32,
-                    nearest(s * x0 + c * y0 + t.origin[1]) as i32,
+                    nearest(c * x0 - s * y0 + t.origin[0]) as i32 + tx0,
+                    nearest(s * x0 + c * y0 + t.origin[1]) as i32 + ty0,
                 )
             }));
+        }
+        // The pixels any translation of any rotation can reach, as colour planes: the colour
+        // sums then read three contiguous rows instead of interleaved RGB.
+        let r = p.search_px;
+        let (mut lo, mut hi) = ([i32::MAX; 2], [i32::MIN; 2]);
+        for &(x, y) in &self.rotated {
+            lo = [lo[0].min(x), lo[1].min(y)];
+            hi = [hi[0].max(x), hi[1].max(y)];
+        }
+        let clamp = |v: i32, max: usize| v.clamp(0, max as i32) as usize;
+        let (wx0, wy0) = (
+            clamp(lo[0].saturating_sub(r), w),
+            clamp(lo[1].saturating_sub(r), h),
+        );
+        let (wx1, wy1) = (
+            clamp(hi[0].saturating_add(r + 1), w),
+            clamp(hi[1].saturating_add(r + 1), h),
+        );
+        let (ww, wh) = (wx1.saturating_sub(wx0), wy1.saturating_sub(wy0));
+        let plane = ww * wh;
+        {
+            let (data, stride) = (rgb.data(), rgb.stride());
+            let (red, rest) = self.planes[..3 * plane].split_at_mut(plane);
+            let (green, blue) = rest.split_at_mut(plane);
+            for y in 0..wh {
+                let src = &data[(y + wy0) * stride + wx0..(y + wy0) * stride + wx0 + ww];
+                let at = y * ww..(y + 1) * ww;
+                for (((q, r), g), b) in src
+                    .iter()
+                    .zip(&mut red[at.clone()])
+                    .zip(&mut green[at.clone()])
+                    .zip(&mut blue[at])
+                {
+                    [*r, *g, *b] = *q;
+                }
+            }
+        }
+        let (red, rest) = self.planes[..3 * plane].split_at(plane);
+        let (green, blue) = rest.split_at(plane);
+        let side = (2 * r + 1) as usize;
+        let features = t.features.len();
+        for (ri, rotated) in self.rotated.chunks_exact(features.max(1)).enumerate() {
+            let (i, theta) = rotation(ri as i32);
             // Scores of every translation at once: each feature adds its row of the search
             // window (contiguous pixels, so the sums vectorise), then the translations are
-            // ranked in the search order.
-            let r = p.search_px;
-            let side = (2 * r + 1) as usize;
+            // ranked in the search order. The sums run in u16 over chunks of features small
+            // enough not to overflow, then go to the u32 totals.
             for v in [
                 &mut self.score_motion,
                 &mut self.score_colour,
@@ -608,33 +696,67 @@ impl MotionSegmenter {
                 v.clear();
                 v.resize(side * side, 0);
             }
-            for (&(rx, ry), &(_, col)) in self.rotated.iter().zip(&t.features) {
-                let (fx, fy) = (rx + tx0, ry + ty0);
-                // Offsets that keep the feature inside the image.
-                let dx0 = (-r).max(-fx);
-                let dx1 = r.min(w as i32 - 1 - fx);
-                if dx0 > dx1 {
-                    continue;
+            // When one feature stays in the image under every translation, every translation
+            // sees a feature, and `seen` need not be counted.
+            let mut all_seen = false;
+            for (chunk, colours) in rotated
+                .chunks(U16_FEATURES)
+                .zip(t.features.chunks(U16_FEATURES))
+            {
+                for v in [
+                    &mut self.part_motion,
+                    &mut self.part_colour,
+                    &mut self.part_seen,
+                ] {
+                    v.clear();
+                    v.resize(side * side, 0);
                 }
-                let len = (dx1 - dx0 + 1) as usize;
-                for dy in (-r).max(-fy)..=r.min(h as i32 - 1 - fy) {
-                    let (yi, x0) = ((fy + dy) as usize, (fx + dx0) as usize);
-                    let at = (dy + r) as usize * side + (dx0 + r) as usize;
-                    let motion = &self.motion[yi * w + x0..yi * w + x0 + len];
-                    let pixels = &data[yi * stride + x0..yi * stride + x0 + len];
-                    let m = &mut self.score_motion[at..at + len];
-                    for (acc, &v) in m.iter_mut().zip(motion) {
-                        *acc += u32::from(v > 0);
+                for (&(fx, fy), &(_, col)) in chunk.iter().zip(colours) {
+                    // Offsets that keep the feature inside the image.
+                    let dx0 = (-r).max(-fx);
+                    let dx1 = r.min(w as i32 - 1 - fx);
+                    let dy0 = (-r).max(-fy);
+                    let dy1 = r.min(h as i32 - 1 - fy);
+                    if dx0 > dx1 || dy0 > dy1 {
+                        continue;
                     }
-                    let c = &mut self.score_colour[at..at + len];
-                    for (acc, q) in c.iter_mut().zip(pixels) {
-                        let d = u32::from(col[0].abs_diff(q[0]))
-                            + u32::from(col[1].abs_diff(q[1]))
-                            + u32::from(col[2].abs_diff(q[2]));
-                        *acc += 3 * 255 - d;
+                    let full = dx0 == -r && dx1 == r && dy0 == -r && dy1 == r;
+                    all_seen |= full;
+                    let len = (dx1 - dx0 + 1) as usize;
+                    for dy in dy0..=dy1 {
+                        let (yi, x0) = ((fy + dy) as usize, (fx + dx0) as usize);
+                        let at = (dy + r) as usize * side + (dx0 + r) as usize;
+                        let motion = &self.motion[yi * w + x0..yi * w + x0 + len];
+                        let m = &mut self.part_motion[at..at + len];
+                        for (acc, &v) in m.iter_mut().zip(motion) {
+                            *acc += u16::from(v > 0);
+                        }
+                        let q = (yi - wy0) * ww + x0 - wx0;
+                        let c = &mut self.part_colour[at..at + len];
+                        let planes = red[q..q + len]
+                            .iter()
+                            .zip(&green[q..q + len])
+                            .zip(&blue[q..q + len]);
+                        for (acc, ((&r, &g), &b)) in c.iter_mut().zip(planes) {
+                            let d = u16::from(col[0].abs_diff(r))
+                                + u16::from(col[1].abs_diff(g))
+                                + u16::from(col[2].abs_diff(b));
+                            *acc += 3 * 255 - d;
+                        }
+                        if !all_seen {
+                            for acc in &mut self.part_seen[at..at + len] {
+                                *acc += 1;
+                            }
+                        }
                     }
-                    for acc in &mut self.score_seen[at..at + len] {
-                        *acc += 1;
+                }
+                for (total, part) in [
+                    (&mut self.score_motion, &self.part_motion),
+                    (&mut self.score_colour, &self.part_colour),
+                    (&mut self.score_seen, &self.part_seen),
+                ] {
+                    for (t, &v) in total.iter_mut().zip(part.iter()) {
+                        *t += u32::from(v);
                     }
                 }
             }
@@ -645,12 +767,12 @@ impl MotionSegmenter {
                     let (on_motion, colour, seen) = (
                         self.score_motion[j],
                         self.score_colour[j],
-                        self.score_seen[j],
+                        all_seen || self.score_seen[j] > 0,
                     );
                     // Features that left the image count as neither.
                     let quality = 0.5 * on_motion as f32 / n
                         + 0.5 * colour as f32 / (3.0 * 255.0 * n)
-                        - if seen == 0 { 1.0 } else { 0.0 };
+                        - if seen { 0.0 } else { 1.0 };
                     if quality > best.0 {
                         let unchanged = dx == 0 && dy == 0 && i == 0;
                         best = (
@@ -671,36 +793,58 @@ impl MotionSegmenter {
         // lands on motion.
         let on_motion = best.3 as f32 / t.features.len().max(1) as f32;
         t.moved = !best.2 && on_motion >= p.min_motion_share;
-        t.pose = best.1;
+        if t.pose != best.1 {
+            t.pose = best.1;
+            t.warp.valid = false;
+        }
+    }
+
+    /// Warps template `k` to the current frame unless its warp is still valid, and refreshes its
+    /// box.
+    fn refresh_warp(&mut self, k: usize) {
+        let (w, h) = self.dims();
+        let t = &mut self.templates[k];
+        if t.warp.valid {
+            return;
+        }
+        // Taken out for the call (an empty `Warp` allocates nothing).
+        let mut warp = core::mem::take(&mut t.warp);
+        warp_to_current(t, w, h, &mut warp.levels, &mut warp.dirty);
+        warp.support = support_box_in(&warp.levels, w, warp.dirty);
+        warp.valid = true;
+        t.bbox = warp.support;
+        t.warp = warp;
     }
 
     /// Marks in `explained` the pixels within `grow_px` of the supports of all templates but
-    /// `except`, warping each support to the current frame (and refreshing the boxes).
+    /// `except` in the current frame (and refreshes their boxes).
     fn explain(&mut self, except: Option<usize>) {
         let (w, h) = self.dims();
-        self.explained.fill(false);
+        let g = self.params.grow_px;
+        let b = self.explained_box;
+        for y in b[1]..b[3] {
+            self.explained[y * w + b[0]..y * w + b[2]].fill(0);
+        }
+        self.explained_box = [0; 4];
         for k in 0..self.templates.len() {
             if Some(k) == except {
                 continue;
             }
-            warp_to_current(
-                &self.templates[k],
-                w,
-                h,
-                &mut self.warped,
-                &mut self.warped_box,
-            );
-            let bbox = support_box_in(&self.warped, w, self.warped_box);
-            self.templates[k].bbox = bbox;
+            self.refresh_warp(k);
+            let warp = &self.templates[k].warp;
+            if warp.support[0] >= warp.support[2] {
+                continue;
+            }
             dilate_into(
-                &self.warped,
+                &warp.levels,
                 w,
                 h,
-                bbox,
-                self.params.grow_px,
-                true,
+                warp.support,
+                g,
+                &mut self.dilated_rows,
                 &mut self.explained,
             );
+            self.explained_box = union_box(self.explained_box, grow_box(warp.support, g, w, h));
         }
     }
 
@@ -712,7 +856,7 @@ impl MotionSegmenter {
         // not moving in the previous frame.
         for i in 0..w * h {
             let m = self.motion[i];
-            self.scratch[i] = if first || (!self.explained[i] && self.previous_motion[i] == 0) {
+            self.scratch[i] = if first || (self.explained[i] == 0 && self.previous_motion[i] == 0) {
                 m
             } else {
                 0
@@ -758,6 +902,13 @@ impl MotionSegmenter {
             moved: false,
             bbox: support_box(&self.scratch, w, h),
             created_frame: self.frame,
+            warp: Warp {
+                levels: vec![0; w * h],
+                ..Warp::default()
+            },
+            flows: GridFlows::with_capacity(w * h, Connectivity::Four),
+            cut_origin: [0; 2],
+            cut_t: [0.0; 2],
         });
         Some(label)
     }
@@ -843,6 +994,7 @@ impl MotionSegmenter {
             }
         }
         t.acc_box = support_box(&t.acc, w, h);
+        t.warp.valid = false;
         true
     }
 
@@ -851,43 +1003,53 @@ impl MotionSegmenter {
         let (w, h) = self.dims();
         // The other templates' motion is not this one's.
         self.explain(Some(k));
-        warp_to_current(
-            &self.templates[k],
-            w,
-            h,
-            &mut self.warped,
-            &mut self.warped_box,
-        );
-        let bbox = support_box_in(&self.warped, w, self.warped_box);
-        // Area = support grown by grow_px: scratch marks it.
-        self.scratch.fill(0);
+        self.refresh_warp(k);
+        let bbox = self.templates[k].warp.support;
         let g = self.params.grow_px;
         if bbox[0] >= bbox[2] {
             return;
         }
-        let (x0, y0) = (bbox[0].saturating_sub(g), bbox[1].saturating_sub(g));
-        let (x1, y1) = ((bbox[2] + g).min(w), (bbox[3] + g).min(h));
-        dilate_into(&self.warped, w, h, bbox, g, 1u8, &mut self.scratch);
+        // Area = support grown by grow_px: scratch marks it (the loop below reads only the box).
+        let [x0, y0, x1, y1] = grow_box(bbox, g, w, h);
+        for y in y0..y1 {
+            self.scratch[y * w + x0..y * w + x1].fill(0);
+        }
+        dilate_into(
+            &self.templates[k].warp.levels,
+            w,
+            h,
+            bbox,
+            g,
+            &mut self.dilated_rows,
+            &mut self.scratch,
+        );
         let alpha = self.params.alpha;
         let t = &mut self.templates[k];
         let (s, c) = math::sin_cosf(-t.pose.theta_rad);
+        let mut written = [0; 4];
         for y in y0..y1 {
             for x in x0..x1 {
                 let i = y * w + x;
-                if self.scratch[i] == 0 || self.explained[i] {
+                if self.scratch[i] == 0 || self.explained[i] != 0 {
                     continue;
                 }
-                let Some(j) = to_template(t, (s, c), x, y, w, h) else {
+                let Some((xr, yr)) = to_template_xy(t, (s, c), x, y, w, h) else {
                     continue;
                 };
+                let j = yr * w + xr;
                 let old = f32::from(t.acc[j]);
                 let new = f32::from(self.motion[i]);
                 // Rounded down, so that evidence no longer seen decays to nothing and the
                 // template's support does not creep.
                 t.acc[j] = ((1.0 - alpha) * old + alpha * new) as u8;
+                if t.acc[j] > 0 {
+                    written = union_box(written, [xr, yr, xr + 1, yr + 1]);
+                }
             }
         }
-        t.acc_box = support_box(&t.acc, w, h);
+        // Zero outside the old support and the pixels made non-zero.
+        t.acc_box = support_box_in(&t.acc, w, union_box(t.acc_box, written));
+        t.warp.valid = false;
     }
 
     /// Max-flow segmentation of every template (step 5).
@@ -898,15 +1060,8 @@ impl MotionSegmenter {
         let p = self.params;
         let margin = p.grow_px + 2;
         for k in 0..self.templates.len() {
-            warp_to_current(
-                &self.templates[k],
-                w,
-                h,
-                &mut self.warped,
-                &mut self.warped_box,
-            );
-            let bbox = support_box_in(&self.warped, w, self.warped_box);
-            self.templates[k].bbox = bbox;
+            self.refresh_warp(k);
+            let bbox = self.templates[k].warp.support;
             if bbox[0] >= bbox[2] {
                 continue;
             }
@@ -919,7 +1074,7 @@ impl MotionSegmenter {
             let n = bw * bh;
             for y in 0..bh {
                 for x in 0..bw {
-                    let level = self.warped[(y + y0) * w + x + x0];
+                    let level = self.templates[k].warp.levels[(y + y0) * w + x + x0];
                     let j = y * bw + x;
                     // Pixels outside the box are background: a pixel on the box's edge pays
                     // `w` for each of its 4-neighbours there when it is foreground.
@@ -945,10 +1100,18 @@ impl MotionSegmenter {
                 sink: &self.sink[..n],
                 pairwise: Pairwise::Constant(p.w),
             };
+            // The last cut's pixel under this one's: the box moved with the template.
+            let t = &mut self.templates[k];
+            let offset = [0, 1].map(|a| {
+                let moved = (t.pose.t[a] - t.cut_t[a]) as isize;
+                [x0, y0][a] as isize - moved - t.cut_origin[a] as isize
+            });
             self.flow
-                .solve_grid(&grid, &mut self.cut[..n])
+                .solve_grid_warm(&grid, &mut self.cut[..n], &mut t.flows, offset)
                 .map_err(MotionError::MaxFlow)?;
-            let label = self.templates[k].label;
+            t.cut_origin = [x0, y0];
+            t.cut_t = t.pose.t;
+            let label = t.label;
             for y in 0..bh {
                 for x in 0..bw {
                     // Label 0 = source side = foreground.
@@ -956,7 +1119,7 @@ impl MotionSegmenter {
                         continue;
                     }
                     let i = (y + y0) * w + x + x0;
-                    let level = self.warped[i].max(1);
+                    let level = t.warp.levels[i].max(1);
                     if self.labels[i] == 0 || level > self.owner_level[i] {
                         self.labels[i] = label;
                         self.owner_level[i] = level;
@@ -969,7 +1132,8 @@ impl MotionSegmenter {
 }
 
 /// Copies the moving pixels of `raw` with at least `min_neighbours` moving 8-neighbours into
-/// `out` (the others become 0); returns how many there are. `counts` is scratch.
+/// `out` (the others become 0); returns how many there are. `counts` is scratch of `w · (h + 1)`
+/// entries whose last row stays zero.
 fn denoise(
     raw: &[u8],
     w: usize,
@@ -982,37 +1146,46 @@ fn denoise(
         out.copy_from_slice(raw);
         return raw.iter().filter(|&&v| v > 0).count() as u32;
     }
-    // Horizontal 3-sums of the moving flags, then vertical ones on the fly.
-    for y in 0..h {
-        let row = &raw[y * w..(y + 1) * w];
-        let sums = &mut counts[y * w..(y + 1) * w];
-        for (x, sum) in sums.iter_mut().enumerate() {
-            let lo = x.saturating_sub(1);
-            let hi = (x + 2).min(w);
-            *sum = row[lo..hi].iter().map(|&v| u8::from(v > 0)).sum();
+    // Horizontal 3-sums of the moving flags, then vertical ones; branch-free, so that both
+    // vectorise.
+    let moving = |v: u8| u8::from(v > 0);
+    for (row, sums) in raw.chunks_exact(w).zip(counts[..w * h].chunks_exact_mut(w)) {
+        if w == 1 {
+            sums[0] = moving(row[0]);
+            continue;
+        }
+        sums[0] = moving(row[0]) + moving(row[1]);
+        sums[w - 1] = moving(row[w - 2]) + moving(row[w - 1]);
+        let triples = row[..w - 2].iter().zip(&row[1..w - 1]).zip(&row[2..]);
+        for (sum, ((&a, &b), &c)) in sums[1..w - 1].iter_mut().zip(triples) {
+            *sum = moving(a) + moving(b) + moving(c);
         }
     }
-    let mut moving = 0;
+    let counts = &counts[..];
+    let mut kept = 0;
     for y in 0..h {
-        let (lo, hi) = (y.saturating_sub(1), (y + 2).min(h));
-        for x in 0..w {
-            let i = y * w + x;
-            let v = raw[i];
-            if v == 0 {
-                out[i] = 0;
-                continue;
-            }
+        // Row `h` of `counts` is zero: the rows beyond the image.
+        let row = |r: usize| &counts[r * w..(r + 1) * w];
+        let (up, mid, down) = (
+            row(if y > 0 { y - 1 } else { h }),
+            row(y),
+            row(if y + 1 < h { y + 1 } else { h }),
+        );
+        let sums = up.iter().zip(mid).zip(down);
+        let mut kept_row = 0u32;
+        for ((o, &v), ((&a, &b), &c)) in out[y * w..(y + 1) * w]
+            .iter_mut()
+            .zip(&raw[y * w..(y + 1) * w])
+            .zip(sums)
+        {
             // The 3×3 count includes the pixel itself.
-            let around: u8 = (lo..hi).map(|yy| counts[yy * w + x]).sum::<u8>() - 1;
-            if around >= min_neighbours {
-                out[i] = v;
-                moving += 1;
-            } else {
-                out[i] = 0;
-            }
+            let keep = (v > 0) & (a + b + c > min_neighbours);
+            *o = if keep { v } else { 0 };
+            kept_row += u32::from(keep);
         }
+        kept += kept_row;
     }
-    moving
+    kept
 }
 
 /// Search offsets `0, 1, −1, 2, −2, …` up to `±r`.
@@ -1078,17 +1251,35 @@ fn to_template(
     w: usize,
     h: usize,
 ) -> Option<usize> {
+    to_template_xy(t, sc, x, y, w, h).map(|(xr, yr)| yr * w + xr)
+}
+
+/// [`to_template`]'s pixel as `(x, y)`.
+#[inline]
+fn to_template_xy(
+    t: &Template,
+    sc: (f32, f32),
+    x: usize,
+    y: usize,
+    w: usize,
+    h: usize,
+) -> Option<(usize, usize)> {
     let (s, c) = sc;
     let (u, v) = (
         x as f32 - t.pose.t[0] - t.origin[0],
         y as f32 - t.pose.t[1] - t.origin[1],
     );
-    let xr = nearest(c * u - s * v + t.origin[0]);
-    let yr = nearest(s * u + c * v + t.origin[1]);
-    if xr < 0.0 || yr < 0.0 || xr >= w as f32 || yr >= h as f32 {
-        return None;
-    }
-    Some(yr as usize * w + xr as usize)
+    let xr = usize::try_from(nearest_i32(c * u - s * v + t.origin[0])).ok()?;
+    let yr = usize::try_from(nearest_i32(s * u + c * v + t.origin[1])).ok()?;
+    (xr < w && yr < h).then_some((xr, yr))
+}
+
+/// [`nearest`] as an integer (saturating), without the float round trip.
+#[inline]
+fn nearest_i32(x: f32) -> i32 {
+    let t = x + 0.5;
+    let i = t as i32;
+    i.saturating_sub(i32::from(i as f32 > t))
 }
 
 /// `x` rounded to the nearest integer (halves up), as `f32`; without a libm call, so the inner
@@ -1126,10 +1317,10 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     let mut b = [usize::MAX, usize::MAX, 0, 0];
     for y in region[1]..region[3] {
         let row = &img[y * w + region[0]..y * w + region[2]];
-        let Some(first) = row.iter().position(|&v| v > 0) else {
+        let Some(first) = first_non_zero(row) else {
             continue;
         };
-        let last = row.iter().rposition(|&v| v > 0).unwrap_or(first);
+        let last = last_non_zero(row).unwrap_or(first);
         b[0] = b[0].min(first + region[0]);
         b[2] = b[2].max(last + 1 + region[0]);
         b[1] = b[1].min(y);
@@ -1142,27 +1333,99 @@ fn support_box_in(img: &[u8], w: usize, region: [usize; 4]) -> [usize; 4] {
     }
 }
 
-/// Sets to `mark` every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of
-/// `img` (only pixels of `img` inside `bbox` are visited).
-fn dilate_into<T: Copy>(
+/// Bytes tested at once by [`first_non_zero`] and [`last_non_zero`].
+const SCAN_CHUNK: usize = 16;
+
+/// Index of the first non-zero byte; whole chunks are tested with one OR each.
+fn first_non_zero(row: &[u8]) -> Option<usize> {
+    let chunks = row.chunks_exact(SCAN_CHUNK);
+    let tail = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        if chunk.iter().fold(0, |a, &v| a | v) != 0 {
+            return chunk
+                .iter()
+                .position(|&v| v != 0)
+                .map(|i| c * SCAN_CHUNK + i);
+        }
+    }
+    let start = row.len() - tail.len();
+    tail.iter().position(|&v| v != 0).map(|i| start + i)
+}
+
+/// Index of the last non-zero byte (as [`first_non_zero`]).
+fn last_non_zero(row: &[u8]) -> Option<usize> {
+    let chunks = row.rchunks_exact(SCAN_CHUNK);
+    let head = chunks.remainder();
+    for (c, chunk) in chunks.enumerate() {
+        if chunk.iter().fold(0, |a, &v| a | v) != 0 {
+            let end = row.len() - c * SCAN_CHUNK;
+            return chunk
+                .iter()
+                .rposition(|&v| v != 0)
+                .map(|i| end - SCAN_CHUNK + i);
+        }
+    }
+    head.iter().rposition(|&v| v != 0)
+}
+
+/// Sets to 1 every pixel of `out` within Chebyshev distance `g` of a non-zero pixel of `img`,
+/// which is zero outside `bbox` (within the image). Separable: rows first (into `rows`, scratch
+/// of the image's size), then columns, each an OR of shifted slices.
+fn dilate_into(
     img: &[u8],
     w: usize,
     h: usize,
     bbox: [usize; 4],
     g: usize,
-    mark: T,
-    out: &mut [T],
+    rows: &mut [u8],
+    out: &mut [u8],
 ) {
-    for y in bbox[1]..bbox[3].min(h) {
-        for x in bbox[0]..bbox[2].min(w) {
-            if img[y * w + x] == 0 {
+    let [bx0, by0, bx1, by1] = bbox;
+    if bx0 >= bx1 || by0 >= by1 {
+        return;
+    }
+    let [ox0, oy0, ox1, oy1] = grow_box(bbox, g, w, h);
+    for y in by0..by1 {
+        let src = &img[y * w..(y + 1) * w];
+        let dst = &mut rows[y * w..(y + 1) * w];
+        dst[ox0..ox1].fill(0);
+        // dst[x] |= src[x + d − g] != 0 over the x where x + d − g falls in the box.
+        for d in 0..=2 * g {
+            let lo = (bx0 + g).saturating_sub(d).max(ox0);
+            let hi = (bx1 + g).saturating_sub(d).min(ox1);
+            if lo >= hi {
                 continue;
             }
-            for yy in y.saturating_sub(g)..(y + g + 1).min(h) {
-                out[yy * w + x.saturating_sub(g)..yy * w + (x + g + 1).min(w)].fill(mark);
+            let from = lo + d - g;
+            for (o, &v) in dst[lo..hi].iter_mut().zip(&src[from..from + hi - lo]) {
+                *o |= u8::from(v != 0);
             }
         }
     }
+    for yy in oy0..oy1 {
+        let dst = &mut out[yy * w + ox0..yy * w + ox1];
+        for y in yy.saturating_sub(g).max(by0)..(yy + g + 1).min(by1) {
+            for (o, &v) in dst.iter_mut().zip(&rows[y * w + ox0..y * w + ox1]) {
+                *o |= v;
+            }
+        }
+    }
+}
+
+/// Smallest box holding `a` and `b` (empty boxes hold nothing).
+fn union_box(a: [usize; 4], b: [usize; 4]) -> [usize; 4] {
+    if a[0] >= a[2] || a[1] >= a[3] {
+        return b;
+    }
+    if b[0] >= b[2] || b[1] >= b[3] {
+        return a;
+    }
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[2].max(b[2]),
+        a[3].max(b[3]),
+    ]
 }
 
 #[cfg(test)]
@@ -1249,6 +1512,212 @@ mod tests {
         assert!(iou >= 0.85, "IoU {iou:.3}");
         // The pose followed the square: 2 px a frame since the template was made.
         assert!(pose.t[0] > 10.0 && pose.t[1].abs() <= 1.0, "{pose:?}");
+    }
+
+    #[test]
+    fn denoise_keeps_the_pixels_with_enough_moving_neighbours() {
+        for (w, h) in [(1, 1), (1, 5), (6, 1), (2, 2), (9, 7)] {
+            let raw: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    if hash(i, w, h).is_multiple_of(3) {
+                        0
+                    } else {
+                        hash(i, 7, 1)
+                    }
+                })
+                .collect();
+            for min in 0..=8 {
+                let (mut counts, mut out) = (vec![0; w * (h + 1)], vec![0; w * h]);
+                let kept = denoise(&raw, w, h, min, &mut counts, &mut out);
+                let mut expected = 0;
+                for i in 0..w * h {
+                    let (x, y) = ((i % w) as isize, (i / w) as isize);
+                    let around = (-1..=1)
+                        .flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy)))
+                        .filter(|&(xx, yy)| (xx, yy) != (x, y))
+                        .filter(|&(xx, yy)| {
+                            (0..w as isize).contains(&xx)
+                                && (0..h as isize).contains(&yy)
+                                && raw[yy as usize * w + xx as usize] > 0
+                        })
+                        .count();
+                    let keep = raw[i] > 0 && around >= usize::from(min);
+                    assert_eq!(out[i], if keep { raw[i] } else { 0 }, "{w}x{h} {min} {i}");
+                    expected += u32::from(keep);
+                }
+                assert_eq!(kept, expected, "{w}x{h} min {min}");
+            }
+        }
+    }
+
+    #[test]
+    fn dilation_marks_the_chebyshev_ball_of_the_support() {
+        for (w, h) in [(1, 1), (7, 1), (1, 6), (12, 9)] {
+            let img: Vec<u8> = (0..w * h)
+                .map(|i| u8::from(hash(i, w, 3).is_multiple_of(7)))
+                .collect();
+            let bbox = support_box(&img, w, h);
+            for g in 0..4 {
+                let (mut rows, mut out) = (vec![0; w * h], vec![0; w * h]);
+                dilate_into(&img, w, h, bbox, g, &mut rows, &mut out);
+                for (i, &marked) in out.iter().enumerate() {
+                    let (x, y) = (i % w, i / w);
+                    let near = (0..w * h).any(|j| {
+                        img[j] != 0 && (j % w).abs_diff(x) <= g && (j / w).abs_diff(y) <= g
+                    });
+                    assert_eq!(marked, u8::from(near), "{w}x{h} g {g} ({x}, {y})");
+                }
+            }
+        }
+    }
+
+    /// The pose search written plainly (every rotation, translation and feature, `u32` sums,
+    /// interleaved RGB): the pose `track` must choose, whether it is the last one, and its
+    /// features on motion.
+    fn reference_track(
+        seg: &MotionSegmenter,
+        k: usize,
+        rgb: ImageView<'_, Rgb8>,
+    ) -> (Pose2, bool, u32) {
+        let (w, h) = seg.dims();
+        let p = seg.params;
+        let t = &seg.templates[k];
+        let steps = (p.search_deg / p.step_deg) as i32;
+        let r = p.search_px;
+        let n = t.features.len().max(1) as f32;
+        let mut best = (f32::NEG_INFINITY, t.pose, true, 0);
+        for ri in 0..=2 * steps {
+            let i = if ri % 2 == 1 { ri / 2 + 1 } else { -(ri / 2) };
+            let theta =
+                t.pose.theta_rad + (i as f32 * p.step_deg) * (core::f32::consts::PI / 180.0);
+            let (s, c) = math::sin_cosf(theta);
+            for dy in order(r) {
+                for dx in order(r) {
+                    let (ox, oy) = (t.pose.t[0] as i32 + dx, t.pose.t[1] as i32 + dy);
+                    let (mut on_motion, mut colour, mut seen) = (0u32, 0u32, 0u32);
+                    for &(f, col) in &t.features {
+                        let (u, v) = (f[0] - t.origin[0], f[1] - t.origin[1]);
+                        let x = nearest(c * u - s * v + t.origin[0]) as i32 + ox;
+                        let y = nearest(s * u + c * v + t.origin[1]) as i32 + oy;
+                        if x < 0 || y < 0 || x >= w as i32 || y >= h as i32 {
+                            continue;
+                        }
+                        let (x, y) = (x as usize, y as usize);
+                        seen += 1;
+                        on_motion += u32::from(seg.motion[y * w + x] > 0);
+                        let q = rgb.get(x, y).unwrap();
+                        let d: u32 = (0..3).map(|a| u32::from(col[a].abs_diff(q[a]))).sum();
+                        colour += 3 * 255 - d;
+                    }
+                    let quality = 0.5 * on_motion as f32 / n
+                        + 0.5 * colour as f32 / (3.0 * 255.0 * n)
+                        - if seen == 0 { 1.0 } else { 0.0 };
+                    if quality > best.0 {
+                        let pose = Pose2 {
+                            t: [ox as f32, oy as f32],
+                            theta_rad: theta,
+                        };
+                        best = (quality, pose, dx == 0 && dy == 0 && i == 0, on_motion);
+                    }
+                }
+            }
+        }
+        (best.1, best.2, best.3)
+    }
+
+    #[test]
+    fn tracking_matches_the_plain_search() {
+        // 200 features: three u16 chunks; poses that put features outside the image, so that
+        // `seen` is counted, or all of them, so that nothing is seen.
+        for features in [50, 200] {
+            let params = MotionParams {
+                t_manip: 100,
+                t_motion: 40,
+                features,
+                search_px: 5,
+                ..MotionParams::for_image(W, H)
+            };
+            let mut seg = MotionSegmenter::new(params).unwrap();
+            let mut checked = 0;
+            for k in 0..30 {
+                let (x0, y0) = square_at(k);
+                let f = frame(x0, y0, k);
+                seg.push(f.view()).unwrap();
+                if seg.template_count() == 0 {
+                    continue;
+                }
+                let kept = seg.templates[0].pose;
+                let shifts = [
+                    [0.0, 0.0],
+                    [-40.0, 3.0],
+                    [30.0, -30.0],
+                    [0.0, 60.0],
+                    [-500.0, 0.0],
+                ];
+                // The square's top edge (y 26) near the bottom of the image (72): some
+                // translations see features, others none.
+                let edges = (40..52).map(|d| [0.0, d as f32]);
+                for shift in shifts.into_iter().chain(edges) {
+                    seg.templates[0].pose.t = [kept.t[0] + shift[0], kept.t[1] + shift[1]];
+                    let expected = reference_track(&seg, 0, f.view());
+                    seg.track(0, f.view());
+                    let t = &seg.templates[0];
+                    assert_eq!(
+                        t.pose, expected.0,
+                        "{features} features, frame {k}, {shift:?}"
+                    );
+                    let share = expected.2 as f32 / features as f32;
+                    let moved = !expected.1 && share >= params.min_motion_share;
+                    assert_eq!(t.moved, moved, "{features} features, frame {k}, {shift:?}");
+                    checked += 1;
+                }
+                seg.templates[0].pose = kept;
+                seg.templates[0].warp.valid = false;
+            }
+            assert!(checked >= 50, "{checked}");
+            // Ties at quality 0, where only the penalty of seeing no feature decides: white
+            // features on a black, still image score 0 wherever one is seen. At the last pose
+            // (the first candidate) they all lie just below the image.
+            let black = Image::new(W, H, [0u8; 3]).unwrap();
+            seg.motion.fill(0);
+            let t = &mut seg.templates[0];
+            for f in &mut t.features {
+                f.1 = [255; 3];
+            }
+            let top = t
+                .features
+                .iter()
+                .map(|f| f.0[1])
+                .fold(f32::INFINITY, f32::min);
+            t.pose = Pose2 {
+                t: [0.0, H as f32 - top],
+                theta_rad: 0.0,
+            };
+            let expected = reference_track(&seg, 0, black.view());
+            seg.track(0, black.view());
+            assert_eq!(seg.templates[0].pose, expected.0, "{features} features");
+            assert!(
+                seg.templates[0].pose.t[1] < H as f32 - top,
+                "a pose that sees"
+            );
+        }
+    }
+
+    #[test]
+    fn chunked_scans_find_the_first_and_last_non_zero_bytes() {
+        for len in [0, 1, 15, 16, 17, 40, 64, 70] {
+            for seed in 0..40 {
+                let row: Vec<u8> = (0..len)
+                    .map(|i| u8::from(hash(i, seed, len).is_multiple_of(23)) * 3)
+                    .collect();
+                assert_eq!(first_non_zero(&row), row.iter().position(|&v| v != 0));
+                assert_eq!(last_non_zero(&row), row.iter().rposition(|&v| v != 0));
+            }
+        }
+        assert_eq!(nearest_i32(-0.5), 0);
+        assert_eq!(nearest_i32(-0.51), -1);
+        assert_eq!(nearest_i32(2.5), 3);
+        assert_eq!(nearest_i32(-3e10), i32::MIN);
     }
 
     #[test]
