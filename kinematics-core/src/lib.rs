@@ -17,6 +17,8 @@ pub mod kinematic_model;
 pub mod math;
 #[cfg(feature = "alloc")]
 pub mod multi_body;
+#[cfg(feature = "alloc")]
+pub mod planar;
 pub mod rigid_body;
 pub mod rigid_fit;
 pub mod se3;
