@@ -419,7 +419,7 @@ impl Affine2 {
 }
 
 /// Point sets whose second moment has its smallest eigenvalue below this, px², get a rigid fit in
-/// [`fit_motion`] instead of an affine one: an affine map is not determined by nearly collinear
+/// [`fit_affine`] instead of an affine one: an affine map is not determined by nearly collinear
 /// points.
 pub const MIN_AFFINE_SPREAD_PX2: f64 = 4.0;
 
@@ -428,7 +428,7 @@ pub const MIN_AFFINE_SPREAD_PX2: f64 = 4.0;
 /// [`MIN_AFFINE_SPREAD_PX2`]. `None` for fewer than two points, different lengths or points that
 /// all coincide.
 #[must_use]
-pub fn fit_motion(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Affine2> {
+pub fn fit_affine(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Affine2> {
     let n = from.len();
     if n < 2 || to.len() != n {
         return None;
@@ -491,9 +491,199 @@ pub fn fit_motion(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Affine2> {
     Some(Affine2 { m, t })
 }
 
+/// A plane projective map `x ↦ π(h · [x, 1])` (`h` row-major, `π` the division by the third
+/// coordinate): the image motion of a rigid link on a plane seen by a pinhole camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Homography {
+    /// The 3×3 matrix, row-major, scaled so that `h[2][2] = 1` when it is not 0.
+    pub h: [[f64; 3]; 3],
+}
+
+impl From<Affine2> for Homography {
+    fn from(a: Affine2) -> Self {
+        Self {
+            h: [
+                [a.m[0][0], a.m[0][1], a.t[0]],
+                [a.m[1][0], a.m[1][1], a.t[1]],
+                [0.0, 0.0, 1.0],
+            ],
+        }
+    }
+}
+
+impl Homography {
+    /// The image of `p`; infinite where `p` maps to the line at infinity.
+    #[inline]
+    #[must_use]
+    pub fn apply(&self, p: [f64; 2]) -> [f64; 2] {
+        let h = &self.h;
+        let w = h[2][0] * p[0] + h[2][1] * p[1] + h[2][2];
+        if math::abs(w) <= f64::EPSILON || w.is_nan() {
+            return [f64::INFINITY; 2];
+        }
+        [
+            (h[0][0] * p[0] + h[0][1] * p[1] + h[0][2]) / w,
+            (h[1][0] * p[0] + h[1][1] * p[1] + h[1][2]) / w,
+        ]
+    }
+
+    /// The affine map that agrees with this one to first order at `p`.
+    #[must_use]
+    pub fn affine_at(&self, p: [f64; 2]) -> Affine2 {
+        let h = &self.h;
+        let w = h[2][0] * p[0] + h[2][1] * p[1] + h[2][2];
+        let q = self.apply(p);
+        // d π(h x) = (h₂ₓ − q h₃ₓ) / w for the first two rows.
+        let m = [
+            [
+                (h[0][0] - q[0] * h[2][0]) / w,
+                (h[0][1] - q[0] * h[2][1]) / w,
+            ],
+            [
+                (h[1][0] - q[1] * h[2][0]) / w,
+                (h[1][1] - q[1] * h[2][1]) / w,
+            ],
+        ];
+        let t = [
+            q[0] - (m[0][0] * p[0] + m[0][1] * p[1]),
+            q[1] - (m[1][0] * p[0] + m[1][1] * p[1]),
+        ];
+        Affine2 { m, t }
+    }
+}
+
+/// Point sets whose second moment has its smallest eigenvalue below this, px², or with fewer than
+/// [`MIN_HOMOGRAPHY_POINTS`] points, get an affine (or rigid) fit in [`fit_motion`]: the
+/// perspective part of a homography is not determined by a thin strip of points.
+pub const MIN_HOMOGRAPHY_SPREAD_PX2: f64 = 25.0;
+/// Fewest points for a homography fit in [`fit_motion`] (four determine one; more average noise).
+pub const MIN_HOMOGRAPHY_POINTS: usize = 6;
+
+/// Least-squares image motion carrying `from[i]` to `to[i]`: a homography (normalised DLT,
+/// Hartley & Zisserman alg. 4.2) when the points allow ([`MIN_HOMOGRAPHY_POINTS`],
+/// [`MIN_HOMOGRAPHY_SPREAD_PX2`]), else [`fit_affine`]'s affine or rigid map. A rigid link on
+/// the table moves in the image by a homography for any camera, by a rotation and translation
+/// for one looking straight down. `None` as for [`fit_affine`].
+#[must_use]
+pub fn fit_motion(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Homography> {
+    let affine = Homography::from(fit_affine(from, to)?);
+    let n = from.len();
+    if n < MIN_HOMOGRAPHY_POINTS || min_spread(from) < MIN_HOMOGRAPHY_SPREAD_PX2 {
+        return Some(affine);
+    }
+    Some(fit_homography(from, to).unwrap_or(affine))
+}
+
+/// Smallest eigenvalue of the points' covariance, px².
+fn min_spread(pts: &[[f64; 2]]) -> f64 {
+    let n = pts.len() as f64;
+    let c = pts
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+    let c = [c[0] / n, c[1] / n];
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        let (x, y) = (p[0] - c[0], p[1] - c[1]);
+        sxx += x * x;
+        sxy += x * y;
+        syy += y * y;
+    }
+    let (sxx, sxy, syy) = (sxx / n, sxy / n, syy / n);
+    let half = 0.5 * (sxx + syy);
+    half - math::sqrt((half * half - (sxx * syy - sxy * sxy)).max(0.0))
+}
+
+/// Similarity `[s, 0, −s cx; 0, s, −s cy; 0, 0, 1]` taking the points' centroid to 0 and their
+/// mean distance from it to √2.
+fn normalising(pts: &[[f64; 2]]) -> Option<[[f64; 3]; 3]> {
+    let n = pts.len() as f64;
+    let c = pts
+        .iter()
+        .fold([0.0, 0.0], |a, p| [a[0] + p[0], a[1] + p[1]]);
+    let c = [c[0] / n, c[1] / n];
+    let mean = pts.iter().map(|p| dist(*p, c)).sum::<f64>() / n;
+    if !(mean > 0.0 && mean.is_finite()) {
+        return None;
+    }
+    let s = core::f64::consts::SQRT_2 / mean;
+    Some([[s, 0.0, -s * c[0]], [0.0, s, -s * c[1]], [0.0, 0.0, 1.0]])
+}
+
+fn mul3(a: &[[f64; 3]; 3], b: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let mut out = [[0.0; 3]; 3];
+    for (r, row) in out.iter_mut().enumerate() {
+        for (c, x) in row.iter_mut().enumerate() {
+            *x = (0..3).map(|k| a[r][k] * b[k][c]).sum();
+        }
+    }
+    out
+}
+
+/// Normalised DLT; `None` when the null space is not one-dimensional or the result degenerate.
+fn fit_homography(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Homography> {
+    let tf = normalising(from)?;
+    let tt = normalising(to)?;
+    let norm =
+        |t: &[[f64; 3]; 3], p: [f64; 2]| [t[0][0] * p[0] + t[0][2], t[1][1] * p[1] + t[1][2]];
+    let mut ata = nalgebra::SMatrix::<f64, 9, 9>::zeros();
+    for (p, q) in from.iter().zip(to) {
+        let (x, y) = {
+            let a = norm(&tf, *p);
+            (a[0], a[1])
+        };
+        let (u, v) = {
+            let b = norm(&tt, *q);
+            (b[0], b[1])
+        };
+        let rows = [
+            [-x, -y, -1.0, 0.0, 0.0, 0.0, u * x, u * y, u],
+            [0.0, 0.0, 0.0, -x, -y, -1.0, v * x, v * y, v],
+        ];
+        for r in &rows {
+            for i in 0..9 {
+                for j in 0..9 {
+                    ata[(i, j)] += r[i] * r[j];
+                }
+            }
+        }
+    }
+    let eig = nalgebra::SymmetricEigen::new(ata);
+    let mut order = [0usize, 1, 2, 3, 4, 5, 6, 7, 8];
+    order.sort_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]));
+    // A second (near-)zero eigenvalue: the points do not determine the map.
+    let scale = eig.eigenvalues[order[8]].max(f64::MIN_POSITIVE);
+    if eig.eigenvalues[order[1]] <= 1e-12 * scale {
+        return None;
+    }
+    let v = eig.eigenvectors.column(order[0]);
+    let hn = [[v[0], v[1], v[2]], [v[3], v[4], v[5]], [v[6], v[7], v[8]]];
+    // h = tt⁻¹ · hn · tf.
+    let s = tt[0][0];
+    let tt_inv = [
+        [1.0 / s, 0.0, -tt[0][2] / s],
+        [0.0, 1.0 / s, -tt[1][2] / s],
+        [0.0, 0.0, 1.0],
+    ];
+    let mut h = mul3(&tt_inv, &mul3(&hn, &tf));
+    let w = h[2][2];
+    if !(math::abs(w) > f64::EPSILON && h.iter().flatten().all(|x| x.is_finite())) {
+        return None;
+    }
+    h.iter_mut().flatten().for_each(|x| *x /= w);
+    Some(Homography { h })
+}
+
+/// Gauss–Newton iterations of [`fixed_point`] at most.
+const FIXED_POINT_ITERATIONS: usize = 20;
+/// [`fixed_point`] stops when a step is shorter than this, px.
+const FIXED_POINT_STEP_PX: f64 = 1e-9;
+/// Central-difference step of [`fixed_point`]'s Jacobian, px.
+const FIXED_POINT_DIFF_PX: f64 = 1e-3;
+
 /// The joint point of two links: the point `p` (first-frame coordinates) that the two links'
-/// motions carry to the same place in every frame, `a[t](p) = b[t](p)`, by linear least squares
-/// over the frames, with the RMS distance `|a[t](p) − b[t](p)|` over the frames in which the
+/// motions carry to the same place in every frame, `a[t](p) = b[t](p)`, in the least-squares
+/// sense over the frames (linear least squares on the motions' affine parts, then Gauss–Newton on
+/// the homographies), with the RMS distance `|a[t](p) − b[t](p)|` over the frames in which the
 /// links turned relative to each other by at least `min_rotation_rad` (px).
 ///
 /// For rigid motions this is the point at constant distance to the features of both links (a
@@ -502,17 +692,23 @@ pub fn fit_motion(from: &[[f64; 2]], to: &[[f64; 2]]) -> Option<Affine2> {
 /// turned relative to each other by `min_rotation_rad`: then there is no such point, or every
 /// point is one.
 #[must_use]
-pub fn fixed_point(a: &[Affine2], b: &[Affine2], min_rotation_rad: f64) -> Option<([f64; 2], f64)> {
+pub fn fixed_point(
+    a: &[Homography],
+    b: &[Homography],
+    min_rotation_rad: f64,
+) -> Option<([f64; 2], f64)> {
     if a.len() != b.len() {
         return None;
     }
-    // Normal equations Σ dᵀd p = Σ dᵀe with d = a.m − b.m, e = b.t − a.t.
+    let affine = |h: &Homography| h.affine_at([0.0, 0.0]);
+    // Linear start: normal equations Σ dᵀd p = Σ dᵀe with d = a.m − b.m, e = b.t − a.t, for
+    // the affine parts (exact when the motions are affine).
     let mut n = [[0.0f64; 2]; 2];
     let mut r = [0.0f64; 2];
     let mut turned = 0usize;
-    for (ma, mb) in a.iter().zip(b) {
-        let rel = relative_angle(ma, mb);
-        if math::abs(rel) >= min_rotation_rad {
+    for (ha, hb) in a.iter().zip(b) {
+        let (ma, mb) = (affine(ha), affine(hb));
+        if math::abs(relative_angle(&ma, &mb)) >= min_rotation_rad {
             turned += 1;
         }
         let d = [
@@ -530,24 +726,62 @@ pub fn fixed_point(a: &[Affine2], b: &[Affine2], min_rotation_rad: f64) -> Optio
     if turned == 0 {
         return None;
     }
-    let det = n[0][0] * n[1][1] - n[0][1] * n[1][0];
-    // The frames that turned give `n` at least (2 − 2 cos θ) I each (rigid case): far from 0.
-    let trace = n[0][0] + n[1][1];
-    if !(det.is_finite() && det > f64::EPSILON * trace * trace) {
-        return None;
-    }
-    let p = [
-        (n[1][1] * r[0] - n[0][1] * r[1]) / det,
-        (n[0][0] * r[1] - n[1][0] * r[0]) / det,
-    ];
-    let mut sum = 0.0;
-    for (ma, mb) in a.iter().zip(b) {
-        if math::abs(relative_angle(ma, mb)) >= min_rotation_rad {
-            let (qa, qb) = (ma.apply(p), mb.apply(p));
-            sum += sq_dist(qa, qb);
+    let solve = |n: &[[f64; 2]; 2], r: &[f64; 2]| -> Option<[f64; 2]> {
+        let det = n[0][0] * n[1][1] - n[0][1] * n[1][0];
+        let trace = n[0][0] + n[1][1];
+        // The frames that turned give `n` at least (2 − 2 cos θ) I each (rigid case): far from 0.
+        (det.is_finite() && det > f64::EPSILON * trace * trace).then(|| {
+            [
+                (n[1][1] * r[0] - n[0][1] * r[1]) / det,
+                (n[0][0] * r[1] - n[1][0] * r[0]) / det,
+            ]
+        })
+    };
+    let mut p = solve(&n, &r)?;
+    let gap = |p: [f64; 2], ha: &Homography, hb: &Homography| {
+        let (qa, qb) = (ha.apply(p), hb.apply(p));
+        [qa[0] - qb[0], qa[1] - qb[1]]
+    };
+    for _ in 0..FIXED_POINT_ITERATIONS {
+        let mut jtj = [[0.0f64; 2]; 2];
+        let mut jte = [0.0f64; 2];
+        for (ha, hb) in a.iter().zip(b) {
+            let e = gap(p, ha, hb);
+            let mut jac = [[0.0f64; 2]; 2];
+            for k in 0..2 {
+                let (mut lo, mut hi) = (p, p);
+                lo[k] -= FIXED_POINT_DIFF_PX;
+                hi[k] += FIXED_POINT_DIFF_PX;
+                let (el, eh) = (gap(lo, ha, hb), gap(hi, ha, hb));
+                for i in 0..2 {
+                    jac[i][k] = (eh[i] - el[i]) / (2.0 * FIXED_POINT_DIFF_PX);
+                }
+            }
+            for i in 0..2 {
+                for j in 0..2 {
+                    jtj[i][j] += jac[0][i] * jac[0][j] + jac[1][i] * jac[1][j];
+                }
+                jte[i] -= jac[0][i] * e[0] + jac[1][i] * e[1];
+            }
+        }
+        let Some(step) = solve(&jtj, &jte) else { break };
+        if !(step[0].is_finite() && step[1].is_finite()) {
+            break;
+        }
+        p = [p[0] + step[0], p[1] + step[1]];
+        if math::abs(step[0]) + math::abs(step[1]) < FIXED_POINT_STEP_PX {
+            break;
         }
     }
-    Some((p, math::sqrt(sum / turned as f64)))
+    let mut sum = 0.0;
+    for (ha, hb) in a.iter().zip(b) {
+        if math::abs(relative_angle(&affine(ha), &affine(hb))) >= min_rotation_rad {
+            let e = gap(p, ha, hb);
+            sum += e[0] * e[0] + e[1] * e[1];
+        }
+    }
+    let rms = math::sqrt(sum / turned as f64);
+    (p[0].is_finite() && p[1].is_finite() && rms.is_finite()).then_some((p, rms))
 }
 
 /// Angle of `b`'s linear part relative to `a`'s, radians in `(-π, π]`.
@@ -633,7 +867,7 @@ pub struct Link {
     /// Convex hull of its features in the first frame ([`convex_hull`]).
     pub hull: Vec<[f64; 2]>,
     /// Its fitted image motion from the first frame, one per frame ([`fit_motion`]).
-    pub motion: Vec<Affine2>,
+    pub motion: Vec<Homography>,
     /// Largest displacement of one of its features from its first position, px.
     pub moved_px: f64,
     /// Whether it moved less than `min_motion_px` (e.g. the part a push held still).
@@ -788,7 +1022,7 @@ fn link_motion(
     tracks: &Tracks<'_>,
     features: &[usize],
     scratch: &mut Scratch,
-) -> Option<Vec<Affine2>> {
+) -> Option<Vec<Homography>> {
     let frames = tracks.frames();
     scratch.from.clear();
     scratch
@@ -812,11 +1046,18 @@ struct Scratch {
 }
 
 /// Largest miss of `motion` on track `f` over the frames, px.
-fn worst_miss(tracks: &Tracks<'_>, f: usize, motion: &[Affine2]) -> f64 {
+fn worst_miss(tracks: &Tracks<'_>, f: usize, motion: &[Homography]) -> f64 {
     let tr = tracks.track(f);
     tr.iter()
         .zip(motion)
-        .map(|(p, m)| dist(m.apply(tr[0]), *p))
+        .map(|(p, m)| {
+            let d = dist(m.apply(tr[0]), *p);
+            if d.is_finite() {
+                d
+            } else {
+                f64::INFINITY
+            }
+        })
         .fold(0.0, f64::max)
 }
 
@@ -861,7 +1102,7 @@ fn fit_with_miss(
     tracks: &Tracks<'_>,
     features: &[usize],
     scratch: &mut Scratch,
-) -> Option<(Vec<Affine2>, f64)> {
+) -> Option<(Vec<Homography>, f64)> {
     let motion = link_motion(tracks, features, scratch)?;
     let miss = features
         .iter()
@@ -908,7 +1149,7 @@ fn split_by_motion(
     rng: &mut SplitMix,
     scratch: &mut Scratch,
 ) -> Option<(Vec<usize>, Vec<usize>)> {
-    let inliers_of = |motion: &[Affine2]| -> Vec<usize> {
+    let inliers_of = |motion: &[Homography]| -> Vec<usize> {
         piece
             .iter()
             .copied()
@@ -1031,9 +1272,9 @@ pub fn extract(tracks: &Tracks<'_>, params: &PlanarParams) -> Result<PlanarModel
     // Largest first; a piece joins the link whose motion, refitted with it, still explains
     // every feature of both best.
     pieces.sort_by_key(|p| core::cmp::Reverse(p.len()));
-    let mut groups: Vec<(Vec<usize>, Vec<Affine2>)> = Vec::new();
+    let mut groups: Vec<(Vec<usize>, Vec<Homography>)> = Vec::new();
     for piece in pieces {
-        let mut best: Option<(usize, f64, Vec<Affine2>)> = None;
+        let mut best: Option<(usize, f64, Vec<Homography>)> = None;
         for (g, (features, _)) in groups.iter().enumerate() {
             let mut union = features.clone();
             union.extend_from_slice(&piece);
@@ -1599,7 +1840,7 @@ mod tests {
             let ma: Vec<Affine2> = base.iter().map(img).collect();
             let mb: Vec<Affine2> = base.iter().zip(&rel).map(|(o, r)| img(&o.compose(r))).collect();
             let centre_img = s.apply(centre);
-            let observe = |pts: &[[f64; 2]], maps: &[Affine2], rng: &mut rand_pcg::Pcg64| -> Vec<Affine2> {
+            let observe = |pts: &[[f64; 2]], maps: &[Affine2], rng: &mut rand_pcg::Pcg64| -> Vec<Homography> {
                 let from: Vec<[f64; 2]> = pts.iter().map(|p| s.apply(*p)).collect();
                 maps.iter().map(|m| {
                     let to: Vec<[f64; 2]> = from.iter().map(|p| {
@@ -1619,7 +1860,7 @@ mod tests {
             prop_assert!(residual < 1e-6 + 3.0 * sigma);
         }
 
-        /// `fit_motion` reproduces an exact affine map (and a rigid one for collinear points).
+        /// `fit_affine` reproduces an exact affine map (and a rigid one for collinear points).
         #[test]
         fn fit_motion_is_exact_without_noise(
             m00 in 0.5f64..1.5, m01 in -0.5f64..0.5, m10 in -0.5f64..0.5, m11 in 0.5f64..1.5,
@@ -1628,18 +1869,63 @@ mod tests {
             let map = Affine2 { m: [[m00, m01], [m10, m11]], t: [tu, tv] };
             let from: Vec<[f64; 2]> = (0..12).map(|k| [f64::from(k) * 9.0, f64::from(k * k % 7) * 6.0]).collect();
             let to: Vec<[f64; 2]> = from.iter().map(|p| map.apply(*p)).collect();
-            let fit = fit_motion(&from, &to).unwrap();
+            let fit = fit_affine(&from, &to).unwrap();
             for p in &from {
                 prop_assert!(dist(fit.apply(*p), map.apply(*p)) < EXACT_TOL);
             }
             let line: Vec<[f64; 2]> = (0..6).map(|k| [f64::from(k) * 10.0, f64::from(k) * 5.0]).collect();
             let rot = Affine2::rotation_about([7.0, -3.0], angle);
             let to: Vec<[f64; 2]> = line.iter().map(|p| rot.apply(*p)).collect();
-            let fit = fit_motion(&line, &to).unwrap();
+            let fit = fit_affine(&line, &to).unwrap();
             prop_assert!((wrap_angle(fit.angle_rad() - angle)).abs() < EXACT_TOL);
             for p in &line {
                 prop_assert!(dist(fit.apply(*p), rot.apply(*p)) < EXACT_TOL);
             }
+        }
+
+        /// `fit_motion` reproduces an exact homography (a rigid motion on a plane seen by a tilted
+        /// camera), and `fixed_point` the exact image of a pivot under two such motions.
+        #[test]
+        fn homography_fit_and_fixed_point_are_exact(
+            tilt_deg in 0.0f64..35.0, open_deg in 10.0f64..60.0, base_deg in -30.0f64..30.0,
+            cx in -0.1f64..0.1, cy in -0.08f64..0.08,
+        ) {
+            // Camera 0.55 m above the table, turned by `tilt` about its x axis, f = 525 px.
+            let (st, ct) = (tilt_deg.to_radians().sin(), tilt_deg.to_radians().cos());
+            let project = |p: [f64; 2]| {
+                // Table point (x, y, 0) in the camera frame: rotate about x, then 0.55 m ahead.
+                let (x, y) = (p[0], p[1]);
+                let (yc, zc) = (ct * y, 0.55 + st * y);
+                [525.0 * x / zc + 320.0, 525.0 * yc / zc + 240.0]
+            };
+            let pivot = [cx, cy];
+            // Two bars 3 cm wide, 15 and 12 cm long, out of the pivot (metres on the table).
+            let strip = |dir_deg: f64, len: f64| -> Vec<[f64; 2]> {
+                let (sn, cs) = (dir_deg.to_radians().sin(), dir_deg.to_radians().cos());
+                (0..8).flat_map(|k| [-0.015, 0.0, 0.015].map(|side| {
+                    let r = 0.01 + len * f64::from(k) / 7.0;
+                    [pivot[0] + r * cs - side * sn, pivot[1] + r * sn + side * cs]
+                })).collect()
+            };
+            let links = [strip(190.0, 0.14), strip(30.0, 0.11)];
+            let frames = 12;
+            let base = tool_motion(frames, [0.02, 0.01], base_deg, [0.03, -0.02]);
+            let rel = opening(frames, pivot, open_deg);
+            let maps = [base.clone(), compose_all(&base, &rel)];
+            let fits: Vec<Vec<Homography>> = (0..2).map(|l| {
+                let from: Vec<[f64; 2]> = links[l].iter().map(|p| project(*p)).collect();
+                maps[l].iter().map(|m| {
+                    let to: Vec<[f64; 2]> = links[l].iter().map(|p| project(m.apply(*p))).collect();
+                    let h = fit_motion(&from, &to).unwrap();
+                    for (a, b) in from.iter().zip(&to) {
+                        assert!(dist(h.apply(*a), *b) < 1e-6, "{:?} {:?}", h.apply(*a), b);
+                    }
+                    h
+                }).collect()
+            }).collect();
+            let (p, residual) = fixed_point(&fits[0], &fits[1], 2f64.to_radians()).unwrap();
+            prop_assert!(dist(p, project(pivot)) < 1e-5, "{:?} vs {:?}", p, project(pivot));
+            prop_assert!(residual < 1e-5);
         }
 
         /// The graph has exactly the brute-force edge set (the early exit changes nothing).
@@ -1666,7 +1952,7 @@ mod tests {
 
     #[test]
     fn fixed_point_needs_relative_rotation() {
-        let same = vec![Affine2::rotation_about([3.0, 4.0], 0.3); 5];
+        let same = vec![Homography::from(Affine2::rotation_about([3.0, 4.0], 0.3)); 5];
         assert!(fixed_point(&same, &same, 0.01).is_none());
         assert!(fixed_point(&same, &same[..4], 0.01).is_none());
     }

@@ -32,6 +32,8 @@ pub mod online;
 pub mod pipeline;
 pub mod pixel_model;
 #[cfg(feature = "alloc")]
+pub mod planar_tracks;
+#[cfg(feature = "alloc")]
 pub mod predictors;
 pub mod pyramid;
 #[cfg(feature = "delaunay")]
