@@ -1097,22 +1097,12 @@ pub fn neighbourhood_weights(graph: &Graph) -> Result<Graph, PlanarError> {
     Ok(out)
 }
 
-/// Fitted motion of `features` and its worst miss on any of them, px.
-fn fit_with_miss(
-    tracks: &Tracks<'_>,
-    features: &[usize],
-    scratch: &mut Scratch,
-) -> Option<(Vec<Homography>, f64)> {
-    let motion = link_motion(tracks, features, scratch)?;
-    let miss = features
-        .iter()
-        .map(|&f| worst_miss(tracks, f, &motion))
-        .fold(0.0, f64::max);
-    Some((motion, miss))
-}
-
 /// Seed of the motion sampling in [`extract`] (fixed: results are deterministic).
 const MOTION_SEED: u64 = 0x5eed_0003;
+/// Share of a piece's features a link's motion must explain for the two to merge, and of each
+/// that their common motion must explain (a piece may hold a feature or two that slid, e.g. on
+/// the outline of another link).
+const MERGE_SHARE: f64 = 0.9;
 /// Rounds of "each feature to the link that explains it best, then refit" in [`extract`].
 const ASSIGNMENT_ROUNDS: usize = 2;
 /// Motion hypotheses sampled per piece that one motion does not explain.
@@ -1269,19 +1259,32 @@ pub fn extract(tracks: &Tracks<'_>, params: &PlanarParams) -> Result<PlanarModel
             queue.push(outliers);
         }
     }
-    // Largest first; a piece joins the link whose motion, refitted with it, still explains
-    // every feature of both best.
+    // Largest first; a piece joins a link when the link's motion explains at least MERGE_SHARE of
+    // the piece's features and the motion refitted to both explains that share of each (the
+    // first test keeps merges from drifting: a piece of another link near the pivot may pass
+    // it, the rest of that link does not).
     pieces.sort_by_key(|p| core::cmp::Reverse(p.len()));
     let mut groups: Vec<(Vec<usize>, Vec<Homography>)> = Vec::new();
+    let explained = |set: &[usize], motion: &[Homography]| {
+        set.iter()
+            .filter(|&&f| worst_miss(tracks, f, motion) <= params.outlier_px)
+            .count() as f64
+            / set.len() as f64
+    };
     for piece in pieces {
         let mut best: Option<(usize, f64, Vec<Homography>)> = None;
-        for (g, (features, _)) in groups.iter().enumerate() {
+        for (g, (features, motion)) in groups.iter().enumerate() {
+            if explained(&piece, motion) < MERGE_SHARE {
+                continue;
+            }
             let mut union = features.clone();
             union.extend_from_slice(&piece);
-            if let Some((motion, miss)) = fit_with_miss(tracks, &union, &mut scratch) {
-                if miss <= params.outlier_px && best.as_ref().is_none_or(|b| miss < b.1) {
-                    best = Some((g, miss, motion));
-                }
+            let Some(refit) = link_motion(tracks, &union, &mut scratch) else {
+                continue;
+            };
+            let share = explained(features, &refit).min(explained(&piece, &refit));
+            if share >= MERGE_SHARE && best.as_ref().is_none_or(|b| share > b.1) {
+                best = Some((g, share, refit));
             }
         }
         match best {
@@ -1289,13 +1292,10 @@ pub fn extract(tracks: &Tracks<'_>, params: &PlanarParams) -> Result<PlanarModel
                 groups[g].0.extend_from_slice(&piece);
                 groups[g].1 = motion;
             }
-            None => {
-                if let Some(motion) = link_motion(tracks, &piece, &mut scratch) {
-                    groups.push((piece, motion));
-                } else {
-                    dropped.extend_from_slice(&piece);
-                }
-            }
+            None => match link_motion(tracks, &piece, &mut scratch) {
+                Some(motion) => groups.push((piece, motion)),
+                None => dropped.extend_from_slice(&piece),
+            },
         }
     }
     let (kept, small): (Vec<_>, Vec<_>) = groups

@@ -6,6 +6,7 @@ mod demo;
 mod eval;
 mod formats;
 mod online;
+mod planar;
 mod segment;
 mod sim;
 
@@ -126,6 +127,24 @@ enum Command {
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
+    /// Paper 003: the planar kinematic model (links, joints, lengths, angles) of a tool pushed on
+    /// a table, seen from above; writes OUT/planar.json.
+    Planar {
+        /// A recording folder (rgb.txt and rgb/; depth is not used), or a built-in scene name
+        /// (scissors, shears, pliers, stapler, pliers2, ...) or scene TOML file rendered in
+        /// process. Features are selected in the first frame, before the interaction.
+        #[arg(long, value_name = "DIR|SCENE")]
+        input: String,
+        /// Frame rate at which a scene is rendered.
+        #[arg(long, default_value_t = 15.0)]
+        rate: f64,
+        /// Angle between two links that the push plan aims at (degrees; the paper's 90).
+        #[arg(long, default_value_t = 90.0)]
+        target_deg: f64,
+        /// Directory for planar.json (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
+        out: PathBuf,
+    },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
     #[command(long_about = EVAL_HELP)]
     Eval {
@@ -187,7 +206,8 @@ enum SimAction {
     /// Render a scene to a TUM RGB-D folder with masks, camera.yaml and groundtruth.json.
     Render {
         /// A built-in scene (cabinet, drawer, door, book, umbrella, arm2, laptop, globe, cabinet-book,
-        /// pusher, strike, train, scissors, pliers2, flapbox) or a scene TOML file.
+        /// pusher, strike, train, scissors, pliers2, flapbox, shears, pliers, stapler) or a scene
+        /// TOML file.
         scene: String,
         /// Output directory (created if missing).
         #[arg(long, value_name = "DIR")]
@@ -358,6 +378,12 @@ fn run(command: Command) -> anyhow::Result<()> {
             },
             &out,
         ),
+        Command::Planar {
+            input,
+            rate,
+            target_deg,
+            out,
+        } => planar::run(&input, rate, target_deg, &out),
         Command::Eval {
             model,
             groundtruth,

@@ -114,8 +114,9 @@ fn window_file(r: &WindowReport) -> WindowFile {
     }
 }
 
-/// Where the frames come from: a recording, or a built-in or TOML scene rendered in process.
-enum Frames {
+/// Where the frames come from: a recording, or a built-in or TOML scene rendered in process
+/// (also `planar`'s input).
+pub(crate) enum Frames {
     Recording(ipercept_rgbd::RgbReader),
     Scene {
         renderer: Box<ipercept_sim::render::Renderer>,
@@ -126,7 +127,7 @@ enum Frames {
 }
 
 impl Frames {
-    fn open(input: &str, rate: f64) -> anyhow::Result<Self> {
+    pub(crate) fn open(input: &str, rate: f64) -> anyhow::Result<Self> {
         let path = Path::new(input);
         if path.is_dir() {
             let reader = ipercept_rgbd::RgbReader::open(path)?;
@@ -154,7 +155,7 @@ impl Frames {
         })
     }
 
-    fn len(&self) -> usize {
+    pub(crate) fn len(&self) -> usize {
         match self {
             Self::Recording(r) => r.len(),
             Self::Scene { count, .. } => *count,
@@ -163,7 +164,7 @@ impl Frames {
 
     /// Frame `k` (a recording's decoded PNG, or the scene rendered into the reused frame),
     /// given to `f`.
-    fn with_frame<T>(
+    pub(crate) fn with_frame<T>(
         &mut self,
         k: usize,
         f: impl FnOnce(ImageView<'_, Rgb8>) -> anyhow::Result<T>,

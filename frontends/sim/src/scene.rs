@@ -857,7 +857,7 @@ impl Scene {
 // Built-in scenes. Each also exists as `frontends/sim/scenes/<name>.toml`; a test keeps them equal.
 
 /// Names of the built-in scenes; the first is the default of `ipercept demo`.
-pub const BUILTIN_NAMES: [&str; 15] = [
+pub const BUILTIN_NAMES: [&str; 18] = [
     "cabinet",
     "drawer",
     "door",
@@ -873,9 +873,12 @@ pub const BUILTIN_NAMES: [&str; 15] = [
     "scissors",
     "pliers2",
     "flapbox",
+    "shears",
+    "pliers",
+    "stapler",
 ];
 
-const BUILTIN_TOML: [(&str, &str); 15] = [
+const BUILTIN_TOML: [(&str, &str); 18] = [
     ("cabinet", include_str!("../scenes/cabinet.toml")),
     ("drawer", include_str!("../scenes/drawer.toml")),
     ("door", include_str!("../scenes/door.toml")),
@@ -891,7 +894,13 @@ const BUILTIN_TOML: [(&str, &str); 15] = [
     ("scissors", include_str!("../scenes/scissors.toml")),
     ("pliers2", include_str!("../scenes/pliers2.toml")),
     ("flapbox", include_str!("../scenes/flapbox.toml")),
+    ("shears", include_str!("../scenes/shears.toml")),
+    ("pliers", include_str!("../scenes/pliers.toml")),
+    ("stapler", include_str!("../scenes/stapler.toml")),
 ];
+
+// Paper 003's other tools.
+mod tools;
 
 fn deg(x: f64) -> f64 {
     x * PI / 180.0
@@ -2074,7 +2083,7 @@ impl Scene {
         )
     }
 
-    /// `scissors` (paper 003, top view): one blade lies still (rigidly attached, body 1), the
+    /// `scissors` (paper 003, top view, on the paper's plain white table): one blade lies still (rigidly attached, body 1), the
     /// other opens 35° about the pivot (1–5 s, body 2 on a revolute joint to body 1); 6 s.
     #[must_use]
     pub fn scissors() -> Self {
@@ -2137,7 +2146,7 @@ impl Scene {
             [0.0, 0.0],
             0.55,
             vec![
-                scenery(room(table_wood())),
+                scenery(room(tools::plain_table())),
                 fixed,
                 Body {
                     handle: Some([-0.15, 0.0, 0.008]),
@@ -2148,7 +2157,7 @@ impl Scene {
         )
     }
 
-    /// `pliers2` (paper 003, top view): a three-link tool with two joints in a chain; the first
+    /// `pliers2` (paper 003, top view, on the paper's plain white table): a three-link tool with two joints in a chain; the first
     /// link lies still (body 1), the middle one turns 30° (1–4 s), then the last 45° (5–8 s); 9 s.
     #[must_use]
     pub fn pliers2() -> Self {
@@ -2221,7 +2230,7 @@ impl Scene {
             [0.05, 0.03],
             0.6,
             vec![
-                scenery(room(table_wood())),
+                scenery(room(tools::plain_table())),
                 first,
                 Body {
                     handle: Some([0.1, 0.0, 0.0105]),
@@ -2256,6 +2265,9 @@ impl Scene {
             "scissors" => Some(Self::scissors()),
             "pliers2" => Some(Self::pliers2()),
             "flapbox" => Some(Self::flapbox()),
+            "shears" => Some(Self::shears()),
+            "pliers" => Some(Self::pliers()),
+            "stapler" => Some(Self::stapler()),
             _ => None,
         }
     }
@@ -2576,7 +2588,13 @@ mod tests {
         let finger = p.bodies[1].parent_from_body(2.0).translation;
         let block = p.bodies[2].parent_from_body(2.0).translation;
         assert!(((block.y - 0.05) - (finger.y + 0.03)).abs() < 1e-9);
-        for (name, joints) in [("scissors", 1), ("pliers2", 2)] {
+        for (name, joints) in [
+            ("scissors", 1),
+            ("pliers2", 2),
+            ("shears", 1),
+            ("pliers", 1),
+            ("stapler", 1),
+        ] {
             let s = Scene::builtin(name).unwrap();
             let revolute = s
                 .bodies
