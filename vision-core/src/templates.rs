@@ -26,9 +26,11 @@
 //!    margin) with pairwise weight `w`, pixels whose accumulated level exceeds `T_seg` tied to the
 //!    source with `w_f`, the others to the sink with `w_b`; Boykov–Kolmogorov max-flow
 //!    ([`GridMaxFlow`]) gives the mask. Where masks overlap, the template with the higher
-//!    accumulated level wins. Each template's cut starts from the flows of its previous one,
-//!    shifted with its motion ([`GridMaxFlow::solve_grid_warm`]): the same mask, found with few
-//!    augmentations instead of thousands.
+//!    accumulated level wins. Two things make the cut cheaper without changing the mask: it runs
+//!    only in the box of the pixels tied to the source (nothing outside can be foreground, see
+//!    `cut_box`), and it starts from the flows of the template's previous cut, shifted with its
+//!    motion ([`GridMaxFlow::solve_grid_warm`]), so it needs a few hundred augmentations instead
+//!    of thousands.
 //!
 //! # Thresholds and resolution
 //! `T_motion = 400` and `T_manip = 7000` pixels are the paper's, for its 640×480 camera; they are
@@ -1065,33 +1067,15 @@ impl MotionSegmenter {
             if bbox[0] >= bbox[2] {
                 continue;
             }
-            let (x0, y0) = (
-                bbox[0].saturating_sub(margin),
-                bbox[1].saturating_sub(margin),
-            );
-            let (x1, y1) = ((bbox[2] + margin).min(w), (bbox[3] + margin).min(h));
+            let levels = &self.templates[k].warp.levels;
+            let outer = grow_box(bbox, margin, w, h);
+            let Some(b) = cut_box(levels, w, h, outer, &p) else {
+                continue;
+            };
+            let [x0, y0, x1, y1] = b;
             let (bw, bh) = (x1 - x0, y1 - y0);
             let n = bw * bh;
-            for y in 0..bh {
-                for x in 0..bw {
-                    let level = self.templates[k].warp.levels[(y + y0) * w + x + x0];
-                    let j = y * bw + x;
-                    // Pixels outside the box are background: a pixel on the box's edge pays
-                    // `w` for each of its 4-neighbours there when it is foreground.
-                    let outside = usize::from(x == 0 && x0 > 0)
-                        + usize::from(x + 1 == bw && x1 < w)
-                        + usize::from(y == 0 && y0 > 0)
-                        + usize::from(y + 1 == bh && y1 < h);
-                    let edge = p.w * outside as i32;
-                    if level > p.t_seg {
-                        self.source[j] = p.w_f;
-                        self.sink[j] = edge;
-                    } else {
-                        self.source[j] = 0;
-                        self.sink[j] = p.w_b + edge;
-                    }
-                }
-            }
+            cut_unaries(levels, w, h, b, &p, &mut self.source, &mut self.sink);
             let grid = Grid {
                 width: bw,
                 height: bh,
@@ -1128,6 +1112,97 @@ impl MotionSegmenter {
             }
         }
         Ok(())
+    }
+}
+
+/// The box a template's cut needs within `outer`, its support's box plus the margin, or `None`
+/// when its mask is empty; `levels` are its levels in the current frame.
+///
+/// Outside the box of the pixels tied to the foreground (level above `T_seg`) the mask is empty:
+/// clipping any mask to that box keeps or cuts its edges (4-connected, a rectangle) and drops
+/// pixels that each cost `w_b > 0`. One exception: a mask reaching the image border beyond the
+/// box pays no edge there but one of `w` at the box; the dropped pixels pay for it only when more
+/// than `w / w_b` of each row (column) lie between box and border, else that side stays at the
+/// border. So the cut in the box has the same minimisers as in `outer`, and the same mask
+/// (Boykov–Kolmogorov's is the largest minimiser). With `w_b = 0` it is `outer`.
+fn cut_box(
+    levels: &[u8],
+    w: usize,
+    h: usize,
+    outer: [usize; 4],
+    p: &MotionParams,
+) -> Option<[usize; 4]> {
+    if p.w_b <= 0 {
+        return Some(outer);
+    }
+    let mut seeds = [usize::MAX, usize::MAX, 0, 0];
+    for y in outer[1]..outer[3] {
+        let row = &levels[y * w + outer[0]..y * w + outer[2]];
+        let Some(first) = row.iter().position(|&v| v > p.t_seg) else {
+            continue;
+        };
+        let last = row.iter().rposition(|&v| v > p.t_seg).unwrap_or(first);
+        seeds[0] = seeds[0].min(outer[0] + first);
+        seeds[2] = seeds[2].max(outer[0] + last + 1);
+        seeds[1] = seeds[1].min(y);
+        seeds[3] = y + 1;
+    }
+    if seeds[0] == usize::MAX {
+        return None;
+    }
+    // The pixels between the box and the image border pay for the edge a clipped mask adds.
+    let pays = |between: usize| between as i64 * i64::from(p.w_b) > i64::from(p.w);
+    let [x0, y0, x1, y1] = seeds;
+    let at_border =
+        |outer_side: usize, border: usize, between: usize| outer_side == border && !pays(between);
+    Some([
+        if at_border(outer[0], 0, x0) { 0 } else { x0 },
+        if at_border(outer[1], 0, y0) { 0 } else { y0 },
+        if at_border(outer[2], w, w - x1) {
+            w
+        } else {
+            x1
+        },
+        if at_border(outer[3], h, h - y1) {
+            h
+        } else {
+            y1
+        },
+    ])
+}
+
+/// Terminal capacities of the cut of `levels` in box `b` (row-major in the box): above `T_seg`
+/// from the source with `w_f`, else to the sink with `w_b`.
+fn cut_unaries(
+    levels: &[u8],
+    w: usize,
+    h: usize,
+    b: [usize; 4],
+    p: &MotionParams,
+    source: &mut [i32],
+    sink: &mut [i32],
+) {
+    let [x0, y0, x1, y1] = b;
+    let (bw, bh) = (x1 - x0, y1 - y0);
+    for y in 0..bh {
+        for x in 0..bw {
+            let level = levels[(y + y0) * w + x + x0];
+            let j = y * bw + x;
+            // Pixels outside the box are background: a pixel on the box's edge pays `w` for
+            // each of its 4-neighbours there when it is foreground.
+            let outside = usize::from(x == 0 && x0 > 0)
+                + usize::from(x + 1 == bw && x1 < w)
+                + usize::from(y == 0 && y0 > 0)
+                + usize::from(y + 1 == bh && y1 < h);
+            let edge = p.w * outside as i32;
+            if level > p.t_seg {
+                source[j] = p.w_f;
+                sink[j] = edge;
+            } else {
+                source[j] = 0;
+                sink[j] = p.w_b + edge;
+            }
+        }
     }
 }
 
@@ -1718,6 +1793,62 @@ mod tests {
         assert_eq!(nearest_i32(-0.51), -1);
         assert_eq!(nearest_i32(2.5), 3);
         assert_eq!(nearest_i32(-3e10), i32::MIN);
+    }
+
+    /// The mask of the cut of `levels` in box `b`, as image pixels.
+    fn mask_in(levels: &[u8], w: usize, h: usize, b: [usize; 4], p: &MotionParams) -> Vec<bool> {
+        let (bw, bh) = (b[2] - b[0], b[3] - b[1]);
+        let (mut source, mut sink) = (vec![0; bw * bh], vec![0; bw * bh]);
+        cut_unaries(levels, w, h, b, p, &mut source, &mut sink);
+        let grid = Grid {
+            width: bw,
+            height: bh,
+            connectivity: Connectivity::Four,
+            source: &source,
+            sink: &sink,
+            pairwise: Pairwise::Constant(p.w),
+        };
+        let mut cut = vec![0; bw * bh];
+        GridMaxFlow::new().solve_grid(&grid, &mut cut).unwrap();
+        let mut mask = vec![false; w * h];
+        for (j, &l) in cut.iter().enumerate() {
+            mask[(b[1] + j / bw) * w + b[0] + j % bw] = l == 0;
+        }
+        mask
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(400))]
+
+        /// The cut in `cut_box` gives the mask of the cut in the whole outer box, whether the
+        /// outer box reaches the image border or not, for weights either side of `w / w_b`.
+        #[test]
+        fn the_tight_cut_box_gives_the_same_mask(
+            seeds in proptest::collection::vec(proptest::bool::weighted(0.3), 10 * 8),
+            outer in (0usize..4, 0usize..3, 6usize..11, 5usize..9),
+            weights in [1i32..12, 0i32..25, 0i32..4],
+        ) {
+            let (w, h) = (10, 8);
+            let outer = [outer.0, outer.1, outer.2, outer.3];
+            let levels: Vec<u8> = seeds.iter().map(|&s| if s { 200 } else { 10 }).collect();
+            let p = MotionParams {
+                w: weights[0],
+                w_f: weights[1],
+                w_b: weights[2],
+                t_seg: 24,
+                ..MotionParams::default()
+            };
+            let expected = mask_in(&levels, w, h, outer, &p);
+            match cut_box(&levels, w, h, outer, &p) {
+                Some(b) => {
+                    proptest::prop_assert!(
+                        outer[0] <= b[0] && outer[1] <= b[1] && b[2] <= outer[2] && b[3] <= outer[3]
+                    );
+                    proptest::prop_assert_eq!(mask_in(&levels, w, h, b, &p), expected);
+                }
+                None => proptest::prop_assert!(expected.iter().all(|&m| !m)),
+            }
+        }
     }
 
     #[test]
