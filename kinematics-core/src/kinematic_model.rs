@@ -202,6 +202,85 @@ impl KinematicModel {
         Ok(())
     }
 
+    /// [`KinematicModel::add_body_since`] for a part split from body `parent` whose frame is
+    /// the parent's (its displacements are measured since the parent's birth; `now` is its
+    /// displacement now). Its pair with the parent, and its pair with each body whose pair with
+    /// the parent has a reference, are measured from the parent's birth: the joint to the parent
+    /// in the parent's birth frame, the others with the motion the part made along with the
+    /// parent (a forearm's joint to the base then includes the shoulder's turn). A pair with any
+    /// other body is measured from now, from `existing` and `now`. `birth_cov` and
+    /// `parent_birth_cov` are the uncertainties of the part's and of the parent's frame.
+    ///
+    /// # Errors
+    /// [`ModelError::DuplicateBody`].
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_part(
+        &mut self,
+        id: usize,
+        parent: usize,
+        centroid: Vector3<f64>,
+        birth_cov: Matrix6<f64>,
+        parent_birth_cov: Matrix6<f64>,
+        existing: &[(usize, BodyMeasurement)],
+        now: BodyMeasurement,
+        elapsed_secs: f64,
+    ) -> Result<(), ModelError> {
+        let elapsed = if elapsed_secs.is_finite() {
+            elapsed_secs.max(0.0)
+        } else {
+            0.0
+        };
+        if self.bodies.iter().any(|b| b.id == id) {
+            return Err(ModelError::DuplicateBody { id });
+        }
+        let at_birth = BodyMeasurement {
+            pose: Se3::IDENTITY,
+            cov: birth_cov,
+        };
+        let mut pairs = Vec::with_capacity(self.bodies.len());
+        for b in &self.bodies {
+            // The body's displacement when the parent was at its birth, where known.
+            let at_parent_birth = if b.id == parent {
+                Some(BodyMeasurement {
+                    pose: Se3::IDENTITY,
+                    cov: parent_birth_cov,
+                })
+            } else {
+                self.pairs
+                    .iter()
+                    .find(|p| p.parent == b.id && p.child == parent)
+                    .and_then(|p| p.parent_ref)
+            };
+            let (parent_ref, child_ref, reference_point, born_moving) = match at_parent_birth {
+                Some(r) => (Some(r), at_birth, centroid, elapsed > 0.0),
+                None => (
+                    existing.iter().find(|(i, _)| *i == b.id).map(|(_, m)| *m),
+                    now,
+                    now.pose * centroid,
+                    false,
+                ),
+            };
+            let mut pair = Pair {
+                parent: b.id,
+                child: id,
+                parent_ref,
+                child_ref,
+                reference_point,
+                filters: None,
+                pending_dt: if born_moving { elapsed } else { 0.0 },
+                born_moving,
+            };
+            if let Some(pr) = parent_ref {
+                pair.filters =
+                    Some(self.pair_filters(&pr, &child_ref, reference_point, born_moving));
+            }
+            pairs.push(pair);
+        }
+        self.pairs.extend(pairs);
+        self.bodies.push(Body { id, last: None });
+        Ok(())
+    }
+
     fn pair_filters(
         &self,
         parent_ref: &BodyMeasurement,

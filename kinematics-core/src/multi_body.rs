@@ -13,8 +13,8 @@ use nalgebra::{Matrix3, Matrix6, Vector3};
 use crate::joints::{JointParams, SelectionParams};
 use crate::kinematic_model::{BodyMeasurement, KinematicModel, ModelError};
 use crate::rigid_body::{
-    BodyState, FeatureObservation, Matrix12, ProcessKind, RigidBodyError, RigidBodyFilter,
-    RigidBodyParams,
+    fit_pose, BodyState, FeatureObservation, Matrix12, ProcessKind, RigidBodyError,
+    RigidBodyFilter, RigidBodyParams,
 };
 use crate::se3::{point_left_jacobian, Se3};
 
@@ -94,6 +94,9 @@ struct TrackedBody {
     last_inliers: usize,
     /// Consecutive frames without an update.
     unseen: usize,
+    /// Steps left before the kinematic level predicts the body again (after a re-fit, its
+    /// joints still hold the motion it was pulled through).
+    feedback_hold: usize,
     /// Accumulated uncertainty of the body frame from renewed features
     /// ([`MultiBodyEstimator::add_frame_drift`]), added to what the kinematic level is given.
     drift_cov: Matrix6<f64>,
@@ -170,6 +173,43 @@ impl MultiBodyEstimator {
         state: BodyState,
         elapsed_secs: f64,
     ) -> Result<(), MultiBodyError> {
+        self.push_body(id, None, birth, birth_cov, state, elapsed_secs)
+    }
+
+    /// Adds a part split from body `parent` whose frame is the parent's: `birth` are its
+    /// features' birth positions in the parent (camera frame at the parent's birth), `state`
+    /// its displacement since then, its relative motion having begun `elapsed_secs` ago. The
+    /// kinematic model measures it from the parent's birth ([`KinematicModel::add_part`]): the
+    /// joint to the parent in the parent's birth frame, and the joints to the bodies older than
+    /// the parent with the motion the part made along with it.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::DuplicateBody`], [`MultiBodyError::UnknownBody`] for the parent,
+    /// [`MultiBodyError::Body`] for an invalid state.
+    pub fn add_part(
+        &mut self,
+        id: usize,
+        parent: usize,
+        birth: &[Vector3<f64>],
+        birth_cov: Matrix3<f64>,
+        state: BodyState,
+        elapsed_secs: f64,
+    ) -> Result<(), MultiBodyError> {
+        if !self.bodies.iter().any(|b| b.id == parent) {
+            return Err(MultiBodyError::UnknownBody { id: parent });
+        }
+        self.push_body(id, Some(parent), birth, birth_cov, state, elapsed_secs)
+    }
+
+    fn push_body(
+        &mut self,
+        id: usize,
+        parent: Option<usize>,
+        birth: &[Vector3<f64>],
+        birth_cov: Matrix3<f64>,
+        state: BodyState,
+        elapsed_secs: f64,
+    ) -> Result<(), MultiBodyError> {
         if self.bodies.iter().any(|b| b.id == id) {
             return Err(MultiBodyError::DuplicateBody { id });
         }
@@ -198,9 +238,34 @@ impl MultiBodyEstimator {
                 (b.id, m)
             })
             .collect();
-        self.model
-            .add_body_since(id, centroid, birth_cov6, &existing, elapsed_secs)
-            .map_err(MultiBodyError::Model)?;
+        let parent_frame = parent.and_then(|p| {
+            self.bodies
+                .iter()
+                .find(|b| b.id == p)
+                .map(|b| (p, b.birth_frame_cov))
+        });
+        match parent_frame {
+            Some((p, parent_birth_cov)) => {
+                let now = BodyMeasurement {
+                    pose: state.pose,
+                    cov: state.pose_cov() + birth_cov6,
+                };
+                self.model.add_part(
+                    id,
+                    p,
+                    centroid,
+                    birth_cov6,
+                    parent_birth_cov,
+                    &existing,
+                    now,
+                    elapsed_secs,
+                )
+            }
+            None => self
+                .model
+                .add_body_since(id, centroid, birth_cov6, &existing, elapsed_secs),
+        }
+        .map_err(MultiBodyError::Model)?;
         self.bodies.push(TrackedBody {
             id,
             filter,
@@ -219,6 +284,7 @@ impl MultiBodyEstimator {
             last_process: None,
             last_inliers: 0,
             unseen: 0,
+            feedback_hold: 0,
             drift_cov: Matrix6::zeros(),
         });
         Ok(())
@@ -278,8 +344,13 @@ impl MultiBodyEstimator {
                 });
                 continue;
             }
-            let external = self.external_prediction(bi, dt_secs, &measured);
+            let external = if self.bodies[bi].feedback_hold == 0 {
+                self.external_prediction(bi, dt_secs, &measured)
+            } else {
+                None
+            };
             let body = &mut self.bodies[bi];
+            body.feedback_hold = body.feedback_hold.saturating_sub(1);
             // Compact the observed features to the front (swaps, undone below) so the filter
             // sees a contiguous slice without copying into a second buffer.
             let mut count = 0;
@@ -430,6 +501,46 @@ impl MultiBodyEstimator {
             cov: birth_cov,
         };
         Ok(())
+    }
+
+    /// Re-fits body `id`'s pose to the last step's positions of its features with `keep[i]`
+    /// (in the body's feature order; features not observed in that step must not be kept),
+    /// starting from its current pose, with the birth noise included ([`fit_pose`]), and sets
+    /// its filter there (velocity kept, its correlation with the pose dropped); returns the
+    /// pose. For a body that features of another part pulled along until they were taken from
+    /// it: its joints were measured on the pulled body too, so for [`FEEDBACK_MIN_FRAMES`]
+    /// steps they do not predict it.
+    ///
+    /// # Errors
+    /// [`MultiBodyError::UnknownBody`]; [`MultiBodyError::FeatureCount`] when `keep` has
+    /// another length than the body's features; [`MultiBodyError::Body`] when the kept
+    /// features fix no pose (the state is unchanged then).
+    pub fn refit_pose(&mut self, id: usize, keep: &[bool]) -> Result<Se3, MultiBodyError> {
+        let body = self.body_mut(id)?;
+        if keep.len() != body.features.len() {
+            return Err(MultiBodyError::FeatureCount {
+                id,
+                expected: body.features.len(),
+                got: keep.len(),
+            });
+        }
+        let mut state = *body.filter.state();
+        let (pose, pose_cov) =
+            fit_pose(&state.pose, &body.features, keep, true).ok_or(MultiBodyError::Body {
+                id,
+                error: RigidBodyError::TooFewInliers {
+                    inliers: keep.iter().filter(|k| **k).count(),
+                },
+            })?;
+        state.pose = pose;
+        state.cov.fixed_view_mut::<6, 6>(0, 0).copy_from(&pose_cov);
+        state.cov.fixed_view_mut::<6, 6>(0, 6).fill(0.0);
+        state.cov.fixed_view_mut::<6, 6>(6, 0).fill(0.0);
+        body.filter
+            .set_state(state)
+            .map_err(|error| MultiBodyError::Body { id, error })?;
+        body.feedback_hold = FEEDBACK_MIN_FRAMES;
+        Ok(pose)
     }
 
     /// Replaces the rigid-body parameters of body `id` (the others keep the estimator's).
@@ -712,5 +823,109 @@ mod tests {
             plain.value_std
         );
         assert!((drifting.value - plain.value).abs() < 0.05);
+    }
+
+    /// A rotation by `angle` about the line through `point` along `axis`.
+    fn about(axis: Vector3<f64>, point: Vector3<f64>, angle: f64) -> Se3 {
+        let w = axis * angle;
+        Se3::exp(&Twist::new(w, -w.cross(&point)))
+    }
+
+    /// An arm of two clouds turns about its shoulder, stops, and its outer cloud turns about
+    /// the elbow: added as a part of the arm in the arm's frame, the outer cloud's joint to the
+    /// arm is the elbow (in the arm's birth frame, value from zero) and its pair with the
+    /// environment, which saw the shoulder's turn too, is no joint. The arm, pulled by the
+    /// outer cloud's first motion, is re-fitted to its own features.
+    #[test]
+    fn a_part_is_measured_from_its_parent_s_birth_and_the_parent_is_refitted() {
+        let mut rng = Pcg64::seed_from_u64(12);
+        let noise = Normal::new(0.0, SIGMA_M).unwrap();
+        let cov = Matrix3::identity() * SIGMA_M * SIGMA_M;
+        let env = cloud(&mut rng, Vector3::new(0.0, 0.0, 1.8));
+        let upper = cloud(&mut rng, Vector3::new(-0.2, 0.0, 1.3));
+        let fore = cloud(&mut rng, Vector3::new(0.2, 0.0, 1.3));
+        let arm: Vec<Vector3<f64>> = upper.iter().chain(&fore).copied().collect();
+        let axis = Vector3::new(0.0, 1.0, 0.0);
+        let (shoulder, elbow) = (Vector3::new(-0.4, 0.0, 1.3), Vector3::new(0.0, 0.0, 1.3));
+        let mut est = MultiBodyEstimator::new(
+            RigidBodyParams::default(),
+            JointParams::default(),
+            SelectionParams::default(),
+        );
+        est.add_body(0, &env, cov, [0.5, 0.2]).unwrap();
+        est.add_body(1, &arm, cov, [0.5, 0.2]).unwrap();
+        let mut sample = |p: &Vector3<f64>, pose: &Se3| {
+            let n = Vector3::from_fn(|_, _| noise.sample(&mut rng));
+            Some((pose.transform_point(p) + n, cov))
+        };
+        let shoulder_at = |k: usize| about(axis, shoulder, 0.8 * (k as f64 / 60.0).min(1.0));
+        let elbow_at = |k: usize| about(axis, elbow, 0.01 * k.saturating_sub(80) as f64);
+        for k in 1..=95 {
+            let (p1, p2) = (shoulder_at(k), shoulder_at(k) * elbow_at(k));
+            let obs0: Vec<FeatureSample> = env.iter().map(|p| sample(p, &Se3::IDENTITY)).collect();
+            let obs1: Vec<FeatureSample> = arm
+                .iter()
+                .enumerate()
+                .map(|(i, p)| sample(p, if i < 40 { &p1 } else { &p2 }))
+                .collect();
+            est.step(DT, &[(0, &obs0), (1, &obs1)]).unwrap();
+        }
+        // The outer cloud leaves: the arm keeps its upper features.
+        let keep: Vec<bool> = (0..80).map(|i| i < 40).collect();
+        assert!(matches!(
+            est.refit_pose(1, &keep[..3]),
+            Err(MultiBodyError::FeatureCount { id: 1, .. })
+        ));
+        assert!(matches!(
+            est.refit_pose(1, &[false; 80]),
+            Err(MultiBodyError::Body { id: 1, .. })
+        ));
+        // Off the upper cloud's motion, at its far end (m).
+        let off = |pose: &Se3| (*pose * shoulder - shoulder_at(95) * shoulder).norm();
+        let pulled = off(&est.body_state(1).unwrap().pose);
+        let refit = est.refit_pose(1, &keep).unwrap();
+        assert!(
+            off(&refit) < 0.3 * pulled,
+            "{} m, pulled {pulled} m",
+            off(&refit)
+        );
+        let mut state = *est.body_state(1).unwrap();
+        state.pose = shoulder_at(95) * elbow_at(95);
+        est.add_part(2, 1, &fore, cov, state, 5.0 * DT).unwrap();
+        assert!(matches!(
+            est.add_part(3, 7, &fore, cov, state, 0.0),
+            Err(MultiBodyError::UnknownBody { id: 7 })
+        ));
+        for k in 96..=180 {
+            let (p1, p2) = (shoulder_at(k), shoulder_at(k) * elbow_at(k));
+            let obs0: Vec<FeatureSample> = env.iter().map(|p| sample(p, &Se3::IDENTITY)).collect();
+            let obs1: Vec<FeatureSample> = upper
+                .iter()
+                .map(|p| sample(p, &p1))
+                .chain(fore.iter().map(|_| None))
+                .collect();
+            let obs2: Vec<FeatureSample> = fore.iter().map(|p| sample(p, &p2)).collect();
+            est.step(DT, &[(0, &obs0), (1, &obs1), (2, &obs2)]).unwrap();
+        }
+        let pair = est.model().pair(1, 2).unwrap();
+        assert_eq!(
+            pair.most_likely(),
+            JointKind::Revolute,
+            "{:?}",
+            pair.probabilities()
+        );
+        let e = pair.estimate(JointKind::Revolute);
+        let (a, p) = (e.axis.unwrap(), e.point.unwrap());
+        assert!(a.dot(&axis).abs() > 1f64.to_radians().cos(), "{a}");
+        let from_axis = (p - elbow) - a * (p - elbow).dot(&a);
+        assert!(from_axis.norm() < 0.01, "{p}");
+        assert!((e.value.abs() - 1.0).abs() < 0.02, "{}", e.value);
+        let base = est.model().pair(0, 2).unwrap();
+        assert_eq!(
+            base.most_likely(),
+            JointKind::Disconnected,
+            "{:?}",
+            base.probabilities()
+        );
     }
 }

@@ -387,6 +387,20 @@ impl RigidBodyFilter {
         })
     }
 
+    /// Replaces the state: for a body re-fitted once features that moved with another part, and
+    /// pulled the filter along, have been taken from it.
+    ///
+    /// # Errors
+    /// [`RigidBodyError::NonFiniteState`] for a non-finite state or a covariance that is not
+    /// symmetric positive semi-definite; the state is unchanged then.
+    pub fn set_state(&mut self, state: BodyState) -> Result<(), RigidBodyError> {
+        if !state.is_finite() || crate::ekf::validate_covariance(&state.cov).is_err() {
+            return Err(RigidBodyError::NonFiniteState);
+        }
+        self.state = state;
+        Ok(())
+    }
+
     /// Advances the state without measurements, for a body none of whose features is seen: to
     /// `external` (the kinematic level's prediction) when given, else by the sudden-stop model
     /// (a body lost from view is assumed to stay where it was last seen, ever less certainly).
