@@ -155,12 +155,34 @@ impl Run {
     /// and 95 % coverage over the frames after convergence (`|q_true|` ≥ [`CONVERGED_FRACTION`]
     /// of its range, as `ipercept eval`).
     fn check(&self, scene: &str, child: u8, max_axis_deg: f64, max_point_m: f64) -> Report {
+        self.check_pair(scene, None, child, max_axis_deg, max_point_m)
+    }
+
+    /// [`Run::check`] for the joint between the body on true body `parent` (`None`: the
+    /// environment) and the body on `child`, against `child`'s true joint.
+    fn check_pair(
+        &self,
+        scene: &str,
+        parent: Option<u8>,
+        child: u8,
+        max_axis_deg: f64,
+        max_point_m: f64,
+    ) -> Report {
         let (j, truth) = self.truth(child);
         let body = self.body_on(child);
+        let parent_body = parent.map_or(0, |p| self.body_on(p));
+        assert!(
+            parent_body < body,
+            "{scene}: the child's body {body} is older than its parent's {parent_body}"
+        );
+        let key = (parent_body, body);
         let (_, last) = self.frames.last().unwrap();
-        let (kind, e) = last
-            .get(&(0, body))
-            .unwrap_or_else(|| panic!("{scene}: no joint 0-{body}; bodies {:?}", self.truth_of));
+        let (kind, e) = last.get(&key).unwrap_or_else(|| {
+            panic!(
+                "{scene}: no joint {parent_body}-{body}; bodies {:?}",
+                self.truth_of
+            )
+        });
         assert_eq!(*kind, JointKind::from(truth.kind), "{scene}: joint type");
         let (axis_deg, point_m) = self.errors(child, e);
         let sign = e
@@ -181,7 +203,7 @@ impl Run {
             if q_true.abs() < CONVERGED_FRACTION * range {
                 continue;
             }
-            let Some((k, e)) = joints.get(&(0, body)) else {
+            let Some((k, e)) = joints.get(&key) else {
                 continue;
             };
             if *k != JointKind::from(truth.kind) {
@@ -388,9 +410,9 @@ fn arm2_first_joint_is_revolute_within_three_degrees_and_centimetres() {
     r.check("arm2 link 1", 1, 3.0, 0.03);
 }
 
+/// Issue 5: both revolute joints of the two-link arm within 3° and 3 cm, value RMS < 1° and
+/// calibrated, and the base–forearm pair not a spurious joint.
 #[test]
-#[ignore = "issue 5, open: link 2 is not split from link 1 (too few features agree at once); \
-            link 1's value RMS is 4.7° with 45 % coverage (its body is disturbed by link 2)"]
 fn arm2_second_joint_is_found() {
     let r = run(Scene::arm2());
     let first = r.check("arm2 link 1", 1, 3.0, 0.03);
@@ -398,11 +420,15 @@ fn arm2_second_joint_is_found() {
     assert_calibrated("arm2 link 1", &first);
     let (l1, l2) = (r.body_on(1), r.body_on(2));
     assert_ne!(l1, l2, "one body for both links: {:?}", r.truth_of);
+    let second = r.check_pair("arm2 link 2", Some(1), 2, 3.0, 0.03);
+    assert_value_rms("arm2 link 2", JointType::Revolute, &second);
+    assert_calibrated("arm2 link 2", &second);
     let (_, last) = r.frames.last().unwrap();
-    let (kind, _) = last
-        .get(&(l1.min(l2), l1.max(l2)))
-        .expect("a joint between the links");
-    assert_eq!(*kind, JointKind::Revolute);
+    let base_forearm = last.get(&(0, l2)).map(|(k, _)| *k);
+    assert!(
+        matches!(base_forearm, None | Some(JointKind::Disconnected)),
+        "base–forearm: {base_forearm:?}"
+    );
 }
 
 /// `PipelineParams::affine_moving` (off by default, see its docs): affine windows predicted

@@ -27,6 +27,11 @@ struct Run {
 }
 
 fn run(scene: Scene, seed: u64) -> Run {
+    run_with(scene, seed, OracleParams::default().features)
+}
+
+/// [`run`] with `features` oracle features kept alive.
+fn run_with(scene: Scene, seed: u64, features: usize) -> Run {
     let mut scene = scene;
     scene.noise = NoiseLevel::Default;
     let frames = (scene.duration_secs * RATE).round() as usize + 1;
@@ -35,6 +40,7 @@ fn run(scene: Scene, seed: u64) -> Run {
         scene,
         OracleParams {
             seed,
+            features,
             ..OracleParams::default()
         },
     )
@@ -238,10 +244,13 @@ fn laptop_lid_is_revolute_on_the_pushed_base() {
     assert_eq!(j.kind, JointKind::Revolute, "{:?}", j.probabilities);
 }
 
+/// Issue 5's two-link arm. The arm covers about a sixth of the view, so the default 150
+/// oracle features (spread uniformly, unlike corners, which crowd on the textured links) leave
+/// fewer than f_min = 15 on each link (measured: 11 and 13), too few for paper 004's body
+/// discovery; with 300 each link carries about 20.
 #[test]
-#[ignore = "issue 5, open: both links stay one body (measured with the oracle: one moving body, on link 2)"]
 fn arm2_has_two_revolute_joints_and_no_spurious_one() {
-    let r = run(Scene::arm2(), 11);
+    let r = run_with(Scene::arm2(), 11, 300);
     check_joint(&r, 1, 3.0, 0.03);
     let body_on = |t: u8| {
         r.truth_of
@@ -250,17 +259,37 @@ fn arm2_has_two_revolute_joints_and_no_spurious_one() {
             .map(|(b, _)| *b)
     };
     let (l1, l2) = (body_on(1).unwrap(), body_on(2).unwrap());
-    assert_ne!(l1, l2, "one body for both links: {:?}", r.truth_of);
-    let kind = |a: usize, b: usize| {
+    assert!(l1 < l2, "links on bodies {l1} and {l2}: {:?}", r.truth_of);
+    let joint = |a: usize, b: usize| {
         r.est
             .model()
             .joints()
-            .find(|j| (j.parent, j.child) == (a.min(b), a.max(b)))
-            .map(|j| j.kind)
+            .find(|j| (j.parent, j.child) == (a, b))
     };
-    assert_eq!(kind(l1, l2), Some(JointKind::Revolute));
+    let elbow = joint(l1, l2).expect("a joint between the links");
+    assert_eq!(elbow.kind, JointKind::Revolute, "{:?}", elbow.probabilities);
+    // The elbow in the camera frame of the first frame, as the truth.
+    let truth = r.gt.joints.iter().find(|j| j.child == 2).unwrap();
+    let (axis, true_axis) = (
+        elbow.estimate.axis.unwrap(),
+        Vector3::from(truth.axis.unwrap()),
+    );
+    let e = axis_error_deg(&axis, &true_axis);
+    let tp = Vector3::from(truth.point.unwrap());
+    let c = r.centroids.get(&2).copied().unwrap_or(tp);
+    let pe = point_error_m(&elbow.estimate.point.unwrap(), &axis, &tp, &true_axis, &c);
+    eprintln!(
+        "elbow: bodies {l1}-{l2}, axis error {e:.3}°, point error {:.2} mm",
+        1e3 * pe
+    );
+    assert!(e < 3.0, "elbow axis error {e}°");
+    assert!(pe < 0.03, "elbow point error {pe} m");
     // Base–forearm: disconnected (or not reported), not a spurious joint.
-    assert!(matches!(kind(0, l2), None | Some(JointKind::Disconnected)));
+    let base_forearm = joint(0, l2).map(|j| j.kind);
+    assert!(
+        matches!(base_forearm, None | Some(JointKind::Disconnected)),
+        "base–forearm: {base_forearm:?}"
+    );
 }
 
 #[test]

@@ -6,7 +6,11 @@
 //!
 //! 1. Every body's rigid-body filter is updated with the features assigned to it; the kinematic
 //!    model is updated with the bodies' poses, and predicts the children's motion back to the
-//!    rigid-body level ([`kinematics_core::multi_body`]).
+//!    rigid-body level ([`kinematics_core::multi_body`]). A moving body whose features have come
+//!    to move in two rigid groups of at least [`OnlineParams::min_new_body_features`] each
+//!    (RANSAC from their births in the body to where they are) splits: the group the body
+//!    follows stays, the other becomes a part of it in its frame (a forearm that turns once
+//!    the upper arm has stopped), and the body's pose is re-fitted to what it keeps.
 //! 2. A feature its body no longer explains (further than
 //!    [`OnlineParams::unexplained_m`] from its predicted position for
 //!    [`OnlineParams::miss_frames`] frames in a row) leaves the body. It remembers where it would
@@ -398,6 +402,7 @@ struct Scratch {
     group: Vec<u64>,
     siblings: Vec<(usize, Se3, Se3)>,
     joined: Vec<(u64, Vector3<f64>, Matrix3<f64>)>,
+    moves: Vec<(u64, usize, Vector3<f64>, Matrix3<f64>)>,
     rest: Vec<Vector3<f64>>,
     now: Vec<Vector3<f64>>,
     inliers: Vec<bool>,
@@ -482,6 +487,7 @@ impl OnlineEstimator {
         s.newcomers.reserve(features);
         s.group.reserve(features);
         s.joined.reserve(features);
+        s.moves.reserve(features);
         s.rest.reserve(features);
         s.now.reserve(features);
         s.inliers.reserve(features);
@@ -625,10 +631,11 @@ impl OnlineEstimator {
             self.found_environment(frame);
         } else {
             report.degraded = self.update_bodies(dt, frame);
+            let split = self.split_bodies(frame, t, dt);
             self.check_assignments(frame, t);
             self.forget_lost(frame);
             self.assign_new_features(frame);
-            report.new_bodies = self.discover_bodies(frame, t, dt);
+            report.new_bodies = split + self.discover_bodies(frame, t, dt);
             report.new_bodies += self.discover_in_window(frame, t, dt);
         }
         self.sample_pixels(frame);
@@ -998,6 +1005,235 @@ impl OnlineEstimator {
         }
     }
 
+    /// Step 1b: a body whose features no longer move as one splits in two. RANSAC in the
+    /// body's frame (its features' births, with those that left it, to where they are now)
+    /// finds the motion most of them share; when at least
+    /// [`OnlineParams::min_new_body_features`] of the others agree on a second motion, which
+    /// moves them by [`OnlineParams::min_motion_m`] from the first, the group whose motion the
+    /// body's filter follows stays and the other becomes a part of the body: a new body in the
+    /// body's frame (its births are theirs), so its joint to the body is measured from the
+    /// body's birth. The body's pose is re-fitted to the features it keeps.
+    ///
+    /// The filter of a moving body follows all its features, a part turning away among them
+    /// too, so that part's features would leave it only one by one while they drag it off its
+    /// own motion, and too few would ever agree at once. The static environment of a fixed
+    /// camera is not dragged (its features leave it cleanly) and is not examined.
+    fn split_bodies(&mut self, frame: usize, t: f64, dt: f64) -> usize {
+        let mut scratch = core::mem::take(&mut self.scratch);
+        self.exchange_with_parts(frame, t, &mut scratch);
+        let mut found = 0;
+        for bi in 0..self.bodies.len() {
+            if self.bodies[bi].id == 0 && self.params.environment_accel_psd.is_some() {
+                continue;
+            }
+            if self.split_body(bi, frame, t, dt, &mut scratch) {
+                found += 1;
+            }
+        }
+        self.scratch = scratch;
+        found
+    }
+
+    /// [`Self::split_bodies`] for body `bodies[bi]`; `true` when it split.
+    fn split_body(&mut self, bi: usize, frame: usize, t: f64, dt: f64, s: &mut Scratch) -> bool {
+        let f_min = self.params.min_new_body_features;
+        let threshold = self.params.ransac.threshold_m;
+        let body = self.bodies[bi].id;
+        let Some(state) = self.est.body_state(body).copied() else {
+            return false;
+        };
+        s.group.clear();
+        s.rest.clear();
+        s.now.clear();
+        for (id, f) in self.features.iter() {
+            if f.seen != frame {
+                continue;
+            }
+            let birth = match (f.assigned, f.left) {
+                (Some((b, _)), _) if b == body => f.birth,
+                (None, Some((b, birth))) if b == body && !f.newcomer => birth,
+                _ => continue,
+            };
+            s.group.push(*id);
+            s.rest.push(birth);
+            s.now.push(f.position);
+        }
+        let n = s.group.len();
+        if n < 2 * f_min {
+            return false;
+        }
+        let params = RansacParams {
+            seed: self.params.ransac.seed ^ (frame as u64).wrapping_mul(0x2545_f491_4f6c_dd1d),
+            ..self.params.ransac
+        };
+        s.inliers.clear();
+        s.inliers.resize(n, false);
+        let Ok(first) = ransac_rigid(&s.rest, &s.now, &params, &mut s.inliers) else {
+            return false;
+        };
+        if n - first.inliers < f_min {
+            return false;
+        }
+        s.known.clear();
+        s.known.extend((0..n).filter(|k| !s.inliers[*k]));
+        s.rest_known.clear();
+        s.rest_known.extend(s.known.iter().map(|k| s.rest[*k]));
+        s.now_known.clear();
+        s.now_known.extend(s.known.iter().map(|k| s.now[*k]));
+        s.agree.clear();
+        s.agree.resize(s.known.len(), false);
+        let Ok(second) = ransac_rigid(&s.rest_known, &s.now_known, &params, &mut s.agree) else {
+            return false;
+        };
+        if second.inliers < f_min {
+            return false;
+        }
+        let first_gap = mean_inlier_gap(&s.rest, &s.inliers, &first.pose, &state.pose);
+        let second_gap = mean_inlier_gap(&s.rest_known, &s.agree, &second.pose, &state.pose);
+        let (stay, part) = if first_gap <= second_gap {
+            (first.pose, second.pose)
+        } else {
+            (second.pose, first.pose)
+        };
+        // The part's features: those its motion explains, and better than the staying one.
+        for k in 0..n {
+            let (r, p) = (s.rest[k], s.now[k]);
+            let on_part = (part * r - p).norm();
+            s.inliers[k] = on_part < threshold && on_part < (stay * r - p).norm();
+        }
+        let members = s.inliers.iter().filter(|m| **m).count();
+        if members < f_min
+            || mean_inlier_gap(&s.rest, &s.inliers, &part, &stay) < self.params.min_motion_m
+        {
+            return false;
+        }
+        let mask: &[bool] = &s.inliers;
+        let Ok(pose) = fit_rigid(&s.rest, &s.now, None, |k| mask[k]) else {
+            return false;
+        };
+        let sq = (0..n)
+            .filter(|k| mask[*k])
+            .map(|k| (pose * s.rest[k] - s.now[k]).norm_squared())
+            .sum::<f64>();
+        let fit = RigidFit {
+            pose,
+            inliers: members,
+            rms_m: kinematics_core::math::sqrt(sq / members as f64),
+            iterations: 0,
+        };
+        for k in 0..n {
+            if s.inliers[k] {
+                self.leave_for_split(s.group[k], t);
+            }
+        }
+        // The part pulled the body off its own motion: its pose again from what it keeps.
+        s.agree.clear();
+        let features = &self.features;
+        s.agree.extend(self.bodies[bi].slots.iter().map(|slot| {
+            slot.and_then(|id| features.get(&id))
+                .is_some_and(|f| f.seen == frame)
+        }));
+        let _ = self.est.refit_pose(body, &s.agree);
+        self.spawn_with(
+            frame,
+            t,
+            dt,
+            &s.group,
+            &s.rest,
+            &s.inliers,
+            &fit,
+            Some((body, Se3::IDENTITY)),
+            true,
+        )
+    }
+
+    /// Features move between a body and a body split from it (not the fixed camera's
+    /// environment) when the other explains them (within the RANSAC threshold, and better) and
+    /// their own does not (beyond [`OnlineParams::unexplained_m`]): features near the joint,
+    /// which moved with both at the split, go to the part as soon as it turns them away, before
+    /// they pull the body along. A feature's birth in one is its birth in the other through
+    /// the pose of the split (the identity for a part in its body's frame).
+    fn exchange_with_parts(&mut self, frame: usize, t: f64, s: &mut Scratch) {
+        let threshold = self.params.ransac.threshold_m;
+        let unexplained = self.params.unexplained_m;
+        for ci in 0..self.bodies.len() {
+            let Some((parent, at_split)) = self.bodies[ci].origin else {
+                continue;
+            };
+            if parent == 0 && self.params.environment_accel_psd.is_some() {
+                continue;
+            }
+            let child = self.bodies[ci].id;
+            let (Some(ps), Some(cs)) = (self.est.body_state(parent), self.est.body_state(child))
+            else {
+                continue;
+            };
+            let (parent_pose, child_pose) = (ps.pose, cs.pose);
+            let to_parent = at_split.inverse();
+            s.moves.clear();
+            for (id, f) in self.features.iter() {
+                let Some((b, _)) = f.assigned else { continue };
+                if f.seen != frame || (b != parent && b != child) {
+                    continue;
+                }
+                let (on_parent, on_child) = if b == parent {
+                    (f.birth, at_split * f.birth)
+                } else {
+                    (to_parent * f.birth, f.birth)
+                };
+                let r_parent = (parent_pose * on_parent - f.position).norm();
+                let r_child = (child_pose * on_child - f.position).norm();
+                if b == parent
+                    && r_child < threshold
+                    && r_child < r_parent
+                    && r_parent > unexplained
+                {
+                    s.moves.push((*id, child, on_child, f.cov));
+                } else if b == child
+                    && r_parent < threshold
+                    && r_parent < r_child
+                    && r_child > unexplained
+                {
+                    s.moves.push((*id, parent, on_parent, f.cov));
+                }
+            }
+            for &(id, to, birth, cov) in &s.moves {
+                self.leave_for_split(id, t);
+                self.attach_at(id, to, birth, cov);
+            }
+        }
+    }
+
+    /// Feature `id` leaves its body for a body split from it ([`Self::split_bodies`]), taking
+    /// its pixel samples along.
+    fn leave_for_split(&mut self, id: u64, t: f64) {
+        let Some(f) = self.features.get_mut(&id) else {
+            return;
+        };
+        let Some((body, slot)) = f.assigned.take() else {
+            return;
+        };
+        f.left = Some((body, f.birth));
+        f.newcomer = false;
+        if f.misses == 0 {
+            f.first_miss_t = t;
+        }
+        f.misses = 0;
+        self.free_slot(body, slot);
+        if let Some(b) = self.bodies.iter_mut().find(|b| b.id == body) {
+            let mut f = self.features.get_mut(&id);
+            b.pixels.retain(|s| {
+                let mine = s.0 == id;
+                if mine {
+                    if let Some(f) = f.as_deref_mut() {
+                        f.samples.push(*s);
+                    }
+                }
+                !mine
+            });
+        }
+    }
+
     /// Step 3: RANSAC over the features that left each body.
     fn discover_bodies(&mut self, frame: usize, t: f64, dt: f64) -> usize {
         let mut scratch = core::mem::take(&mut self.scratch);
@@ -1265,6 +1501,24 @@ impl OnlineEstimator {
         fit: &RigidFit,
         origin: Option<(usize, Se3)>,
     ) -> bool {
+        self.spawn_with(frame, t, dt, group, rest, inliers, fit, origin, false)
+    }
+
+    /// [`Self::spawn`]; with `part`, the new body is a part of `origin`'s body in that body's
+    /// frame (`rest` are birth positions in it, `fit.pose` the motion since its birth).
+    #[allow(clippy::too_many_arguments)]
+    fn spawn_with(
+        &mut self,
+        frame: usize,
+        t: f64,
+        dt: f64,
+        group: &[u64],
+        rest: &[Vector3<f64>],
+        inliers: &[bool],
+        fit: &RigidFit,
+        origin: Option<(usize, Se3)>,
+        part: bool,
+    ) -> bool {
         let now: Vec<Vector3<f64>> = group.iter().map(|id| self.features[id].position).collect();
         // Velocity from the inliers' motion over the last frame.
         let previous: Vec<Vector3<f64>> = group
@@ -1310,11 +1564,15 @@ impl OnlineEstimator {
         let elapsed = (t - since) + dt * self.params.miss_frames as f64;
         let id = self.next_body;
         let cov = self.features[&group[0]].cov;
-        if self
-            .est
-            .add_body_with_state(id, &births, cov, body_state, elapsed)
-            .is_err()
-        {
+        let added = match origin {
+            Some((parent, _)) if part => self
+                .est
+                .add_part(id, parent, &births, cov, body_state, elapsed),
+            _ => self
+                .est
+                .add_body_with_state(id, &births, cov, body_state, elapsed),
+        };
+        if added.is_err() {
             return false;
         }
         self.next_body += 1;

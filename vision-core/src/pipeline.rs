@@ -43,10 +43,10 @@ pub struct PipelineParams {
     /// Features on moving parts whose window is predicted to deform (by more than 1 % per
     /// entry of its linear part) are tracked with affine windows warped by the part's motion
     /// and the surface's plane (default false). Measured on the built-in scenes: the turning
-    /// globe's value RMS falls from 7.5° to 2.2° and arm2's first link's from 4.7° to 2.7°
-    /// (translation windows slide on turning surfaces), the other scenes stay within their
-    /// tolerances, but the pipeline takes 1.5–2.3 times as long (an affine step costs several
-    /// translation steps per feature), so it is off until that step is faster.
+    /// globe's value RMS falls from 7.5° to 2.2° and arm2's links' from 0.71° and 0.43° to
+    /// 0.58° and 0.37° (translation windows slide on turning surfaces), the other scenes stay
+    /// within their tolerances, but the pipeline takes 1.5–2.3 times as long (an affine step
+    /// costs several translation steps per feature), so it is off until that step is faster.
     pub affine_moving: bool,
     /// Levels 2–3.
     pub online: OnlineParams,
