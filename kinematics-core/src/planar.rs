@@ -82,6 +82,7 @@ use core::fmt;
 
 use crate::graph::{hcs, Graph, GraphError, HcsParams};
 use crate::math;
+use crate::math::SplitMix64;
 
 /// Image diagonal (px) at which the defaults of [`PlanarParams`] hold: 640×480, the paper's
 /// camera. [`PlanarParams::for_image`] scales the pixel thresholds from it.
@@ -1110,24 +1111,6 @@ const MOTION_SAMPLES: usize = 64;
 /// Smallest area of a sampled feature triangle, px² (smaller ones extrapolate noise).
 const MIN_SAMPLE_AREA_PX2: f64 = 100.0;
 
-/// SplitMix64 (Steele, Lea and Flood 2014), for drawing motion samples.
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (`n > 0`).
-    fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next()) * n as u128) >> 64) as usize
-    }
-}
-
 /// Splits `piece` into the features one motion explains to `outlier_px` and the rest: the
 /// least-squares motion of the whole piece when it explains every feature, else the best of
 /// [`MOTION_SAMPLES`] motions of three sampled features (most features explained), refitted to
@@ -1136,7 +1119,7 @@ fn split_by_motion(
     tracks: &Tracks<'_>,
     piece: &[usize],
     outlier_px: f64,
-    rng: &mut SplitMix,
+    rng: &mut SplitMix64,
     scratch: &mut Scratch,
 ) -> Option<(Vec<usize>, Vec<usize>)> {
     let inliers_of = |motion: &[Homography]| -> Vec<usize> {
@@ -1231,7 +1214,7 @@ pub fn extract(tracks: &Tracks<'_>, params: &PlanarParams) -> Result<PlanarModel
     let mut scratch = Scratch::default();
     // Each piece split by motion until one motion explains each part.
     let min_piece = params.min_piece_features.max(2);
-    let mut rng = SplitMix(MOTION_SEED);
+    let mut rng = SplitMix64::new(MOTION_SEED);
     let mut queue = found.clusters;
     // What HCS left as noise gets a chance as a motion group too: a link whose graph the
     // geometry of its neighbour blurred (second-order distance changes) can end up there.

@@ -9,7 +9,7 @@
 use nalgebra::{Matrix3, Matrix4, Quaternion, UnitQuaternion, Vector3};
 
 use crate::ekf::symmetric_eigen;
-use crate::math;
+use crate::math::{self, SplitMix64};
 use crate::se3::Se3;
 
 /// Why a fit failed.
@@ -184,25 +184,6 @@ pub struct RigidFit {
     pub iterations: usize,
 }
 
-/// SplitMix64: a tiny, seedable, platform-independent generator.
-#[derive(Debug, Clone)]
-struct SplitMix(u64);
-
-impl SplitMix {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (n > 0), by multiply-shift.
-    fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next()) * n as u128) >> 64) as usize
-    }
-}
-
 fn count_inliers(
     pose: &Se3,
     a: &[Vector3<f64>],
@@ -267,7 +248,7 @@ pub fn ransac_rigid(
         return Err(FitError::TooFewPoints { usable: n_usable });
     }
     let threshold_sq = params.threshold_m * params.threshold_m;
-    let mut rng = SplitMix(params.seed);
+    let mut rng = SplitMix64::new(params.seed);
     let mut best: Option<(usize, f64, Se3)> = None;
     let mut budget = params.max_iterations.max(1);
     let mut iterations = 0;
@@ -373,8 +354,8 @@ mod tests {
             v in prop::array::uniform3(-0.2f64..0.2),
             seed in 0u64..1000,
         ) {
-            let mut rng = SplitMix(seed);
-            let mut unit = || (rng.next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let mut rng = SplitMix64::new(seed);
+            let mut unit = || (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
             let t = pose_from(w, v);
             let n = 60;
             let mut a = Vec::new();

@@ -75,6 +75,8 @@
 
 use core::fmt;
 
+use kinematics_core::math::SplitMix64;
+
 use alloc::vec::Vec;
 use nalgebra::{Matrix3, SMatrix, SymmetricEigen};
 
@@ -948,38 +950,6 @@ fn finish(
         .fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m });
     let sign = if largest < 0.0 { -1.0 } else { 1.0 };
     Ok(f * (sign / norm))
-}
-
-/// SplitMix64 (Steele, Lea and Flood 2014): a tiny deterministic generator, plenty for drawing
-/// samples (vision-core has no `rand`).
-#[derive(Debug, Clone)]
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn new(seed: u64) -> Self {
-        Self(seed)
-    }
-
-    #[inline]
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `0..n` (`n > 0`; Lemire's multiply-shift, bias below 2⁻³²).
-    #[inline]
-    fn below(&mut self, n: usize) -> usize {
-        ((u128::from(self.next_u64()) * n as u128) >> 64) as usize
-    }
-
-    /// Uniform in `[0, 1)`.
-    #[inline]
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
 }
 
 /// Grid of the features at `t` with cells of side about σ, for J-Linkage's local sampling.
