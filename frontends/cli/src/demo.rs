@@ -9,7 +9,7 @@ use std::path::Path;
 use anyhow::anyhow;
 use clap::ValueEnum;
 use ipercept_sim::harness::{CHILD, PARENT};
-use ipercept_sim::points::{PairScene, SceneKind, Trajectory};
+use ipercept_sim::points::{PairScene, PointFrame, SceneKind, Trajectory};
 use kinematics_core::joints::{JointEstimate, JointKind, JointPair, JointParams, SelectionParams};
 use kinematics_core::multi_body::{FeatureSample, MultiBodyError, MultiBodyEstimator};
 use kinematics_core::rigid_body::RigidBodyParams;
@@ -120,7 +120,7 @@ impl Run {
 /// Runs the estimator over the recording as `run_trial` does: both bodies born in the first
 /// frame with the noise covariance of the scene, then one step per frame. Errors are counted and
 /// the estimator carries on, as in the harness.
-fn track(scene: &PairScene, traj: &Trajectory) -> anyhow::Result<Run> {
+fn track(scene: &PairScene, traj: &Trajectory, rrd: &mut crate::rrd::Rrd) -> anyhow::Result<Run> {
     let first = traj
         .frames
         .first()
@@ -157,6 +157,7 @@ fn track(scene: &PairScene, traj: &Trajectory) -> anyhow::Result<Run> {
         })
         .collect();
     run.record(first.t);
+    rrd.points_frame(0, first.t, &observed(first), &run.estimator);
     let mut last_t = first.t;
     let mut parent: Vec<FeatureSample> = Vec::new();
     let mut child: Vec<FeatureSample> = Vec::new();
@@ -172,8 +173,19 @@ fn track(scene: &PairScene, traj: &Trajectory) -> anyhow::Result<Run> {
         run.note(result);
         last_t = frame.t;
         run.record(frame.t);
+        rrd.points_frame(
+            run.timestamps.len() - 1,
+            frame.t,
+            &observed(frame),
+            &run.estimator,
+        );
     }
     Ok(run)
+}
+
+/// A frame's observed points per body, for the Rerun recording.
+fn observed(f: &PointFrame) -> [(usize, &[Vector3<f64>]); 2] {
+    [(PARENT, &f.parent_obs[..]), (CHILD, &f.child_obs[..])]
 }
 
 pub(crate) fn arr(v: &Vector3<f64>) -> [f64; 3] {
@@ -441,10 +453,12 @@ pub(crate) fn summarise_errors(s: &mut String, m: &JointMetrics, j: &ModelJoint,
 ///
 /// # Errors
 /// The output directory or a file cannot be written.
-pub fn run(scene: Scene, seed: u64, out: &Path) -> anyhow::Result<()> {
+pub fn run(scene: Scene, seed: u64, out: &Path, rrd: &crate::rrd::RrdArgs) -> anyhow::Result<()> {
+    let name = format!("points-{scene:?}").to_lowercase();
     let scene = PairScene::random(scene.kind(), seed);
     let traj = scene.simulate();
-    let run = track(&scene, &traj)?;
+    let mut rrd = crate::rrd::Rrd::open(rrd, out, &name, None)?;
+    let run = track(&scene, &traj, &mut rrd)?;
     let model = model_from_run(&run);
     let gt = groundtruth(&scene, &traj);
     let model_path = out.join("model.json");
@@ -455,5 +469,8 @@ pub fn run(scene: Scene, seed: u64, out: &Path) -> anyhow::Result<()> {
     write_json_atomic(&gt_path, &gt)?;
     print!("{}", summary(&scene, &run, &model, &gt));
     println!("wrote {} and {}", model_path.display(), gt_path.display());
+    if let Some(rrd) = rrd.finish()? {
+        println!("wrote {rrd}");
+    }
     Ok(())
 }

@@ -7,6 +7,7 @@ mod eval;
 mod formats;
 mod online;
 mod planar;
+mod rrd;
 mod segment;
 mod sim;
 
@@ -63,6 +64,8 @@ enum Command {
         /// Directory for model.json and groundtruth.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
+        #[command(flatten)]
+        rrd: rrd::RrdArgs,
     },
     /// Run the online estimator over a TUM RGB-D recording and write model.json.
     Run {
@@ -88,6 +91,8 @@ enum Command {
         /// Directory for model.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
+        #[command(flatten)]
+        rrd: rrd::RrdArgs,
     },
     /// Segment the moving rigid bodies of a colour recording into per-frame label masks.
     Segment {
@@ -292,8 +297,9 @@ fn run(command: Command) -> anyhow::Result<()> {
             features,
             config,
             out,
+            rrd,
         } => match points {
-            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out),
+            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out, &rrd),
             None => {
                 let noise = noise
                     .map(|n| {
@@ -312,6 +318,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                         tracker,
                         features,
                         params: config::online_params(config.as_deref())?,
+                        rrd,
                     },
                     &out,
                 )
@@ -325,6 +332,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             config,
             arm_mask,
             out,
+            rrd,
         } => {
             let pinhole = match (intrinsics, camera) {
                 (Some(text), _) => ipercept_rgbd::parse_intrinsics(&text)
@@ -346,6 +354,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     features,
                     params,
                     arm_masks: arm_mask,
+                    rrd,
                 },
                 &out,
             )

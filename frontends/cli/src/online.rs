@@ -51,6 +51,8 @@ pub struct SceneOptions {
     pub features: usize,
     /// Estimator parameters.
     pub params: OnlineParams,
+    /// The Rerun recording.
+    pub rrd: crate::rrd::RrdArgs,
 }
 
 /// Level 1 with levels 2–3 behind it: the KLT pipeline of `vision_core`, or the sim's oracle
@@ -280,6 +282,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .and_then(|i| u8::try_from(i).ok());
     let mut arm_mask = Vec::new();
     let mut rec = Recorder::default();
+    let mut rrd = crate::rrd::Rrd::open(&opts.rrd, out, &scene.name, Some(camera))?;
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();
@@ -321,6 +324,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         let obs = level.observations();
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
         rec.record(t, est);
+        rrd.sim_frame(k, t, &frame, est, obs);
         if debug && k % 15 == 0 {
             // Per estimated body: the true bodies under its observed features.
             let mut per: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
@@ -381,6 +385,9 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     write_json_atomic(&gt_path, &gt)?;
     print!("{}", summary(&scene, opts, &model, &gt, &matches));
     println!("wrote {} and {}", model_path.display(), gt_path.display());
+    if let Some(rrd) = rrd.finish()? {
+        println!("wrote {rrd}");
+    }
     Ok(())
 }
 
@@ -453,6 +460,8 @@ pub struct RunOptions {
     /// Arm masks, `DIR/<frame index, 6 digits>.png` (8-bit, nonzero = arm): features keep off
     /// the arm.
     pub arm_masks: Option<std::path::PathBuf>,
+    /// The Rerun recording.
+    pub rrd: crate::rrd::RrdArgs,
 }
 
 /// `ipercept run`: the online estimator over a TUM RGB-D recording with KLT features; writes
@@ -479,6 +488,10 @@ pub fn run_recording(
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
     let mut level = klt_level(opts.features, opts.params, camera)?;
     let mut rec = Recorder::default();
+    let name = input.file_name().map_or(String::from("recording"), |n| {
+        n.to_string_lossy().into_owned()
+    });
+    let mut rrd = crate::rrd::Rrd::open(&opts.rrd, out, &name, Some(camera))?;
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();
     let mut failure = None;
@@ -527,6 +540,7 @@ pub fn run_recording(
         }
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
         rec.record(frame.t_secs, level.estimator());
+        rrd.rgbd_frame(k, &frame, level.estimator(), level.observations());
         k += 1;
         if tty && (k % 10 == 0 || k == total) {
             eprint!("\rframe {k}/{total}");
@@ -552,7 +566,11 @@ pub fn run_recording(
     }
     print!("{s}");
     println!("wrote {}", model_path.display());
-    failure.map_or(Ok(()), |e| {
+    let rrd = rrd.finish();
+    if let Ok(Some(rrd)) = &rrd {
+        println!("wrote {rrd}");
+    }
+    failure.map_or(rrd.map(|_| ()), |e| {
         Err(e.context(format!(
             "{}: the recording went bad; the model of the {k} frames before was written to {}",
             input.display(),
