@@ -108,7 +108,8 @@ mod tests {
     const TOL: f64 = 1e-9;
 
     fn angle(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
-        a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos()
+        let (a, b) = (a.try_normalize(0.0).unwrap(), b.try_normalize(0.0).unwrap());
+        a.dot(&b).clamp(-1.0, 1.0).acos()
     }
 
     #[test]
@@ -161,8 +162,8 @@ mod tests {
     #[test]
     fn ellipsoid_axes_are_the_covariance_eigenvectors() {
         // σ = 3 mm along (1, 1, 0)/√2, 1 mm along (1, -1, 0)/√2, flat along z (the axis).
-        let u = Vector3::new(1.0, 1.0, 0.0).normalize();
-        let v = Vector3::new(1.0, -1.0, 0.0).normalize();
+        let u = Vector3::new(1.0, 1.0, 0.0).try_normalize(0.0).unwrap();
+        let v = Vector3::new(1.0, -1.0, 0.0).try_normalize(0.0).unwrap();
         let cov = u * u.transpose() * 9e-6 + v * v.transpose() * 1e-6;
         let e = point_ellipsoid(&cov).unwrap();
         let r = e.rotation.to_rotation_matrix();
