@@ -144,7 +144,9 @@ fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
         .unwrap()
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
-    assert_eq!(names.len(), 2, "{names:?}");
+    // model.json, groundtruth.json and (with the default `rerun` feature) run.rrd.
+    let expected = if cfg!(feature = "rerun") { 3 } else { 2 };
+    assert_eq!(names.len(), expected, "{names:?}");
     let _ = fs::remove_dir_all(&dir);
 }
 
