@@ -78,7 +78,7 @@ pub fn axis_cone(
 
 /// The 95 % ellipsoid of a point with covariance `cov` (m², as `JointEstimate::point_cov`, which
 /// is flat along the axis): half sizes `K95_2D · sqrt(eigenvalue)`, at least
-/// [`MIN_HALF_SIZE_M`]. `None` when a number is not finite.
+/// 0.5 mm. `None` when a number is not finite.
 #[must_use]
 pub fn point_ellipsoid(cov: &Matrix3<f64>) -> Option<Ellipsoid> {
     if !cov.iter().all(|x| x.is_finite()) {
