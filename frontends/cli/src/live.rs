@@ -51,6 +51,8 @@ pub struct LiveOptions {
     pub intrinsics: Option<vision_core::camera::Pinhole>,
     /// Webcam: the motion segmenter's thresholds.
     pub motion: MotionOptions,
+    /// RGB-D: the Rerun recording (`OUT/run.rrd` by default).
+    pub rrd: crate::rrd::RrdArgs,
 }
 
 /// `ipercept live`.
@@ -153,6 +155,7 @@ fn run_rgbd<S: vision_core::source::FrameSource>(
             features: opts.features,
             params: opts.params,
             arm_masks: None,
+            rrd: opts.rrd.clone(),
         },
         out,
     )
@@ -236,6 +239,11 @@ mod tests {
             params: OnlineParams::default(),
             intrinsics: None,
             motion,
+            rrd: crate::rrd::RrdArgs {
+                no_rrd: true,
+                rrd_image_every: 5,
+                ..crate::rrd::RrdArgs::default()
+            },
         };
         let scene = crate::sim::load_scene("pusher").unwrap();
         let mut renderer = ipercept_sim::render::Renderer::new(scene).unwrap();

@@ -9,6 +9,7 @@ mod live;
 mod online;
 mod planar;
 mod planar_exec;
+mod rrd;
 mod segment;
 mod sim;
 mod urdf;
@@ -69,6 +70,8 @@ enum Command {
         /// Directory for model.json, model.urdf and groundtruth.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
+        #[command(flatten)]
+        rrd: rrd::RrdArgs,
     },
     /// Run the online estimator over a TUM RGB-D recording and write model.json and model.urdf.
     Run {
@@ -94,6 +97,8 @@ enum Command {
         /// Directory for model.json and model.urdf (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
+        #[command(flatten)]
+        rrd: rrd::RrdArgs,
     },
     /// Segment the moving rigid bodies of a colour recording into per-frame label masks.
     Segment {
@@ -198,6 +203,8 @@ enum Command {
         /// Directory for mask/ (webcam) or model.json (RGB-D) (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
+        #[command(flatten)]
+        rrd: rrd::RrdArgs,
     },
     /// Score a model.json against a groundtruth.json; prints the metrics as JSON.
     #[command(long_about = EVAL_HELP)]
@@ -367,8 +374,9 @@ fn run(command: Command) -> anyhow::Result<()> {
             features,
             config,
             out,
+            rrd,
         } => match points {
-            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out),
+            Some(kind) => demo::run(kind, seed.unwrap_or(0), &out, &rrd),
             None => {
                 let noise = noise
                     .map(|n| {
@@ -387,6 +395,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                         tracker,
                         features,
                         params: config::online_params(config.as_deref())?,
+                        rrd,
                     },
                     &out,
                 )
@@ -400,6 +409,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             config,
             arm_mask,
             out,
+            rrd,
         } => {
             let pinhole = match (intrinsics, camera) {
                 (Some(text), _) => ipercept_rgbd::parse_intrinsics(&text)
@@ -421,6 +431,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     features,
                     params,
                     arm_masks: arm_mask,
+                    rrd,
                 },
                 &out,
             )
@@ -472,6 +483,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             t_motion,
             t_manip,
             out,
+            rrd,
         } => {
             let intrinsics = match (intrinsics, camera) {
                 (Some(text), _) => Some(
@@ -499,6 +511,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     t_manip,
                     no_accumulation: false,
                 },
+                rrd,
             };
             live::run(&device, &opts, &out)
         }

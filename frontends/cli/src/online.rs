@@ -52,6 +52,8 @@ pub struct SceneOptions {
     pub features: usize,
     /// Estimator parameters.
     pub params: OnlineParams,
+    /// The Rerun recording.
+    pub rrd: crate::rrd::RrdArgs,
 }
 
 /// Level 1 with levels 2–3 behind it: the KLT pipeline of `vision_core`, or the sim's oracle
@@ -282,6 +284,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
     let mut arm_mask = Vec::new();
     let mut rec = Recorder::default();
     let mut events = EventLog::create(out)?;
+    let mut rrd = crate::rrd::Rrd::open(&opts.rrd, out, &scene.name, Some(camera))?;
     let mut frame = renderer.new_frame();
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();
@@ -328,6 +331,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             let partial = model_from(est, &rec, timing(k + 1, pipeline_ms.clone(), io_ms.clone()));
             write_json_atomic(&out.join("model.json"), &partial)?;
         }
+        rrd.sim_frame(k, t, &frame, est, obs);
         if debug && k % 15 == 0 {
             // Per estimated body: the true bodies under its observed features.
             let mut per: BTreeMap<usize, BTreeMap<u8, usize>> = BTreeMap::new();
@@ -395,6 +399,9 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         urdf_path.display(),
         gt_path.display()
     );
+    if let Some(rrd) = rrd.finish()? {
+        println!("wrote {rrd}");
+    }
     Ok(())
 }
 
@@ -467,6 +474,8 @@ pub struct RunOptions {
     /// Arm masks, `DIR/<frame index, 6 digits>.png` (8-bit, nonzero = arm): features keep off
     /// the arm.
     pub arm_masks: Option<std::path::PathBuf>,
+    /// The Rerun recording.
+    pub rrd: crate::rrd::RrdArgs,
 }
 
 /// `ipercept run`: the online estimator over a TUM RGB-D recording with KLT features; writes
@@ -532,6 +541,7 @@ pub(crate) fn run_source<S: vision_core::source::FrameSource>(
     let mut level = klt_level(opts.features, opts.params, source.intrinsics())?;
     let mut rec = Recorder::default();
     let mut events = EventLog::create(out)?;
+    let mut rrd = crate::rrd::Rrd::open(&opts.rrd, out, run.robot, Some(source.intrinsics()))?;
     let (mut pipeline_ms, mut io_ms) = (Vec::new(), Vec::new());
     let tty = std::io::stderr().is_terminal();
     let mut failure = None;
@@ -594,6 +604,7 @@ pub(crate) fn run_source<S: vision_core::source::FrameSource>(
             );
             write_json_atomic(&model_path, &partial)?;
         }
+        rrd.rgbd_frame(k, &frame, level.estimator(), level.observations());
         k += 1;
         if tty && (k % 10 == 0 || Some(k) == run.frames) {
             match run.frames {
@@ -632,7 +643,11 @@ pub(crate) fn run_source<S: vision_core::source::FrameSource>(
             model_path.display()
         ),
     }
-    failure.map_or(Ok(()), |e| {
+    let rrd = rrd.finish();
+    if let Ok(Some(rrd)) = &rrd {
+        println!("wrote {rrd}");
+    }
+    failure.map_or(rrd.map(|_| ()), |e| {
         Err(e.context(format!(
             "{name}: the {what} went bad; the model of the {k} frames before was written to {}",
             model_path.display()

@@ -155,16 +155,17 @@ fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     names.sort();
-    assert_eq!(
-        names,
-        [
-            "events.jsonl",
-            "groundtruth.json",
-            "model.json",
-            "model.urdf"
-        ],
-        "{names:?}"
-    );
+    let mut expected = vec![
+        "events.jsonl",
+        "groundtruth.json",
+        "model.json",
+        "model.urdf",
+    ];
+    // With the default `rerun` feature, the Rerun recording too.
+    if cfg!(feature = "rerun") {
+        expected.push("run.rrd");
+    }
+    assert_eq!(names, expected, "{names:?}");
     // One event line per frame.
     let events = fs::read_to_string(out_dir.join("events.jsonl")).unwrap();
     assert_eq!(
