@@ -3,8 +3,11 @@
 # `-Z emit-stack-sizes`, prints the section sizes, the largest stack frames and, with python3,
 # the deepest call chain of one update and of the whole program.
 #
-#   bash examples/firmware/measure.sh
+#   bash examples/firmware/measure.sh           # report
+#   bash examples/firmware/measure.sh --check   # and fail when over the enforced budgets:
+#                                               # flash 256 KiB, RAM 128 KiB (state + one update)
 set -euo pipefail
+check=${1:-}
 cd "$(dirname "${BASH_SOURCE[0]}")"
 target=thumbv7em-none-eabihf
 rustup target add --toolchain nightly "$target" >/dev/null 2>&1
@@ -12,11 +15,27 @@ export CARGO_TARGET_DIR=${CARGO_TARGET_DIR:-$HOME/.cache/ipercept-target}-firmwa
 RUSTFLAGS="-C link-arg=-Tlink.x -Z emit-stack-sizes" cargo +nightly build --release --quiet
 elf="$CARGO_TARGET_DIR/$target/release/ipercept-firmware"
 llvm-size -A "$elf" | grep -E '^(section|\.vector_table|\.text|\.rodata|\.data|\.bss) '
+status=0
+if [[ $check == --check ]]; then
+    flash=$(llvm-size -A "$elf" | awk '$1 ~ /^\.(vector_table|text|rodata|data)$/ { s += $2 } END { print s }')
+    ram=$(llvm-size -A "$elf" | awk '$1 ~ /^\.(data|bss)$/ { s += $2 } END { print s + 0 }')
+    echo "flash $flash bytes (budget 262144), static RAM $ram bytes (budget 0)"
+    if ((flash > 262144 || ram > 0)); then status=1; fi
+fi
 echo "largest stack frames (bytes):"
 llvm-readobj --stack-sizes "$elf" | grep -E '^\s+(Functions|Size):' | paste - - |
     awk '{gsub(/[][]/, "", $2); print $4, $2}' |
     while read -r size name; do echo "$((size)) $name"; done | sort -rn | head -n 8
 if command -v python3 >/dev/null; then
     update=$(llvm-nm "$elf" | grep -oE '_RN[^ ]*Firmware6update' | head -n 1)
-    python3 stack_depth.py "$elf" "$update" reset
+    if [[ $check == --check ]]; then
+        # The whole program (reset's frame holds the state) within the part's 128 KiB of RAM.
+        python3 stack_depth.py "$elf" "$update" reset=131072 || status=1
+    else
+        python3 stack_depth.py "$elf" "$update" reset
+    fi
+elif [[ $check == --check ]]; then
+    echo "python3 is needed for the stack check"
+    status=1
 fi
+exit $status

@@ -5,7 +5,10 @@ and the direct calls (`bl`/`b.w`/`b` to a symbol in `llvm-objdump -d`), and prin
 chain from ROOT: the sum of the frames on it. Valid as a bound when there is no recursion and no
 indirect call (both are reported if found).
 
-    python3 stack_depth.py ELF ROOT [ROOT ...]
+    python3 stack_depth.py ELF ROOT[=BUDGET] [ROOT[=BUDGET] ...]
+
+With `ROOT=BUDGET` (bytes), the exit status is 1 when the chain from ROOT is deeper than BUDGET
+or when recursion or an indirect call makes the sum no bound.
 """
 
 import re
@@ -14,7 +17,13 @@ import sys
 
 
 def main() -> int:
-    elf, roots = sys.argv[1], sys.argv[2:]
+    elf = sys.argv[1]
+    roots, budgets = [], {}
+    for arg in sys.argv[2:]:
+        root, _, budget = arg.partition("=")
+        roots.append(root)
+        if budget:
+            budgets[root] = int(budget)
     sizes_text = subprocess.run(
         ["llvm-readobj", "--stack-sizes", elf], capture_output=True, text=True, check=True
     ).stdout
@@ -53,16 +62,28 @@ def main() -> int:
                 best, path = d, p
         return sizes.get(f, 0) + best, [f] + path
 
+    status = 0
     for root in roots:
+        if root not in calls:
+            print(f"{root}: no such function in {elf}")
+            status = 1
+            continue
         total, path = depth(root, frozenset())
-        print(f"{root}: worst chain {total} bytes")
+        budget = budgets.get(root)
+        verdict = "" if budget is None else f" (budget {budget}: {'ok' if total <= budget else 'OVER'})"
+        print(f"{root}: worst chain {total} bytes{verdict}")
         for f in path:
             print(f"  {sizes.get(f, 0):6d}  {f}")
+        if budget is not None and total > budget:
+            status = 1
     if recursive:
         print("recursion through:", ", ".join(sorted(recursive)))
     if indirect:
         print("indirect calls in:", ", ".join(sorted(indirect)))
-    return 0
+    if budgets and (recursive or indirect):
+        print("no stack bound: recursion or indirect calls")
+        status = 1
+    return status
 
 
 if __name__ == "__main__":

@@ -392,6 +392,18 @@ pub fn symmetrize<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> 
     (m + m.transpose()) * 0.5
 }
 
+/// `m ← (m + mᵀ) / 2` without a temporary; the same values as [`symmetrize`] (but a diagonal
+/// entry too large to double stays itself).
+fn symmetrize_in_place<const N: usize>(m: &mut SMatrix<f64, N, N>) {
+    for i in 0..N {
+        for j in i + 1..N {
+            let v = (m[(i, j)] + m[(j, i)]) * 0.5;
+            m[(i, j)] = v;
+            m[(j, i)] = v;
+        }
+    }
+}
+
 /// Checks that `cov` is a valid covariance: finite, symmetric within [`SYMMETRY_REL_TOL`] and
 /// positive semi-definite within [`PSD_REL_TOL`] (both in correlation units). Singular
 /// covariances pass.
@@ -502,7 +514,9 @@ fn check_update_inputs<const N: usize, const M: usize>(
 }
 
 /// The Joseph update from `P Hᵀ` and `S = H P Hᵀ + R`; `b_ht` computes `B Hᵀ` for an `N×N`
-/// matrix `B` (a product in general, a column block for a selection matrix).
+/// matrix `B` (a product in general, a column block for a selection matrix). Not inlined: its
+/// `N×N` temporaries stay in its own frame (the stack of a filter step on a microcontroller).
+#[inline(never)]
 fn joseph_finish<const N: usize, const M: usize>(
     cov: &SMatrix<f64, N, N>,
     innovation: &SVector<f64, M>,
@@ -522,10 +536,15 @@ fn joseph_finish<const N: usize, const M: usize>(
     let dx = p_ht * s_inv_y;
     // Joseph form (I − KH) P (I − KH)ᵀ + K R Kᵀ, associated so that no N×N×N product appears:
     // B = (I − KH) P = P − K (H P), then B (I − KH)ᵀ = B − (B Hᵀ) Kᵀ. O(N²M) instead of O(N³).
-    let b = cov - gain * p_ht.transpose();
-    let posterior = nearest_psd(symmetrize(
-        &(b - b_ht(&b) * gain.transpose() + gain * r * gain.transpose()),
-    ))?;
+    // In place, one N×N matrix (the stack of a filter step on a microcontroller): B, then
+    // B + (K R − B Hᵀ) Kᵀ.
+    let mut posterior = *cov;
+    posterior.gemm(-1.0, &gain, &p_ht.transpose(), 1.0);
+    let mut d = gain * r;
+    d -= b_ht(&posterior);
+    posterior.gemm(1.0, &d, &gain.transpose(), 1.0);
+    symmetrize_in_place(&mut posterior);
+    let posterior = nearest_psd(posterior)?;
     let log_likelihood = log_likelihood(nis, ln_det_s, M);
     checked_correction(
         dx,
@@ -890,15 +909,26 @@ pub fn nearest_psd<const N: usize>(p: SMatrix<f64, N, N>) -> Result<SMatrix<f64,
 ///
 /// # Errors
 /// [`EkfError::NonFinite`] when `p` or the repair is not finite.
+#[inline(never)] // the rare repair path's temporaries in their own frame
 pub fn project_psd<const N: usize>(p: SMatrix<f64, N, N>) -> Result<SMatrix<f64, N, N>, EkfError> {
     ensure_finite(&p, "updated covariance")?;
-    let (values, vectors) = jacobi_eigen(symmetrize(&p));
-    let clipped = values.map(|l| l.max(0.0));
-    let repaired = symmetrize(
-        &(vectors * SMatrix::<f64, N, N>::from_diagonal(&clipped) * vectors.transpose()),
-    );
-    ensure_finite(&repaired, "updated covariance")?;
-    Ok(repaired)
+    let mut p = p;
+    symmetrize_in_place(&mut p);
+    let (values, vectors) = jacobi_eigen(p);
+    // V diag(max(λ, 0)) Vᵀ, its upper triangle mirrored (exactly symmetric), into `p`: no more
+    // N×N temporaries than the decomposition's.
+    for i in 0..N {
+        for j in i..N {
+            let mut acc = 0.0;
+            for k in 0..N {
+                acc += vectors[(i, k)] * values[k].max(0.0) * vectors[(j, k)];
+            }
+            p[(i, j)] = acc;
+            p[(j, i)] = acc;
+        }
+    }
+    ensure_finite(&p, "updated covariance")?;
+    Ok(p)
 }
 
 /// Eigen-decomposition of a symmetric matrix by cyclic Jacobi rotations, `A = V diag(λ) Vᵀ`

@@ -510,6 +510,9 @@ impl RigidBodyFilter {
     /// # Errors
     /// Invalid `dt`, mask length, non-finite external prediction, too few inliers or a numerical
     /// failure; the state is unchanged then (and `inliers` is all `false`).
+    // Not inlined into callers: its temporaries stay in its own frame (the stack of one update
+    // on a microcontroller, examples/firmware).
+    #[inline(never)]
     pub fn step(
         &mut self,
         dt_secs: f64,

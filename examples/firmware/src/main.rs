@@ -12,9 +12,12 @@
 //! - state (pixel model buffers, the motion image, the frame, the features, both filters):
 //!   at most [`STATE_BUDGET_BYTES`], checked at compile time; it lives in `reset`'s frame, the
 //!   main loop's, which never returns;
-//! - one update (pixel model, rigid-body step, joint step) on top of that: at most
-//!   [`STACK_BUDGET_BYTES`];
+//! - the whole program, `reset`'s frame (the state) plus the deepest update (pixel model,
+//!   rigid-body step, joint step): at most [`RAM_BUDGET_BYTES`], the part's RAM;
+//! - one update: [`STACK_AIM_BYTES`], an aim not yet met (35 KiB measured, README.md);
 //! - flash: at most 256 KiB.
+//!
+//! `measure.sh --check` enforces the RAM and flash budgets on the built ELF (CI runs it).
 
 #![no_std]
 #![no_main]
@@ -47,8 +50,10 @@ pub const FEATURES: usize = 24;
 pub const DT_SECS: f64 = 1.0 / 30.0;
 /// Most bytes of state: 48 KiB.
 pub const STATE_BUDGET_BYTES: usize = 48 * 1024;
-/// Most bytes of stack one update may use beyond the state: 16 KiB.
-pub const STACK_BUDGET_BYTES: usize = 16 * 1024;
+/// Most bytes of RAM the program may use, state and stack: 128 KiB (checked by `measure.sh`).
+pub const RAM_BUDGET_BYTES: usize = 128 * 1024;
+/// The stack one update should use beyond the state: 16 KiB (not yet met).
+pub const STACK_AIM_BYTES: usize = 16 * 1024;
 /// Variance of a feature's position (m², 1 mm standard deviation).
 const FEATURE_VAR_M2: f64 = 1e-6;
 /// Initial velocity standard deviations of the part `[rad/s, m/s]`.
@@ -128,6 +133,9 @@ fn sense(k: u32, frame: &mut [u8; SAMPLES], features: &mut [FeatureObservation; 
 }
 
 impl<'buf> Firmware<'buf> {
+    /// Not inlined: the filters' construction temporaries stay out of `reset`'s frame, which
+    /// holds the state for good.
+    #[inline(never)]
     fn new(mean: &'buf mut [u8], model: &'buf mut [u32]) -> Option<Self> {
         let pixels = PixelModel::new(
             WIDTH,

@@ -67,6 +67,10 @@ impl RigidFilter {
         self.cov + self.walk * dt
     }
 
+    // Not inlined into `JointPair::step`: each filter's temporaries then live in its own frame,
+    // one at a time, instead of all four in the caller's (the stack of one update on a
+    // microcontroller, examples/firmware).
+    #[inline(never)]
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let cov = self.predicted_cov(dt_secs);
@@ -150,6 +154,10 @@ impl DisconnectedFilter {
         self.state.cov.fixed_view_mut::<6, 6>(0, 0).copy_from(cov);
     }
 
+    // Not inlined into `JointPair::step`: each filter's temporaries then live in its own frame,
+    // one at a time, instead of all four in the caller's (the stack of one update on a
+    // microcontroller, examples/firmware).
+    #[inline(never)]
     pub(crate) fn step(&mut self, dt_secs: f64, m: &RelativeMotion) -> Result<f64, JointError> {
         check_dt(dt_secs)?;
         let pred = predict_constant_velocity(

@@ -72,6 +72,7 @@ impl PrismaticFilter {
         self.joint_pose(q) * Se3::exp(&Twist::from_vector(&self.offset))
     }
 
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
         let cov = predict_one_dof(
             &self.cov,
@@ -86,6 +87,10 @@ impl PrismaticFilter {
 
     /// Predict `dt_secs`, score `m` by its predictive log density, update (or initialise the axis
     /// from `m` once the translation is significant). Returns the predictive log density.
+    // Not inlined into `JointPair::step`: each filter's temporaries then live in its own frame,
+    // one at a time, instead of all four in the caller's (the stack of one update on a
+    // microcontroller, examples/firmware).
+    #[inline(never)]
     pub(crate) fn step(
         &mut self,
         dt_secs: f64,
@@ -126,6 +131,7 @@ impl PrismaticFilter {
         Ok(ll)
     }
 
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn initialize(&mut self, t: Vector3<f64>, sigma_t: f64, rest: Option<&RestOffset>) {
         let norm = t.norm();
         let inflate = self.params.init_inflation;
@@ -149,6 +155,7 @@ impl PrismaticFilter {
     }
 
     /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx: the joint part acts on translation only.
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn jacobian(&self, q: f64) -> SMatrix<f64, 6, N> {
         let [b1, b2] = tangent_basis(&self.axis);
         let mut h = SMatrix::<f64, 6, N>::zeros();

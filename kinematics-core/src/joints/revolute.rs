@@ -83,6 +83,7 @@ impl RevoluteFilter {
         Twist::new(w, point.cross(&w))
     }
 
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn predict_state(&self, dt: f64) -> (f64, f64, Mn) {
         let walk = self.params.point_walk_psd * dt;
         let cov = predict_one_dof(
@@ -101,6 +102,7 @@ impl RevoluteFilter {
     }
 
     /// ∂ log(D(x ⊞ dx) D(x)⁻¹) / ∂dx = J_l(η) ∂η/∂x with η = [q o; q p × o].
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn jacobian(&self, q: f64) -> SMatrix<f64, 6, N> {
         let o = self.axis;
         let p = self.point;
@@ -131,6 +133,10 @@ impl RevoluteFilter {
 
     /// Predict `dt_secs`, score `m`, update (or initialise from `m` once the rotation is
     /// significant). Returns the predictive log density.
+    // Not inlined into `JointPair::step`: each filter's temporaries then live in its own frame,
+    // one at a time, instead of all four in the caller's (the stack of one update on a
+    // microcontroller, examples/firmware).
+    #[inline(never)]
     pub(crate) fn step(
         &mut self,
         dt_secs: f64,
@@ -168,6 +174,7 @@ impl RevoluteFilter {
         Ok(ll)
     }
 
+    #[inline(never)] // its temporaries off the step\'s frame (stack on a microcontroller)
     fn initialize(&mut self, xi: &Twist, sigma_w: f64, sigma_v: f64, rest: Option<&RestOffset>) {
         let w = xi.angular;
         let angle = w.norm();
