@@ -11,6 +11,7 @@ extern crate std;
 pub mod ekf;
 #[cfg(feature = "alloc")]
 pub mod graph;
+pub mod interact;
 pub mod joints;
 #[cfg(feature = "alloc")]
 pub mod kinematic_model;

@@ -5,6 +5,7 @@ mod config;
 mod demo;
 mod eval;
 mod events;
+mod interact;
 mod live;
 mod online;
 mod planar;
@@ -61,9 +62,10 @@ enum Command {
         /// Level 1: how features are tracked.
         #[arg(long, value_enum, default_value_t = online::Tracker::Klt)]
         tracker: online::Tracker,
-        /// Features kept alive.
-        #[arg(long, default_value_t = 150)]
-        features: usize,
+        /// Features kept alive [default: 150; 300 with --interact, where the arm moves one part
+        /// slowly and part discovery needs f_min = 15 agreeing features on it].
+        #[arg(long)]
+        features: Option<usize>,
         /// Estimator parameters from a TOML file (keys: see `ipercept_cli` config docs).
         #[arg(long, value_name = "FILE")]
         config: Option<PathBuf>,
@@ -72,6 +74,37 @@ enum Command {
         out: PathBuf,
         #[command(flatten)]
         rrd: rrd::RrdArgs,
+        /// Close the loop: the sim arm takes the handle and moves it as the online model
+        /// decides (explore until the axis is known, then drive to the target); writes
+        /// interaction.json too. The scene's scripted motion is removed.
+        #[arg(long, conflicts_with = "points")]
+        interact: bool,
+        /// --interact: how exploration chooses its directions.
+        #[arg(long, value_enum, default_value_t = interact::PolicyArg::Active, requires = "interact")]
+        policy: interact::PolicyArg,
+        /// --interact: let go of the handle at this time (s), a slipping grasp (the run must
+        /// report the fault).
+        #[arg(long, value_name = "SECS", requires = "interact")]
+        slip_at: Option<f64>,
+        /// --interact: the longest run (s of simulated time).
+        #[arg(
+            long,
+            value_name = "SECS",
+            default_value_t = 40.0,
+            requires = "interact"
+        )]
+        max_secs: f64,
+        /// --interact: the revolute target (deg from rest).
+        #[arg(
+            long,
+            value_name = "DEG",
+            default_value_t = 45.0,
+            requires = "interact"
+        )]
+        target_deg: f64,
+        /// --interact: the prismatic target (m from rest).
+        #[arg(long, value_name = "M", default_value_t = 0.15, requires = "interact")]
+        target_m: f64,
     },
     /// Run the online estimator over a TUM RGB-D recording and write model.json and model.urdf.
     Run {
@@ -375,6 +408,12 @@ fn run(command: Command) -> anyhow::Result<()> {
             config,
             out,
             rrd,
+            interact,
+            policy,
+            slip_at,
+            max_secs,
+            target_deg,
+            target_m,
         } => match points {
             Some(kind) => demo::run(kind, seed.unwrap_or(0), &out, &rrd),
             None => {
@@ -385,20 +424,35 @@ fn run(command: Command) -> anyhow::Result<()> {
                         })
                     })
                     .transpose()?;
-                online::run_scene(
-                    &scene,
-                    &online::SceneOptions {
-                        seed,
-                        noise,
-                        frames,
-                        rate,
-                        tracker,
-                        features,
-                        params: config::online_params(config.as_deref())?,
-                        rrd,
-                    },
-                    &out,
-                )
+                let opts = online::SceneOptions {
+                    seed,
+                    noise,
+                    frames,
+                    rate,
+                    tracker,
+                    features: features.unwrap_or(if interact { 300 } else { 150 }),
+                    params: config::online_params(config.as_deref())?,
+                    rrd,
+                };
+                if interact {
+                    let target = kinematics_core::interact::Target {
+                        revolute_rad: target_deg.to_radians(),
+                        prismatic_m: target_m,
+                    };
+                    if !(target.revolute_rad.is_finite() && target.prismatic_m.is_finite()) {
+                        anyhow::bail!("--target-deg and --target-m must be finite");
+                    }
+                    let iopts = interact::InteractOptions {
+                        policy,
+                        slip_at_secs: slip_at,
+                        max_secs,
+                        params: kinematics_core::interact::InteractParams::default(),
+                        target,
+                    };
+                    interact::run(&scene, &opts, &iopts, &out)
+                } else {
+                    online::run_scene(&scene, &opts, &out)
+                }
             }
         },
         Command::Run {

@@ -58,7 +58,7 @@ pub struct SceneOptions {
 
 /// Level 1 with levels 2–3 behind it: the KLT pipeline of `vision_core`, or the sim's oracle
 /// tracker feeding the estimator directly.
-enum Level {
+pub(crate) enum Level {
     Klt {
         pipeline: Box<Pipeline>,
         gray: Vec<u8>,
@@ -68,27 +68,38 @@ enum Level {
         noise: FeatureNoise,
         est: Box<OnlineEstimator>,
         last: Vec<PointObservation>,
+        /// A body the robot knows is itself (the sim arm's hand): its points are not features.
+        hidden: Option<u8>,
     },
 }
 
 impl Level {
-    fn estimator(&self) -> &OnlineEstimator {
+    pub(crate) fn estimator(&self) -> &OnlineEstimator {
         match self {
             Self::Klt { pipeline, .. } => pipeline.estimator(),
             Self::Oracle { est, .. } => est,
         }
     }
 
-    fn observations(&self) -> &[PointObservation] {
+    pub(crate) fn observations(&self) -> &[PointObservation] {
         match self {
             Self::Klt { pipeline, .. } => pipeline.observations(),
             Self::Oracle { last, .. } => last,
         }
     }
 
+    /// The oracle follows the motion written into `scene` since (an interaction's arm moves the
+    /// scene as the run goes); the KLT pipeline sees it in the rendered images instead.
+    pub(crate) fn follow_scene(&mut self, scene: &Scene) -> anyhow::Result<()> {
+        if let Self::Oracle { oracle, .. } = self {
+            oracle.update_motion(|s| s.clone_from(scene))?;
+        }
+        Ok(())
+    }
+
     /// One frame: `fill_gray` writes the gray image (KLT only); `depth` is the depth image;
     /// `arm` is nonzero where the robot's arm is (KLT only: the oracle tracks scene points).
-    fn process(
+    pub(crate) fn process(
         &mut self,
         t: f64,
         (w, h): (usize, usize),
@@ -110,10 +121,12 @@ impl Level {
                 noise,
                 est,
                 last,
+                hidden,
             } => {
                 *last = oracle
                     .frame(t)
                     .iter()
+                    .filter(|p| Some(p.body) != *hidden)
                     .map(|p| p.observation(noise))
                     .collect();
                 est.step(t, last)?;
@@ -123,7 +136,12 @@ impl Level {
     }
 }
 
-fn klt_level(features: usize, params: OnlineParams, camera: Pinhole) -> anyhow::Result<Level> {
+/// Level 1 of the KLT pipeline.
+pub(crate) fn klt_level(
+    features: usize,
+    params: OnlineParams,
+    camera: Pinhole,
+) -> anyhow::Result<Level> {
     let p = PipelineParams {
         features,
         online: params,
@@ -140,14 +158,14 @@ type PairHistory = (usize, Vec<[JointEstimate; 4]>);
 
 /// Every pair's estimates of every joint type, frame by frame, for the trajectories.
 #[derive(Default)]
-struct Recorder {
+pub(crate) struct Recorder {
     timestamps: Vec<f64>,
     /// `(parent, child)` → `(first frame, estimates per frame)`.
     pairs: BTreeMap<(usize, usize), PairHistory>,
 }
 
 impl Recorder {
-    fn record(&mut self, t: f64, est: &OnlineEstimator) {
+    pub(crate) fn record(&mut self, t: f64, est: &OnlineEstimator) {
         let k = self.timestamps.len();
         self.timestamps.push(t);
         for j in est.model().joints() {
@@ -163,7 +181,7 @@ impl Recorder {
     }
 }
 
-fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
+pub(crate) fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
     let bodies = est
         .bodies()
         .map(|b| ModelBody {
@@ -201,7 +219,7 @@ fn model_from(est: &OnlineEstimator, rec: &Recorder, timing: Timing) -> Model {
 }
 
 /// The rates of a run from its per-frame times (ms).
-fn timing(frames: usize, mut pipeline_ms: Vec<f64>, mut io_ms: Vec<f64>) -> Timing {
+pub(crate) fn timing(frames: usize, mut pipeline_ms: Vec<f64>, mut io_ms: Vec<f64>) -> Timing {
     Timing {
         frames,
         pipeline_ms_median: percentile(&mut pipeline_ms, 0.5),
@@ -258,6 +276,13 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .map_err(|e| anyhow!("cannot write {}: {e}", mask_dir.display()))?;
     let c = scene.camera;
     let camera = Pinhole::new(c.fx, c.fy, c.cx, c.cy).map_err(|e| anyhow!("camera: {e}"))?;
+    // The sim arm's hand is known to the robot (its model at the pose of its joints): its
+    // pixels are masked out of level 1 (its points out of the oracle's), as a real arm's rendered model would be.
+    let hand = scene
+        .bodies
+        .iter()
+        .position(|b| b.name == ipercept_sim::arm::HAND_NAME)
+        .and_then(|i| u8::try_from(i).ok());
     let mut level = match opts.tracker {
         Tracker::Klt => klt_level(opts.features, opts.params, camera)?,
         Tracker::Oracle => Level::Oracle {
@@ -272,15 +297,9 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             noise: FeatureNoise::default(),
             est: Box::new(OnlineEstimator::new(opts.params)),
             last: Vec::new(),
+            hidden: hand,
         },
     };
-    // The sim arm's hand is known to the robot (its model at the pose of its joints): its
-    // pixels are masked out of level 1, as a real arm's rendered model would be.
-    let hand = scene
-        .bodies
-        .iter()
-        .position(|b| b.name == ipercept_sim::arm::HAND_NAME)
-        .and_then(|i| u8::try_from(i).ok());
     let mut arm_mask = Vec::new();
     let mut rec = Recorder::default();
     let mut events = EventLog::create(out)?;

@@ -193,6 +193,23 @@ impl Rrd {
         }
     }
 
+    /// Frame `k` at `t` (s) without images (a run whose level 1 renders none, e.g. the sim's
+    /// oracle tracker): the online estimator's features, bodies and joints.
+    #[cfg_attr(not(feature = "rerun"), allow(unused_variables))]
+    pub fn online_frame(
+        &mut self,
+        k: usize,
+        t: f64,
+        est: &OnlineEstimator,
+        obs: &[PointObservation],
+    ) {
+        #[cfg(feature = "rerun")]
+        self.with(|log| {
+            log.set_time(k, t);
+            log.log_online(est, obs)
+        });
+    }
+
     /// Frame `k` of a recording: its images and the online estimator's features, bodies and
     /// joints.
     #[cfg_attr(not(feature = "rerun"), allow(unused_variables))]

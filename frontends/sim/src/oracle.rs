@@ -117,6 +117,15 @@ impl OracleTracker {
         self.renderer.scene()
     }
 
+    /// Changes the scene's motion (keyframes written as a run goes, e.g. by the sim arm) as
+    /// [`Renderer::update_motion`] does; the features stay glued to their bodies.
+    ///
+    /// # Errors
+    /// As [`Renderer::update_motion`]: the scene's structure changed, or it is invalid.
+    pub fn update_motion<R>(&mut self, f: impl FnOnce(&mut Scene) -> R) -> Result<R, SceneError> {
+        self.renderer.update_motion(f)
+    }
+
     /// The features visible at `t` (drop the lost ones, then replenish to the target count).
     pub fn frame(&mut self, t: f64) -> Vec<OraclePoint> {
         let scene = self.renderer.scene().clone();
