@@ -123,7 +123,7 @@ def main():
         code, text = run(cmd, env)
         if code != 0:
             failures.append(f"`cargo bench --bench {name}` failed:\n\n```\n{text[-2000:]}\n```")
-        per_bench[name] = sorted(criterion_results(since=start - 1))
+        per_bench[name] = sorted(criterion_results(since=start))
     results = criterion_results()
     if args.no_bench:
         # Without a run, the bench a result came from is unknown: one table, by id.
@@ -206,10 +206,11 @@ def main():
                 lines.append(f"| {what} | — | — | no result (output below) |")
             peer_name = what.split(" vs ")[-1].split(" (")[0]
             for name, ours_ms, peer_ms, ratio in rows:
-                lines.append(f"| {name} vs {peer_name} | {ours_ms:.3f} | {peer_ms:.3f} | {ratio:.3f} |")
+                lines.append(f"| {name} vs {peer_name} | {ours_ms:.4g} | {peer_ms:.4g} | {ratio:.3g} |")
         lines.append("")
         for key, what, cmd, out in peers:
-            lines += [f"### {what}", "", f"`{cmd}`", "", "```", out, "```", ""]
+            shown = cmd.replace(tmp, "$TMP")
+            lines += [f"### {what}", "", f"`{shown}`", "", "```", out, "```", ""]
     if failures:
         lines += ["## Failures", ""] + failures + [""]
     with open(args.out, "w") as f:

@@ -723,15 +723,20 @@ mod tests {
         );
     }
 
-    #[test]
-    fn a_hand_that_moves_alone_is_a_slip() {
-        let mut ctl = Interaction::new(
+    /// A controller with the default parameters, the hand at the origin, pulling along +x.
+    fn pulling_x(policy: Policy) -> Interaction {
+        Interaction::new(
             InteractParams::default(),
-            Policy::Active,
+            policy,
             Target::default(),
             Vector3::x(),
             Vector3::zeros(),
-        );
+        )
+    }
+
+    #[test]
+    fn a_hand_that_moves_alone_is_a_slip() {
+        let mut ctl = pulling_x(Policy::Active);
         let still = Vector3::new(0.0, 0.0, 1.0);
         for k in 0..200 {
             let hand = Vector3::x() * (0.002 * f64::from(k));
@@ -752,13 +757,7 @@ mod tests {
 
     #[test]
     fn no_body_found_while_the_hand_moves_is_a_slip() {
-        let mut ctl = Interaction::new(
-            InteractParams::default(),
-            Policy::Active,
-            Target::default(),
-            Vector3::x(),
-            Vector3::zeros(),
-        );
+        let mut ctl = pulling_x(Policy::Active);
         let mut stopped = None;
         for k in 0..300 {
             ctl.step(&Input {
@@ -777,13 +776,7 @@ mod tests {
 
     #[test]
     fn non_finite_input_stops_with_a_fault_and_commands_rest() {
-        let mut ctl = Interaction::new(
-            InteractParams::default(),
-            Policy::Active,
-            Target::default(),
-            Vector3::x(),
-            Vector3::zeros(),
-        );
+        let mut ctl = pulling_x(Policy::Active);
         let v = ctl.step(&Input {
             t_secs: 0.0,
             hand: Vector3::new(f64::NAN, 0.0, 0.0),
@@ -818,13 +811,7 @@ mod tests {
 
     #[test]
     fn random_directions_are_unit_and_repeat_with_the_seed() {
-        let mut a = Interaction::new(
-            InteractParams::default(),
-            Policy::Random { seed: 7 },
-            Target::default(),
-            Vector3::x(),
-            Vector3::zeros(),
-        );
+        let mut a = pulling_x(Policy::Random { seed: 7 });
         let mut b = a.clone();
         for _ in 0..100 {
             let (da, db) = (a.random_direction(), b.random_direction());

@@ -15,23 +15,20 @@ use anyhow::{anyhow, bail, Context};
 use ipercept_arm::envelope::EnvelopeLimits;
 use ipercept_arm::{Arm, CartesianVelocity, Command, Guarded, SimArm};
 use ipercept_sim::groundtruth::{frame_time, GroundTruth};
-use ipercept_sim::oracle::{OracleParams, OracleTracker};
 use ipercept_sim::render::Renderer;
 use ipercept_sim::scene::{Joint, Scene};
 use kinematics_core::interact::{
     held_body, Input, InteractParams, Interaction, JointBelief, Phase, Policy, StopReason, Target,
 };
 use kinematics_core::joints::JointKind;
-use kinematics_core::rigid_body::FeatureNoise;
 use nalgebra::Vector3;
 use serde::Serialize;
 use vision_core::camera::Pinhole;
 use vision_core::image::gray_from_rgb_pixel;
-use vision_core::online::OnlineEstimator;
 
 use crate::events::{online_event, EventLog};
 use crate::formats::write_json_atomic;
-use crate::online::{klt_level, model_from, timing, Level, Recorder, SceneOptions, Tracker};
+use crate::online::{klt_level, model_from, oracle_level, timing, Recorder, SceneOptions, Tracker};
 
 /// The exploration policy of `--policy`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -122,19 +119,7 @@ pub fn run(
     iopts: &InteractOptions,
     out: &Path,
 ) -> anyhow::Result<()> {
-    let mut scene = crate::sim::load_scene(scene_arg)?;
-    if let Some(seed) = opts.seed {
-        scene.seed = seed;
-    }
-    if let Some(noise) = opts.noise {
-        scene.noise = noise;
-    }
-    if !(opts.rate.is_finite() && opts.rate > 0.0) {
-        bail!(
-            "--rate {}: must be a positive number of frames per second",
-            opts.rate
-        );
-    }
+    let mut scene = crate::online::load_scene_with(scene_arg, opts)?;
     if !(iopts.max_secs.is_finite() && iopts.max_secs > 0.0) {
         bail!("--max-secs {}: must be positive", iopts.max_secs);
     }
@@ -191,23 +176,7 @@ pub fn run(
                 },
             )
         }
-        Tracker::Oracle => (
-            Level::Oracle {
-                oracle: Box::new(OracleTracker::new(
-                    scene.clone(),
-                    OracleParams {
-                        features: opts.features,
-                        seed: scene.seed,
-                        ..OracleParams::default()
-                    },
-                )?),
-                noise: FeatureNoise::default(),
-                est: Box::new(OnlineEstimator::new(opts.params)),
-                last: Vec::new(),
-                hidden,
-            },
-            Sensor::Oracle,
-        ),
+        Tracker::Oracle => (oracle_level(&scene, opts, hidden)?, Sensor::Oracle),
     };
     let mut rrd = crate::rrd::Rrd::open(
         &opts.rrd,

@@ -136,6 +136,32 @@ impl Level {
     }
 }
 
+/// The sim's oracle tracker on `scene` feeding the online estimator; `hidden`: a body whose
+/// points are not features (the robot's own hand).
+///
+/// # Errors
+/// An invalid scene.
+pub(crate) fn oracle_level(
+    scene: &Scene,
+    opts: &SceneOptions,
+    hidden: Option<u8>,
+) -> anyhow::Result<Level> {
+    Ok(Level::Oracle {
+        oracle: Box::new(OracleTracker::new(
+            scene.clone(),
+            OracleParams {
+                features: opts.features,
+                seed: scene.seed,
+                ..OracleParams::default()
+            },
+        )?),
+        noise: FeatureNoise::default(),
+        est: Box::new(OnlineEstimator::new(opts.params)),
+        last: Vec::new(),
+        hidden,
+    })
+}
+
 /// Level 1 of the KLT pipeline.
 pub(crate) fn klt_level(
     features: usize,
@@ -237,13 +263,11 @@ fn percentile(values: &mut [f64], q: f64) -> f64 {
     values[i.min(values.len() - 1)]
 }
 
-/// Renders `scene_arg`, runs level 1 and the online estimator frame by frame, writes
-/// `OUT/model.json` and `OUT/groundtruth.json` and prints the bodies and joints with their
-/// errors against the ground truth.
+/// The scene `scene_arg` with `opts`'s seed and noise, after checking `opts`'s rate.
 ///
 /// # Errors
-/// An unknown scene, bad options, or an output that cannot be written.
-pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Result<()> {
+/// An unknown scene or a rate that is not a positive number.
+pub(crate) fn load_scene_with(scene_arg: &str, opts: &SceneOptions) -> anyhow::Result<Scene> {
     let mut scene = crate::sim::load_scene(scene_arg)?;
     if let Some(seed) = opts.seed {
         scene.seed = seed;
@@ -257,6 +281,17 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
             opts.rate
         );
     }
+    Ok(scene)
+}
+
+/// Renders `scene_arg`, runs level 1 and the online estimator frame by frame, writes
+/// `OUT/model.json` and `OUT/groundtruth.json` and prints the bodies and joints with their
+/// errors against the ground truth.
+///
+/// # Errors
+/// An unknown scene, bad options, or an output that cannot be written.
+pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Result<()> {
+    let scene = load_scene_with(scene_arg, opts)?;
     let frames = opts
         .frames
         .unwrap_or_else(|| (scene.duration_secs * opts.rate).floor() as usize + 1);
@@ -285,20 +320,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .and_then(|i| u8::try_from(i).ok());
     let mut level = match opts.tracker {
         Tracker::Klt => klt_level(opts.features, opts.params, camera)?,
-        Tracker::Oracle => Level::Oracle {
-            oracle: Box::new(OracleTracker::new(
-                scene.clone(),
-                OracleParams {
-                    features: opts.features,
-                    seed: scene.seed,
-                    ..OracleParams::default()
-                },
-            )?),
-            noise: FeatureNoise::default(),
-            est: Box::new(OnlineEstimator::new(opts.params)),
-            last: Vec::new(),
-            hidden: hand,
-        },
+        Tracker::Oracle => oracle_level(&scene, opts, hand)?,
     };
     let mut arm_mask = Vec::new();
     let mut rec = Recorder::default();
