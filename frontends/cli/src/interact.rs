@@ -24,7 +24,6 @@ use kinematics_core::joints::JointKind;
 use nalgebra::Vector3;
 use serde::Serialize;
 use vision_core::camera::Pinhole;
-use vision_core::image::gray_from_rgb_pixel;
 
 use crate::events::{online_event, EventLog};
 use crate::formats::write_json_atomic;
@@ -232,27 +231,7 @@ pub fn run(
                     .update_motion(|s| s.clone_from(arm.inner().scene()))
                     .map_err(|e| anyhow!("frame {k}: {e}"))?;
                 renderer.render_into(frame, t);
-                let size = (frame.width as usize, frame.height as usize);
-                arm_mask.clear();
-                arm_mask.extend(
-                    frame
-                        .mask
-                        .iter()
-                        .map(|&m| u8::from(usize::from(m) == hand_body)),
-                );
-                let rgb = &frame.rgb;
-                level.process(
-                    t,
-                    size,
-                    |g| {
-                        g.extend(
-                            rgb.chunks_exact(3)
-                                .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
-                        );
-                    },
-                    &frame.depth_m,
-                    Some(arm_mask),
-                )?;
+                level.process_rendered(t, frame, hidden, arm_mask)?;
                 rrd.sim_frame(k, t, frame, level.estimator(), level.observations());
             }
             Sensor::Oracle => {

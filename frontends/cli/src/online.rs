@@ -97,6 +97,37 @@ impl Level {
         Ok(())
     }
 
+    /// One rendered frame of the sim at `t`: its gray image and depth, with the pixels of body
+    /// `hand` (the robot's own hand, known to it) masked out of level 1 through `arm_mask` (a
+    /// reused buffer).
+    pub(crate) fn process_rendered(
+        &mut self,
+        t: f64,
+        frame: &ipercept_sim::render::RenderedFrame,
+        hand: Option<u8>,
+        arm_mask: &mut Vec<u8>,
+    ) -> anyhow::Result<()> {
+        let size = (frame.width as usize, frame.height as usize);
+        let rgb = &frame.rgb;
+        let arm = hand.map(|hand| {
+            arm_mask.clear();
+            arm_mask.extend(frame.mask.iter().map(|&m| u8::from(m == hand)));
+            arm_mask.as_slice()
+        });
+        self.process(
+            t,
+            size,
+            |g| {
+                g.extend(
+                    rgb.chunks_exact(3)
+                        .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
+                );
+            },
+            &frame.depth_m,
+            arm,
+        )
+    }
+
     /// One frame: `fill_gray` writes the gray image (KLT only); `depth` is the depth image;
     /// `arm` is nonzero where the robot's arm is (KLT only: the oracle tracks scene points).
     pub(crate) fn process(
@@ -344,25 +375,7 @@ pub fn run_scene(scene_arg: &str, opts: &SceneOptions, out: &Path) -> anyhow::Re
         .map_err(|e| anyhow!("mask of frame {k}: {e}"))?;
         ipercept_rgbd::png_io::write_mask_png(&mask_dir.join(format!("{k:06}.png")), mask)?;
         let start = Instant::now();
-        let size = (frame.width as usize, frame.height as usize);
-        let rgb = &frame.rgb;
-        let arm = hand.map(|hand| {
-            arm_mask.clear();
-            arm_mask.extend(frame.mask.iter().map(|&m| u8::from(m == hand)));
-            arm_mask.as_slice()
-        });
-        level.process(
-            t,
-            size,
-            |g| {
-                g.extend(
-                    rgb.chunks_exact(3)
-                        .map(|c| gray_from_rgb_pixel([c[0], c[1], c[2]])),
-                );
-            },
-            &frame.depth_m,
-            arm,
-        )?;
+        level.process_rendered(t, &frame, hand, &mut arm_mask)?;
         let est = level.estimator();
         let obs = level.observations();
         pipeline_ms.push(start.elapsed().as_secs_f64() * 1e3);
