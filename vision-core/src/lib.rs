@@ -9,6 +9,8 @@ extern crate alloc;
 extern crate std;
 
 pub mod camera;
+#[cfg(feature = "alloc")]
+pub mod classify;
 pub mod corners;
 #[cfg(feature = "delaunay")]
 pub mod delaunay;

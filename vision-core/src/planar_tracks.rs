@@ -175,6 +175,21 @@ impl PlanarTracker {
     /// [`PlanarTrackError::SizeChanged`], and those of the steps; after an error the tracker
     /// should be dropped.
     pub fn push_frame(&mut self, rgb: ImageView<'_, Rgb8>) -> Result<(), PlanarTrackError> {
+        self.push_frame_masked(rgb, None)
+    }
+
+    /// [`push_frame`](Self::push_frame) with the first frame's corners detected only where
+    /// `mask` (the frame's size) is non-zero, e.g. inside an object's region (paper 002); later
+    /// frames ignore `mask`.
+    ///
+    /// # Errors
+    /// As [`push_frame`](Self::push_frame); [`PlanarTrackError::Features`] for a mask of another
+    /// size.
+    pub fn push_frame_masked(
+        &mut self,
+        rgb: ImageView<'_, Rgb8>,
+        mask: Option<ImageView<'_, u8>>,
+    ) -> Result<(), PlanarTrackError> {
         let (w, h) = (rgb.width(), rgb.height());
         if let Some(size) = self.size {
             if size != (w, h) {
@@ -193,7 +208,7 @@ impl PlanarTracker {
         self.klt.push_frame(gray).map_err(PlanarTrackError::Klt)?;
         if self.size.is_none() {
             self.set
-                .replenish(gray, None)
+                .replenish(gray, mask)
                 .map_err(PlanarTrackError::Features)?;
             self.ids = self.set.features().iter().map(|f| f.id).collect();
             self.ids.sort_unstable();

@@ -883,17 +883,29 @@ pub struct ObjectDescriptor {
     pub revolute_joints: usize,
     /// Extremities: end points of the skeleton.
     pub extremities: usize,
+    /// Pixels of the object's mask (`0`: unknown). Beyond the paper: a normalised histogram and
+    /// the counts cannot tell a long sock from a short one of the same cloth; with the camera
+    /// where it was when the database was learned, the area can.
+    pub area_px: usize,
 }
 
 impl ObjectDescriptor {
     /// Probability that `self` and `other` are the same object: the histogram intersection times
     /// [`STRUCTURE_MISMATCH_FACTOR`] to the number of revolute joints and extremities they differ
-    /// by; in `[0, 1]`, symmetric.
+    /// by, times the ratio of the smaller area to the larger (left out when either is unknown);
+    /// in `[0, 1]`, symmetric.
     #[must_use]
     pub fn match_probability(&self, other: &Self) -> f32 {
         let diff = self.revolute_joints.abs_diff(other.revolute_joints)
             + self.extremities.abs_diff(other.extremities);
         let mut p = self.histogram.intersection(&other.histogram);
+        let (a, b) = (
+            self.area_px.min(other.area_px),
+            self.area_px.max(other.area_px),
+        );
+        if a > 0 {
+            p *= (a as f64 / b as f64) as f32;
+        }
         for _ in 0..diff.min(64) {
             p *= STRUCTURE_MISMATCH_FACTOR;
         }
@@ -982,6 +994,7 @@ mod tests {
             .unwrap(),
             revolute_joints,
             extremities,
+            area_px: 0,
         }
     }
 
@@ -1004,6 +1017,30 @@ mod tests {
         assert_eq!(best_matches(&m), vec![Some(0), Some(1)]);
         assert_eq!(best_matches(&match_matrix(&[q], &[])), vec![None]);
         assert_eq!(best_matches(&[vec![0.5, 0.5]]), vec![Some(0)]);
+    }
+
+    #[test]
+    fn area_tells_apart_a_long_and_a_short_sock_of_one_cloth() {
+        let grey = [[70u8, 70, 80]; 10];
+        let long = ObjectDescriptor {
+            area_px: 12_000,
+            ..descriptor(&grey, 0, 2)
+        };
+        let short = ObjectDescriptor {
+            area_px: 7_000,
+            ..descriptor(&grey, 0, 2)
+        };
+        let query = ObjectDescriptor {
+            area_px: 11_500,
+            ..descriptor(&grey, 0, 2)
+        };
+        let p = query.match_probability(&long);
+        assert!((p - 11_500.0 / 12_000.0).abs() < 1e-6, "{p}");
+        assert!(query.match_probability(&short) < p);
+        assert_eq!(p, long.match_probability(&query));
+        // Unknown area: left out.
+        let unknown = descriptor(&grey, 0, 2);
+        assert_eq!(unknown.match_probability(&long), 1.0);
     }
 
     #[test]

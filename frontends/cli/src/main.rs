@@ -1,6 +1,7 @@
 //! `ipercept`: interactive perception of articulated objects from the command line.
 
 mod bench;
+mod classify;
 mod config;
 mod demo;
 mod eval;
@@ -168,6 +169,23 @@ enum Command {
         #[arg(long)]
         no_accumulation: bool,
         /// Directory for mask/ and clusters.json (created if missing).
+        #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
+        out: PathBuf,
+    },
+    /// Paper 002: classification of unknown objects by interaction. Learns every object of a
+    /// simulated set, pushes each from its skeleton's end points to find its revolute joints,
+    /// then matches a shuffled second presentation by colour histogram, revolute joints and
+    /// extremities, vision only and vision + interaction; prints both match matrices and writes
+    /// OUT/classify.json.
+    Classify {
+        /// The object set: stuffed (eight stuffed animals), socks (five socks and shoes) or
+        /// pliers (rigid, articulated).
+        #[arg(long, value_name = "SET")]
+        set: String,
+        /// Seed of the queries' shuffled order.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Directory for classify.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
     },
@@ -518,6 +536,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             },
             &out,
         ),
+        Command::Classify { set, seed, out } => classify::run(&set, seed, &out),
         Command::Planar {
             input,
             rate,

@@ -274,6 +274,25 @@ impl SimArm {
         Ok(())
     }
 
+    /// Takes hold of `body` where the hand is, with no handle: a push's contact. The sim has no
+    /// contact physics; from the next step the finger drags the point it touches as far as the
+    /// body's joint lets it (a fixed body does not move, a free one slides with the hand).
+    ///
+    /// # Errors
+    /// [`ArmError::NoSuchBody`] (also for the scenery and the hand).
+    pub fn touch(&mut self, scene: &Scene, body: usize) -> Result<(), ArmError> {
+        if body == 0 || body == self.hand || body >= scene.bodies.len() {
+            return Err(ArmError::NoSuchBody(body));
+        }
+        let mut poses = Vec::with_capacity(scene.bodies.len());
+        scene.world_from_bodies_into(self.t, &mut poses);
+        self.grasp = Some(Grasp {
+            body,
+            body_from_hand: poses[body].inverse() * self.world_from_hand,
+        });
+        Ok(())
+    }
+
     /// Lets go of the body held.
     pub fn release(&mut self) {
         self.grasp = None;
@@ -534,5 +553,47 @@ mod tests {
             (moved - Vector3::new(0.0, 0.1, 0.0)).norm() < 1e-9,
             "{moved}"
         );
+    }
+
+    #[test]
+    fn a_touched_body_is_dragged_where_touched_and_a_fixed_one_stays() {
+        let mut scene = Scene::pusher();
+        for b in &mut scene.bodies[1..] {
+            b.free_keyframes.clear();
+        }
+        let at = [0.01, 0.02, 0.03];
+        let mut arm = SimArm::attach(&mut scene, at, 0.0).unwrap();
+        assert!(matches!(arm.touch(&scene, 0), Err(ArmError::NoSuchBody(0))));
+        let hand = arm.hand_body();
+        assert!(matches!(
+            arm.touch(&scene, hand),
+            Err(ArmError::NoSuchBody(_))
+        ));
+        // No handle needed: the body is held at the hand's point.
+        scene.bodies[2].handle = None;
+        arm.touch(&scene, 2).unwrap();
+        assert_eq!(arm.holding(), Some(2));
+        for k in 1..=30 {
+            arm.step(&mut scene, frame_time(k, RATE), Vector3::new(0.1, 0.0, 0.0))
+                .unwrap();
+        }
+        let moved = scene.bodies[2].parent_from_body(1.0).translation
+            - scene.bodies[2].parent_from_body(0.0).translation;
+        assert!(
+            (moved - Vector3::new(0.1, 0.0, 0.0)).norm() < 1e-9,
+            "{moved}"
+        );
+        assert!((arm.hand_position() - Vector3::new(0.11, 0.02, 0.03)).norm() < 1e-9);
+        // A body on a fixed joint does not follow: the step is limited.
+        let mut scene = Scene::set_object(crate::scene::ObjectSet::Stuffed, 0, 0)
+            .unwrap()
+            .scene;
+        assert!(matches!(scene.bodies[1].joint, Joint::Fixed));
+        let mut arm = SimArm::attach(&mut scene, at, 0.0).unwrap();
+        arm.touch(&scene, 1).unwrap();
+        let s = arm
+            .step(&mut scene, 0.1, Vector3::new(0.1, 0.0, 0.0))
+            .unwrap();
+        assert!(s.limited && s.hand_moved.norm() < 1e-12);
     }
 }
