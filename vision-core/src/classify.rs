@@ -383,7 +383,8 @@ pub struct SkeletonModel {
     /// Each end point's nearest junction along the skeleton (`None`: its branch reaches none).
     pub end_junction: Vec<Option<usize>>,
     /// Each end point's branch: the skeleton pixels from the end point to its nearest junction
-    /// (inclusive), or every pixel reached when there is none.
+    /// (both included, in that order), or every pixel reached when there is none (the end point
+    /// first).
     pub branches: Vec<Vec<[usize; 2]>>,
     /// Junctions found to be revolute joints (a joint within [`JOINT_SNAP_PX`]).
     pub revolute: Vec<bool>,
@@ -471,6 +472,7 @@ impl SkeletonModel {
                         i = from[i];
                         path.push([i % w, i / w]);
                     }
+                    path.reverse();
                     path
                 }
                 None => touched.iter().map(|&i| [i % w, i / w]).collect(),
@@ -733,6 +735,16 @@ mod tests {
         assert_eq!(model.ends.len(), 4, "{:?}", model.ends);
         assert!(!model.junctions.is_empty());
         assert!(model.end_junction.iter().all(Option::is_some));
+        for (e, branch) in model.branches.iter().enumerate() {
+            assert_eq!(branch.first(), Some(&model.ends[e]), "from the end point");
+            let k = model.end_junction[e].unwrap();
+            assert!(
+                model.junctions[k].pixels.contains(branch.last().unwrap()),
+                "to its junction"
+            );
+            // An arm of the cross is about 40 px long.
+            assert!((25..60).contains(&branch.len()), "{}", branch.len());
+        }
         assert_eq!(model.extremities(), 0, "nothing learned: no branch is kept");
         // The right arm's end points right.
         let right = model.ends.iter().position(|e| e[0] > 80).unwrap();

@@ -43,6 +43,7 @@ use ipercept_sim::render::Renderer;
 use ipercept_sim::scene::{ObjectSet, Scene, SetObject};
 
 use crate::formats::write_json_atomic;
+use crate::planar_exec::{on_plane, project};
 
 /// Version tag of `classify.json`.
 pub const CLASSIFY_FORMAT: &str = "ipercept.classify/1";
@@ -406,12 +407,6 @@ const FINGER_HEIGHT_M: f64 = 0.2;
 /// rod's top) are taken as occluded: the 6 mm radius seen from 0.5–0.75 m (5–7 px) and a little.
 const FINGER_MARGIN_PX: f64 = 10.0;
 
-fn project(scene: &Scene, world: &Vector3<f64>) -> Option<[f64; 2]> {
-    scene
-        .camera
-        .project(&(scene.world_from_cam().inverse() * *world))
-}
-
 /// Distance (px) from `p` to the segment `a`–`b`.
 fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
@@ -422,16 +417,6 @@ fn distance_to_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
         0.0
     };
     ((p[0] - a[0] - s * dx).powi(2) + (p[1] - a[1] - s * dy).powi(2)).sqrt()
-}
-
-/// The world point seen at pixel `p` on the horizontal plane `z = height`.
-fn on_plane(scene: &Scene, p: [f64; 2], height: f64) -> Option<Vector3<f64>> {
-    let c = scene.camera;
-    let world_from_cam = scene.world_from_cam();
-    let d = world_from_cam.transform_vector(&c.back_project(p[0], p[1], 1.0));
-    let o = world_from_cam.translation;
-    let s = (height - o.z) / d.z;
-    (s.is_finite() && s > 0.0).then(|| o + d * s)
 }
 
 /// Pushes `scene`'s object from end point `end` (px) whose branch points along `outward`

@@ -96,15 +96,13 @@ pub struct InteractionReport {
     pub frames: usize,
 }
 
-/// Level 1 for the interaction: like `demo`'s, but the scene's motion is written by the arm as
-/// the run goes, so the renderer (KLT) or the oracle follows the arm's scene every frame.
-enum Sensor {
-    Klt {
-        renderer: Box<Renderer>,
-        frame: Box<ipercept_sim::render::RenderedFrame>,
-        arm_mask: Vec<u8>,
-    },
-    Oracle,
+/// The rendered view of level 1 with the KLT tracker: like `demo`'s, but the scene's motion is
+/// written by the arm as the run goes, so the renderer follows the arm's scene every frame (the
+/// oracle level follows it itself).
+struct RenderedView {
+    renderer: Box<Renderer>,
+    frame: Box<ipercept_sim::render::RenderedFrame>,
+    arm_mask: Vec<u8>,
 }
 
 /// Runs the interaction on `scene_arg`.
@@ -149,7 +147,8 @@ pub fn run(
     let h = handle;
     let limits = EnvelopeLimits {
         period_secs: 1.0 / opts.rate,
-        horizon_secs: (2.0 / opts.rate).max(sim_watchdog()),
+        // The envelope's horizon covers the arm's watchdog.
+        horizon_secs: (2.0 / opts.rate).max(ipercept_arm::sim::DEFAULT_WATCHDOG_SECS),
         ..EnvelopeLimits::with_box(
             [h.x - 0.5, h.y - 0.5, h.z - 0.5],
             [h.x + 0.5, h.y + 0.5, h.z + 0.5],
@@ -161,21 +160,21 @@ pub fn run(
     let c = scene.camera;
     let camera = Pinhole::new(c.fx, c.fy, c.cx, c.cy).map_err(|e| anyhow!("camera: {e}"))?;
     let hidden = u8::try_from(hand_body).ok();
-    let (mut level, mut sensor) = match opts.tracker {
+    let (mut level, mut view) = match opts.tracker {
         Tracker::Klt => {
             let renderer = Renderer::new(scene.clone())
                 .with_context(|| format!("{scene_arg}: invalid scene"))?;
             let frame = renderer.new_frame();
             (
                 klt_level(opts.features, opts.params, camera)?,
-                Sensor::Klt {
+                Some(RenderedView {
                     renderer: Box::new(renderer),
                     frame: Box::new(frame),
                     arm_mask: Vec::new(),
-                },
+                }),
             )
         }
-        Tracker::Oracle => (oracle_level(&scene, opts, hidden)?, Sensor::Oracle),
+        Tracker::Oracle => (oracle_level(&scene, opts, hidden)?, None),
     };
     let mut rrd = crate::rrd::Rrd::open(
         &opts.rrd,
@@ -221,12 +220,12 @@ pub fn run(
         let t = frame_time(k, opts.rate);
         let start = std::time::Instant::now();
         // Level 1 on the scene as the arm has moved it up to t.
-        match &mut sensor {
-            Sensor::Klt {
+        match &mut view {
+            Some(RenderedView {
                 renderer,
                 frame,
                 arm_mask,
-            } => {
+            }) => {
                 renderer
                     .update_motion(|s| s.clone_from(arm.inner().scene()))
                     .map_err(|e| anyhow!("frame {k}: {e}"))?;
@@ -234,7 +233,7 @@ pub fn run(
                 level.process_rendered(t, frame, hidden, arm_mask)?;
                 rrd.sim_frame(k, t, frame, level.estimator(), level.observations());
             }
-            Sensor::Oracle => {
+            None => {
                 level
                     .follow_scene(arm.inner().scene())
                     .map_err(|e| anyhow!("frame {k}: {e}"))?;
@@ -368,11 +367,6 @@ pub fn run(
         println!("wrote {rrd}");
     }
     Ok(())
-}
-
-/// The arm's watchdog (s): the envelope's horizon covers it.
-fn sim_watchdog() -> f64 {
-    ipercept_arm::sim::DEFAULT_WATCHDOG_SECS
 }
 
 /// The true joint of `body` (axis and point in the camera frame at t = 0).

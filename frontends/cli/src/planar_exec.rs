@@ -83,7 +83,7 @@ fn body_under(mask: &[u8], width: usize, pixels: impl Iterator<Item = [f64; 2]>)
 }
 
 /// The point of the horizontal plane `z = height` (world) seen at pixel `p`.
-fn on_plane(scene: &Scene, p: [f64; 2], height: f64) -> Option<Vector3<f64>> {
+pub(crate) fn on_plane(scene: &Scene, p: [f64; 2], height: f64) -> Option<Vector3<f64>> {
     let c = scene.camera;
     let world_from_cam = scene.world_from_cam();
     let d = world_from_cam.transform_vector(&c.back_project(p[0], p[1], 1.0));
@@ -92,7 +92,8 @@ fn on_plane(scene: &Scene, p: [f64; 2], height: f64) -> Option<Vector3<f64>> {
     (s.is_finite() && s > 0.0).then(|| o + d * s)
 }
 
-fn project(scene: &Scene, world: &Vector3<f64>) -> Option<[f64; 2]> {
+/// The pixel a world point projects to (`None` behind the camera).
+pub(crate) fn project(scene: &Scene, world: &Vector3<f64>) -> Option<[f64; 2]> {
     scene
         .camera
         .project(&(scene.world_from_cam().inverse() * *world))

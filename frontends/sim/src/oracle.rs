@@ -128,9 +128,8 @@ impl OracleTracker {
 
     /// The features visible at `t` (drop the lost ones, then replenish to the target count).
     pub fn frame(&mut self, t: f64) -> Vec<OraclePoint> {
-        let scene = self.renderer.scene().clone();
-        let poses = scene.cam_from_bodies(t);
-        let cam = scene.camera;
+        let poses = self.renderer.scene().cam_from_bodies(t);
+        let cam = self.renderer.scene().camera;
         let (w, h) = (f64::from(cam.width), f64::from(cam.height));
         let b = self.params.border_px;
         let inside = |u: f64, v: f64| u >= b && v >= b && u < w - 1.0 - b && v < h - 1.0 - b;
