@@ -67,7 +67,7 @@ pub struct InteractParams {
     pub value_tol_m: f64,
     /// Drive gives up (stopped on "limit") after this many seconds.
     pub max_drive_secs: f64,
-    /// Slip check window: hand travel (m) over which the held body must be seen to follow.
+    /// Slip check window: hand displacement (m) over which the held body must be seen to follow.
     pub slip_window_m: f64,
     /// How far (m) the hand may get from where it took the handle before the held body is
     /// found at all: the estimator finds a part only once it has moved from rest (paper 004:
@@ -75,7 +75,7 @@ pub struct InteractParams {
     /// hand: a slip.
     pub discovery_travel_m: f64,
     /// The held body "follows" when its estimated handle point moved at least this fraction of
-    /// the hand's travel over the window.
+    /// the hand's displacement over the window.
     pub slip_min_ratio: f64,
     /// A commanded segment that moves the hand less than this fraction of the commanded travel
     /// is blocked (a joint limit): the direction turns back.
@@ -248,8 +248,7 @@ pub struct Interaction {
     last_t: Option<f64>,
     /// Total hand travel while exploring (m).
     explore_travel_m: f64,
-    /// Slip window: hand travel and the held point at its start.
-    window_travel_m: f64,
+    /// Slip window: the held point and the hand at its start.
     window_held: Option<Vector3<f64>>,
     window_hand: Vector3<f64>,
     /// Where the hand took the handle.
@@ -294,7 +293,6 @@ impl Interaction {
             last_hand: None,
             last_t: None,
             explore_travel_m: 0.0,
-            window_travel_m: 0.0,
             window_held: None,
             window_hand: hand,
             start_hand: hand,
@@ -350,7 +348,7 @@ impl Interaction {
         let moved = self.last_hand.map_or(0.0, |h| (input.hand - h).norm());
         self.last_t = Some(input.t_secs);
         self.last_hand = Some(input.hand);
-        if self.slipped(input, moved) {
+        if self.slipped(input) {
             self.phase = Phase::Done(StopReason::Fault(Fault::Slip));
             return Vector3::zeros();
         }
@@ -361,8 +359,12 @@ impl Interaction {
         }
     }
 
-    /// The slip check over windows of hand travel.
-    fn slipped(&mut self, input: &Input<'_>, moved: f64) -> bool {
+    /// The slip check over windows of hand displacement: each time the hand is
+    /// [`InteractParams::slip_window_m`] from where the window began, the held point must have
+    /// followed. The window is a displacement, not a path length: back-and-forth jitter of a
+    /// hand that goes nowhere moves the part too little for the estimator to see, and is no
+    /// evidence of a slip.
+    fn slipped(&mut self, input: &Input<'_>) -> bool {
         let p = &self.params;
         if input.held_point.is_none() {
             return (input.hand - self.start_hand).norm() > p.discovery_travel_m;
@@ -370,11 +372,9 @@ impl Interaction {
         if self.window_held.is_none() {
             self.window_held = input.held_point;
             self.window_hand = input.hand;
-            self.window_travel_m = 0.0;
             return false;
         }
-        self.window_travel_m += moved;
-        if self.window_travel_m < p.slip_window_m {
+        if (input.hand - self.window_hand).norm() < p.slip_window_m {
             return false;
         }
         let (Some(start), Some(now)) = (self.window_held, input.held_point) else {
@@ -384,7 +384,6 @@ impl Interaction {
         let slipped = followed < p.slip_min_ratio * (input.hand - self.window_hand).norm();
         self.window_held = input.held_point;
         self.window_hand = input.hand;
-        self.window_travel_m = 0.0;
         slipped
     }
 
@@ -753,6 +752,29 @@ mod tests {
             }
         }
         panic!("the slip was not detected");
+    }
+
+    #[test]
+    fn a_hand_jittering_in_place_is_not_a_slip() {
+        // Back and forth by ±1 cm for 10 s (2 m of path): too little motion for an estimator to
+        // see the part follow, and no evidence of a slip.
+        let mut ctl = pulling_x(Policy::Active);
+        let still = Vector3::new(0.0, 0.0, 1.0);
+        for k in 0..300 {
+            let phase = f64::from(k) * 0.5;
+            let hand = Vector3::x() * (0.01 * phase.sin());
+            ctl.step(&Input {
+                t_secs: f64::from(k) / 30.0,
+                hand,
+                held_point: Some(still),
+                belief: None,
+            });
+            assert_ne!(
+                ctl.phase(),
+                Phase::Done(StopReason::Fault(Fault::Slip)),
+                "frame {k}"
+            );
+        }
     }
 
     #[test]
