@@ -218,7 +218,7 @@ fn globe_is_revolute_though_every_first_feature_leaves() {
 }
 
 #[test]
-#[ignore = "issue 5, open: with the oracle's 150 features the lid is never found (env 112, base 33 features); with KLT it is (ipercept-cli demo_laptop test)"]
+#[ignore = "issue 5, open: with the oracle's 150 features the lid is never found (env 112, base 33 features), nor with 300 (env 245, base 44, found at frame 112); with KLT it is (ipercept-cli demo_laptop test)"]
 fn laptop_lid_is_revolute_on_the_pushed_base() {
     let r = run(Scene::laptop(), 10);
     let bodies: Vec<_> = r.est.bodies().collect();
