@@ -8,8 +8,8 @@
 //! from every end point ([`push_from_end`]): it starts 2 inches (the paper's distance) beside the
 //! end point, on the side of the image axis most across the branch (the paper pushes along the
 //! vertical or horizontal image axis; we take the one that turns the branch, and the other side
-//! when the first start lies on the object), moves to the object and pushes on for
-//! [`PUSH_LENGTH_M`]. KLT features are detected in the largest graph-based region off the image
+//! when the first start lies on the object, 1 inch when both do), moves to the object and
+//! pushes on for [`PUSH_LENGTH_M`]. KLT features are detected in the largest graph-based region off the image
 //! border, dilated by one pixel, and clustered every 5 frames by distance and motion
 //! ([`vision_core::classify::PushObserver`]); a moving group with still features beside it is a
 //! part on a revolute joint, placed at the inner end of the group's PCA ellipse and snapped to the
@@ -454,7 +454,6 @@ pub fn push_from_end(
         };
         10.0 / (p - at_end).norm()
     };
-    let approach_px = APPROACH_M * px_per_m;
     // The image axis most across the branch; the paper's side first (from the top or the left).
     let axis = if outward[0].abs() >= outward[1].abs() {
         [0.0, 1.0]
@@ -463,7 +462,11 @@ pub fn push_from_end(
     };
     let inside = |p: [f64; 2]| p[0] >= 0.0 && p[1] >= 0.0 && p[0] < w as f64 && p[1] < h as f64;
     let mut plan = None;
-    for side in sides {
+    // The paper's 2 inches; when both starts lie on the object (a limb between two others), 1.
+    let candidates = [APPROACH_M, APPROACH_M / 2.0]
+        .into_iter()
+        .flat_map(|m| sides.map(|side| (m * px_per_m, side)));
+    for (approach_px, side) in candidates {
         let dir = [axis[0] * side, axis[1] * side];
         let start = [e[0] - dir[0] * approach_px, e[1] - dir[1] * approach_px];
         if !inside(start) {
