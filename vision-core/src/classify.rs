@@ -285,22 +285,22 @@ impl PushObserver {
     /// What moved over the push.
     #[must_use]
     pub fn finish(&self) -> PushMotion {
-        if !self.frames.is_multiple_of(self.params.window_frames.max(1)) {
-            // The last, shorter window.
-            let mut closed = self.clone();
-            closed.close_window();
-            closed.frames = 0;
-            return closed.finish();
+        if self.frames.is_multiple_of(self.params.window_frames.max(1)) {
+            return self.summarize();
         }
+        // The last, shorter window.
+        let mut closed = self.clone();
+        closed.close_window();
+        closed.summarize()
+    }
+
+    /// [`finish`](Self::finish) once every window is closed.
+    fn summarize(&self) -> PushMotion {
         let n = self.latest.len();
-        let moving: Vec<usize> = (0..n)
-            .filter(|&i| self.seen[i] > 0 && 2 * self.votes[i] >= self.seen[i])
-            .filter(|&i| self.start[i].is_some() && self.latest[i].is_some())
-            .collect();
-        let still: Vec<usize> = (0..n)
-            .filter(|&i| self.start[i].is_some() && self.latest[i].is_some())
-            .filter(|i| !moving.contains(i))
-            .collect();
+        let tracked = |i: usize| self.start[i].is_some() && self.latest[i].is_some();
+        let (moving, still): (Vec<usize>, Vec<usize>) = (0..n)
+            .filter(|&i| tracked(i))
+            .partition(|&i| self.seen[i] > 0 && 2 * self.votes[i] >= self.seen[i]);
         let points: Vec<[f64; 2]> = moving.iter().filter_map(|&i| self.start[i]).collect();
         let motion: Vec<[f64; 2]> = moving
             .iter()

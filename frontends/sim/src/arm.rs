@@ -264,14 +264,18 @@ impl SimArm {
         if distance_m > GRASP_TOL_M {
             return Err(ArmError::TooFar { body, distance_m });
         }
+        self.hold(scene, body, Se3::new(self.world_from_hand.rotation, handle));
+        Ok(())
+    }
+
+    /// Holds `body` (a valid, graspable index) with the hand at `world_from_hand` from now on.
+    fn hold(&mut self, scene: &Scene, body: usize, world_from_hand: Se3) {
         let mut poses = Vec::with_capacity(scene.bodies.len());
         scene.world_from_bodies_into(self.t, &mut poses);
-        let world_from_hand = Se3::new(self.world_from_hand.rotation, handle);
         self.grasp = Some(Grasp {
             body,
             body_from_hand: poses[body].inverse() * world_from_hand,
         });
-        Ok(())
     }
 
     /// Takes hold of `body` where the hand is, with no handle: a push's contact. The sim has no
@@ -284,12 +288,7 @@ impl SimArm {
         if body == 0 || body == self.hand || body >= scene.bodies.len() {
             return Err(ArmError::NoSuchBody(body));
         }
-        let mut poses = Vec::with_capacity(scene.bodies.len());
-        scene.world_from_bodies_into(self.t, &mut poses);
-        self.grasp = Some(Grasp {
-            body,
-            body_from_hand: poses[body].inverse() * self.world_from_hand,
-        });
+        self.hold(scene, body, self.world_from_hand);
         Ok(())
     }
 
