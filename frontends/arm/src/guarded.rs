@@ -54,6 +54,12 @@ where
         &mut self.arm
     }
 
+    /// Takes the arm out.
+    #[must_use]
+    pub fn into_inner(self) -> A {
+        self.arm
+    }
+
     /// The envelope.
     #[must_use]
     pub fn envelope(&self) -> &Envelope {

@@ -12,7 +12,7 @@
 //! [`ArmState::wrench`] is `None`. A watchdog stops a velocity command that is not renewed
 //! within [`SimArm::set_watchdog_secs`] of simulated time, as the real driver's does.
 
-use ipercept_sim::arm::{ArmError, ArmStep, SimArm as SimHand};
+use ipercept_sim::arm::{ArmError, ArmStep, Hand, SimArm as SimHand};
 use ipercept_sim::scene::Scene;
 use kinematics_core::se3::{so3_log, Se3};
 use nalgebra::Vector3;
@@ -78,8 +78,21 @@ impl SimArm {
     ///
     /// # Errors
     /// As [`ipercept_sim::arm::SimArm::attach`].
-    pub fn attach(mut scene: Scene, position: [f64; 3], t0: f64) -> Result<Self, SimArmError> {
-        let hand = SimHand::attach(&mut scene, position, t0)?;
+    pub fn attach(scene: Scene, position: [f64; 3], t0: f64) -> Result<Self, SimArmError> {
+        Self::attach_hand(scene, position, t0, Hand::Gripper)
+    }
+
+    /// [`SimArm::attach`] with the hand's look: [`Hand::Finger`] for pushes on a table.
+    ///
+    /// # Errors
+    /// As [`ipercept_sim::arm::SimArm::attach_hand`].
+    pub fn attach_hand(
+        mut scene: Scene,
+        position: [f64; 3],
+        t0: f64,
+        hand: Hand,
+    ) -> Result<Self, SimArmError> {
+        let hand = SimHand::attach_hand(&mut scene, position, t0, hand)?;
         Ok(Self::from_parts(scene, hand))
     }
 
@@ -120,9 +133,24 @@ impl SimArm {
         Ok(self.hand.grasp(&self.scene, body)?)
     }
 
+    /// Takes hold of `body` where the hand is, with no handle: a push's contact (see
+    /// [`ipercept_sim::arm::SimArm::touch`]).
+    ///
+    /// # Errors
+    /// As [`ipercept_sim::arm::SimArm::touch`].
+    pub fn touch(&mut self, body: usize) -> Result<(), SimArmError> {
+        Ok(self.hand.touch(&self.scene, body)?)
+    }
+
     /// Lets go of the body held.
     pub fn release(&mut self) {
         self.hand.release();
+    }
+
+    /// Sets the simulated hand's own top speed (m/s; see
+    /// [`ipercept_sim::arm::SimArm::set_max_speed`]). The envelope's speed limit acts before it.
+    pub fn set_max_speed(&mut self, speed: f64) {
+        self.hand.set_max_speed(speed);
     }
 
     /// The scene, with the hand's motion keyframed so far.

@@ -122,3 +122,29 @@ fn what_the_simulated_hand_cannot_do_is_an_error_naming_it() {
         Err(SimArmError::Invalid("velocity"))
     ));
 }
+
+#[test]
+fn a_finger_touching_a_body_pushes_it_through_the_arm_trait() {
+    // The drawer's front, touched by a finger where the handle is (no grasp of the handle).
+    let mut scene = Scene::drawer();
+    scene.bodies[1].keyframes.clear();
+    let h = SimHand::handle_position(&scene, 1, 0.0).unwrap();
+    let mut arm =
+        SimArm::attach_hand(scene, h.into(), 0.0, ipercept_sim::arm::Hand::Finger).unwrap();
+    assert!(arm.touch(0).is_err(), "the scenery cannot be touched");
+    arm.touch(1).unwrap();
+    arm.set_max_speed(0.05);
+    for _ in 0..30 {
+        // Pulling out at 0.1 m/s: the finger's own top speed caps it at 0.05.
+        pull(&mut arm, Vector3::new(0.0, -0.1, 0.0)).unwrap();
+        let step = arm.advance(1.0 / RATE).unwrap();
+        assert!(step.limited);
+    }
+    let q = arm.scene().bodies[1].joint_value(1.0);
+    assert!((q - 0.05).abs() < 1e-9, "drawer out by {q} m");
+    arm.release();
+    pull(&mut arm, Vector3::new(0.0, 0.1, 0.0)).unwrap();
+    arm.advance(1.0 / RATE).unwrap();
+    let later = arm.scene().bodies[1].joint_value(31.0 / RATE);
+    assert!((later - q).abs() < 1e-12, "released: the drawer stays");
+}

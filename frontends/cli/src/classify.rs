@@ -38,12 +38,14 @@ use vision_core::shape::{
     Skeletonizer,
 };
 
-use ipercept_sim::arm::{Hand, SimArm};
+use ipercept_arm::SimArm;
+use ipercept_sim::arm::Hand;
 use ipercept_sim::render::Renderer;
 use ipercept_sim::scene::{ObjectSet, Scene, SetObject};
 
 use crate::formats::write_json_atomic;
 use crate::planar_exec::{on_plane, project};
+use crate::robot::{Robot, SceneView};
 
 /// Version tag of `classify.json`.
 pub const CLASSIFY_FORMAT: &str = "ipercept.classify/1";
@@ -55,6 +57,14 @@ pub const APPROACH_M: f64 = 0.0508;
 pub const PUSH_LENGTH_M: f64 = 0.04;
 /// Finger speed (m/s).
 pub const PUSH_SPEED_M_S: f64 = 0.08;
+/// The safety envelope's acceleration limit for the finger (m/s²): a push starts and stops
+/// within a frame (8 cm/s in 1/30 s is 2.4 m/s²), as the paper's arm does; the envelope's
+/// default of 1 m/s² would smear the contact over three frames.
+const FINGER_ACCEL_M_S2: f64 = 3.0;
+/// The finger is at the contact point within this (m).
+const CONTACT_TOL_M: f64 = 1e-6;
+/// Half the side of the arm's workspace box around the start (m).
+const WORKSPACE_HALF_M: f64 = 0.5;
 /// The presentation the database learns, and the one queried.
 const LEARNED: u32 = 0;
 const QUERIED: u32 = 1;
@@ -511,13 +521,13 @@ pub fn push_from_end(
             .ok_or_else(|| anyhow!("degenerate push direction"))?
     };
     let t0 = *t;
-    let mut acting = scene.clone();
-    let mut arm = SimArm::attach_hand(&mut acting, start_w.into(), *t, Hand::Finger)
+    let mut sim = SimArm::attach_hand(scene.clone(), start_w.into(), *t, Hand::Finger)
         .map_err(|e| anyhow!("{e}"))?;
-    arm.set_max_speed(2.0 * PUSH_SPEED_M_S);
-    let mut renderer = Renderer::new(acting).map_err(|e| anyhow!("invalid scene: {e}"))?;
-    let mut frame = renderer.new_frame();
-    renderer.render_into(&mut frame, *t);
+    sim.set_max_speed(2.0 * PUSH_SPEED_M_S);
+    let hand_body = sim.hand().hand_body();
+    let mut robot = Robot::new(sim, RATE_HZ, WORKSPACE_HALF_M, Some(FINGER_ACCEL_M_S2))?;
+    let mut view = SceneView::new(robot.scene())?;
+    let frame = view.render(robot.scene(), *t)?;
     // The region comes from the view before the finger is in it (the finger's own region could
     // be larger than a dark object's).
     let mut labels = Vec::new();
@@ -557,7 +567,7 @@ pub fn push_from_end(
             pushed_m += step_m;
             push_dir * PUSH_SPEED_M_S
         } else {
-            let to_contact = contact - arm.hand_position();
+            let to_contact = contact - robot.hand()?;
             let d = to_contact.norm();
             if d <= step_m {
                 to_contact / dt
@@ -565,30 +575,25 @@ pub fn push_from_end(
                 to_contact * (PUSH_SPEED_M_S / d)
             }
         };
-        *t += dt;
-        let now = *t;
         let was_touching = touching;
-        let step = renderer
-            .update_motion(|s| arm.step(s, now, velocity))
-            .map_err(|e| anyhow!("{e}"))?
-            .map_err(|e| anyhow!("{e}"))?;
+        let step = robot.act(velocity)?;
+        *t = robot.time();
         if was_touching && step.hand_moved.norm() > 0.25 * step_m {
             gave_way = true;
         }
-        if !touching && (contact - arm.hand_position()).norm() < 1e-6 {
-            arm.touch(renderer.scene(), body)
-                .map_err(|e| anyhow!("{e}"))?;
+        let hand = robot.hand()?;
+        if !touching && (contact - hand).norm() < CONTACT_TOL_M {
+            robot.sim().touch(body).map_err(|e| anyhow!("{e}"))?;
             touching = true;
         }
-        renderer.render_into(&mut frame, now);
+        let frame = view.render(robot.scene(), *t)?;
         tracker
             .push_frame(frame.rgb_view())
             .map_err(|e| anyhow!("{e}"))?;
         // The robot knows where its finger is: features it passes over are occluded or dragged
         // by it, not the object's motion; they count as lost from then on.
-        let hand = arm.hand_position();
         let finger = [hand, hand + Vector3::new(0.0, 0.0, FINGER_HEIGHT_M)]
-            .map(|p| project(renderer.scene(), &p));
+            .map(|p| project(robot.scene(), &p));
         let mut now = tracker.positions_now(&ids);
         for (i, p) in now.iter_mut().enumerate() {
             if let (Some(q), [Some(a), Some(b)]) = (*p, finger) {
@@ -603,9 +608,9 @@ pub fn push_from_end(
     if !touching {
         bail!("the finger did not reach the object");
     }
-    arm.release();
+    robot.sim().release();
     if std::env::var_os("IPERCEPT_DEBUG").is_some() {
-        let b = &renderer.scene().bodies[body];
+        let b = &robot.scene().bodies[body];
         eprintln!(
             "  body {body} joint {:?}: value {:.3} -> {:.3}, contact {contact_px:?} start {start:?}",
             b.joint,
@@ -613,8 +618,8 @@ pub fn push_from_end(
             b.joint_value(*t)
         );
     }
-    let mut after = renderer.scene().clone();
-    after.bodies.truncate(arm.hand_body());
+    let mut after = robot.into_scene();
+    after.bodies.truncate(hand_body);
     *scene = after;
     Ok(Some(Push {
         observer,

@@ -12,10 +12,8 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context};
-use ipercept_arm::envelope::EnvelopeLimits;
-use ipercept_arm::{Arm, CartesianVelocity, Command, Guarded, SimArm};
+use ipercept_arm::SimArm;
 use ipercept_sim::groundtruth::{frame_time, GroundTruth};
-use ipercept_sim::render::Renderer;
 use ipercept_sim::scene::{Joint, Scene};
 use kinematics_core::interact::{
     held_body, Input, InteractParams, Interaction, JointBelief, Phase, Policy, StopReason, Target,
@@ -28,6 +26,7 @@ use vision_core::camera::Pinhole;
 use crate::events::{online_event, EventLog};
 use crate::formats::write_json_atomic;
 use crate::online::{klt_level, model_from, oracle_level, timing, Recorder, SceneOptions, Tracker};
+use crate::robot::{Robot, SceneView};
 
 /// The exploration policy of `--policy`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -37,6 +36,9 @@ pub enum PolicyArg {
     /// A random direction every centimetre of hand travel (the baseline).
     Random,
 }
+
+/// Half the side of the workspace box around the handle (m).
+const WORKSPACE_HALF_M: f64 = 0.5;
 
 /// Options of [`run`] beyond the scene's.
 #[derive(Debug, Clone)]
@@ -96,15 +98,6 @@ pub struct InteractionReport {
     pub frames: usize,
 }
 
-/// The rendered view of level 1 with the KLT tracker: like `demo`'s, but the scene's motion is
-/// written by the arm as the run goes, so the renderer follows the arm's scene every frame (the
-/// oracle level follows it itself).
-struct RenderedView {
-    renderer: Box<Renderer>,
-    frame: Box<ipercept_sim::render::RenderedFrame>,
-    arm_mask: Vec<u8>,
-}
-
 /// Runs the interaction on `scene_arg`.
 ///
 /// # Errors
@@ -144,36 +137,22 @@ pub fn run(
     let world_from_cam = scene.world_from_cam();
     let cam_from_world = world_from_cam.inverse();
     // The workspace: half a metre around the handle.
-    let h = handle;
-    let limits = EnvelopeLimits {
-        period_secs: 1.0 / opts.rate,
-        // The envelope's horizon covers the arm's watchdog.
-        horizon_secs: (2.0 / opts.rate).max(ipercept_arm::sim::DEFAULT_WATCHDOG_SECS),
-        ..EnvelopeLimits::with_box(
-            [h.x - 0.5, h.y - 0.5, h.z - 0.5],
-            [h.x + 0.5, h.y + 0.5, h.z + 0.5],
-        )
-    };
-    let mut arm = Guarded::new(sim, limits).map_err(|e| anyhow!("safety envelope: {e}"))?;
+    let mut robot = Robot::new(sim, opts.rate, WORKSPACE_HALF_M, None)?;
 
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
     let c = scene.camera;
     let camera = Pinhole::new(c.fx, c.fy, c.cx, c.cy).map_err(|e| anyhow!("camera: {e}"))?;
     let hidden = u8::try_from(hand_body).ok();
+    // Level 1's rendered view with the KLT tracker (the oracle level follows the scene itself),
+    // and the arm's pixels in it.
     let (mut level, mut view) = match opts.tracker {
-        Tracker::Klt => {
-            let renderer = Renderer::new(scene.clone())
-                .with_context(|| format!("{scene_arg}: invalid scene"))?;
-            let frame = renderer.new_frame();
-            (
-                klt_level(opts.features, opts.params, camera)?,
-                Some(RenderedView {
-                    renderer: Box::new(renderer),
-                    frame: Box::new(frame),
-                    arm_mask: Vec::new(),
-                }),
-            )
-        }
+        Tracker::Klt => (
+            klt_level(opts.features, opts.params, camera)?,
+            Some((
+                SceneView::new(&scene).with_context(|| scene_arg.to_owned())?,
+                Vec::new(),
+            )),
+        ),
         Tracker::Oracle => (oracle_level(&scene, opts, hidden)?, None),
     };
     let mut rrd = crate::rrd::Rrd::open(
@@ -192,8 +171,7 @@ pub fn run(
         d.z = 0.0;
         d.try_normalize(1e-9).unwrap_or_else(|| -Vector3::y())
     };
-    let hand_cam = |arm: &Guarded<SimArm>| cam_from_world * arm.inner().hand().hand_position();
-    let grasped_at = hand_cam(&arm);
+    let grasped_at = cam_from_world * robot.hand()?;
     let policy = match iopts.policy {
         PolicyArg::Active => Policy::Active,
         PolicyArg::Random => Policy::Random { seed: scene.seed },
@@ -205,13 +183,12 @@ pub fn run(
         cam_from_world.rotation * pull,
         grasped_at,
     );
-    let true_value =
-        |arm: &Guarded<SimArm>, t: f64| arm.inner().scene().bodies[body].joint_value(t);
+    let true_value = |robot: &Robot, t: f64| robot.scene().bodies[body].joint_value(t);
     let frames = (iopts.max_secs * opts.rate).floor() as usize + 1;
     let mut explore_motion = None;
     let mut path = 0.0;
     let mut explored: Option<ExploreEnd> = None;
-    let mut last_true = true_value(&arm, 0.0);
+    let mut last_true = true_value(&robot, 0.0);
     let mut slipped = false;
     let mut k = 0;
     let mut last_belief: Option<(JointKind, JointBelief)> = None;
@@ -221,21 +198,16 @@ pub fn run(
         let start = std::time::Instant::now();
         // Level 1 on the scene as the arm has moved it up to t.
         match &mut view {
-            Some(RenderedView {
-                renderer,
-                frame,
-                arm_mask,
-            }) => {
-                renderer
-                    .update_motion(|s| s.clone_from(arm.inner().scene()))
-                    .map_err(|e| anyhow!("frame {k}: {e}"))?;
-                renderer.render_into(frame, t);
+            Some((view, arm_mask)) => {
+                let frame = view
+                    .render(robot.scene(), t)
+                    .with_context(|| format!("frame {k}"))?;
                 level.process_rendered(t, frame, hidden, arm_mask)?;
                 rrd.sim_frame(k, t, frame, level.estimator(), level.observations());
             }
             None => {
                 level
-                    .follow_scene(arm.inner().scene())
+                    .follow_scene(robot.scene())
                     .map_err(|e| anyhow!("frame {k}: {e}"))?;
                 level.process(t, (0, 0), |_| {}, &[], None)?;
                 rrd.online_frame(k, t, level.estimator(), level.observations());
@@ -247,7 +219,7 @@ pub fn run(
         events.write(&online_event(k, t, est))?;
 
         // The controller: the hand, the held body and its joint, in the camera frame.
-        let hand = hand_cam(&arm);
+        let hand = cam_from_world * robot.hand().with_context(|| format!("frame {k}"))?;
         let held = held_body(
             &grasped_at,
             &hand,
@@ -273,7 +245,7 @@ pub fn run(
         if let Some(b) = &belief {
             last_belief = Some((b.selected().0, b.clone()));
         }
-        let now_true = true_value(&arm, t);
+        let now_true = true_value(&robot, t);
         path += (now_true - last_true).abs();
         last_true = now_true;
         // Exploration ends at the last switch to the drive (a drive that went back to exploring
@@ -283,32 +255,28 @@ pub fn run(
             explored = Some(ExploreEnd::new(t, belief.as_ref(), truth.as_ref()));
         }
         if let Phase::Done(_) = ctl.phase() {
-            arm.send(&Command::Stop)
-                .map_err(|e| anyhow!("frame {k}: arm: {e}"))?;
+            robot.stop().with_context(|| format!("frame {k}"))?;
             k += 1;
             break;
         }
-        // The command, through the envelope, in the arm's base (the world) frame.
-        let v_world = world_from_cam.rotation * v_cam;
-        arm.send(&Command::Velocity(CartesianVelocity::linear(v_world)))
-            .map_err(|e| anyhow!("frame {k}: arm: {e}"))?;
         if iopts.slip_at_secs.is_some_and(|s| t >= s) && !slipped {
-            arm.inner_mut().release();
+            robot.sim().release();
             slipped = true;
         }
-        arm.inner_mut()
-            .advance(1.0 / opts.rate)
-            .map_err(|e| anyhow!("frame {k}: arm: {e}"))?;
+        // The command, through the envelope, in the arm's base (the world) frame.
+        robot
+            .act(world_from_cam.rotation * v_cam)
+            .with_context(|| format!("frame {k}"))?;
         k += 1;
     }
     let t_end = frame_time(k.saturating_sub(1), opts.rate);
-    let final_true = true_value(&arm, t_end);
+    let final_true = true_value(&robot, t_end);
     let model = model_from(level.estimator(), &rec, timing(k, pipeline_ms, io_ms));
     write_json_atomic(&out.join("model.json"), &model)?;
     if !model.bodies.is_empty() {
         crate::urdf::write_urdf(&out.join("model.urdf"), &model, &scene.name)?;
     }
-    let gt = GroundTruth::from_scene(arm.inner().scene(), opts.rate, k.max(1));
+    let gt = GroundTruth::from_scene(robot.scene(), opts.rate, k.max(1));
     let mut gt_light = gt;
     for f in &mut gt_light.frames {
         f.rgb = None;

@@ -11,6 +11,7 @@ mod live;
 mod online;
 mod planar;
 mod planar_exec;
+mod robot;
 mod rrd;
 mod segment;
 mod sim;

@@ -30,12 +30,16 @@ use ipercept_sim::groundtruth::frame_time;
 use ipercept_sim::render::Renderer;
 use ipercept_sim::scene::{Joint, Scene};
 
+use crate::robot::{Robot, SceneView};
+
 /// Longest execution of one joint's push (s).
 pub const MAX_SECONDS: f64 = 12.0;
 /// Fewest tracked features per link for a measurement.
 const MIN_LINK_FEATURES: usize = 4;
 /// Consecutive in-tolerance measurements that end a push.
 const SETTLE_FRAMES: usize = 3;
+/// Half the side of the arm's workspace box around the handle (m).
+const WORKSPACE_HALF_M: f64 = 0.5;
 
 /// What one joint's push did.
 #[derive(Debug, Clone, Serialize)]
@@ -242,12 +246,11 @@ pub fn execute(
         // Turning the first link by +x turns the angle from it to the second by -x.
         let turn_sign = if side == 1 { 1.0 } else { -1.0 };
         let handle = SimArm::handle_position(&acting, body, t).map_err(|e| anyhow!("{e}"))?;
-        let mut arm = SimArm::attach_hand(&mut acting, handle.into(), t, Hand::Finger)
+        let mut sim = ipercept_arm::SimArm::attach_hand(acting, handle.into(), t, Hand::Finger)
             .map_err(|e| anyhow!("{e}"))?;
-        arm.grasp(&acting, body).map_err(|e| anyhow!("{e}"))?;
-        let mut renderer = Renderer::new(acting.clone())
-            .map_err(|e| anyhow!("{}: invalid scene: {e}", scene.name))?;
-        let mut frame = renderer.new_frame();
+        sim.grasp(body).map_err(|e| anyhow!("{e}"))?;
+        let mut robot = Robot::new(sim, rate, WORKSPACE_HALF_M, None)?;
+        let mut view = SceneView::new(robot.scene())?;
         let start = t;
         let mut now = tracker.positions_now(&tracks.ids);
         let mut settled = 0;
@@ -280,12 +283,9 @@ pub fn execute(
                     break "target";
                 }
                 // Hold still while the measurement settles.
-                (t, k_frame) = (frame_time(k_frame, rate), k_frame + 1);
-                renderer
-                    .update_motion(|s| arm.step(s, t, Vector3::zeros()))
-                    .map_err(|e| anyhow!("{e}"))?
-                    .map_err(|e| anyhow!("{e}"))?;
-                renderer.render_into(&mut frame, t);
+                robot.hold()?;
+                (t, k_frame) = (robot.time(), k_frame + 1);
+                let frame = view.render(robot.scene(), t)?;
                 tracker
                     .push_frame(frame.rgb_view())
                     .map_err(|e| anyhow!("frame {k_frame}: {e}"))?;
@@ -296,16 +296,16 @@ pub fn execute(
             if t - start > MAX_SECONDS {
                 break "timeout";
             }
-            let h = arm.hand_position();
-            let c = on_plane(renderer.scene(), j_px, h.z)
+            let h = robot.hand()?;
+            let c = on_plane(robot.scene(), j_px, h.z)
                 .ok_or_else(|| anyhow!("joint {k}: its pixel does not meet the table plane"))?;
             let r = Vector3::new(h.x - c.x, h.y - c.y, 0.0);
             // Which way a turn about world +z turns the image, seen at the joint.
             let probe = c + nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), 0.05) * r;
             let image_sign = match (
-                project(renderer.scene(), &c),
-                project(renderer.scene(), &h),
-                project(renderer.scene(), &probe),
+                project(robot.scene(), &c),
+                project(robot.scene(), &h),
+                project(robot.scene(), &probe),
             ) {
                 (Some(cj), Some(p0), Some(p1)) => signed_angle(cj, p0, p1).signum(),
                 _ => bail!("joint {k}: the hand is out of view"),
@@ -313,13 +313,10 @@ pub fn execute(
             let omega = turn_sign * image_sign * rate_deg.to_radians();
             let velocity = Vector3::z() * omega;
             let velocity = velocity.cross(&r);
-            (t, k_frame) = (frame_time(k_frame, rate), k_frame + 1);
-            let step = renderer
-                .update_motion(|s| arm.step(s, t, velocity))
-                .map_err(|e| anyhow!("{e}"))?
-                .map_err(|e| anyhow!("{e}"))?;
+            let step = robot.act(velocity)?;
+            (t, k_frame) = (robot.time(), k_frame + 1);
             pushed += 1;
-            renderer.render_into(&mut frame, t);
+            let frame = view.render(robot.scene(), t)?;
             tracker
                 .push_frame(frame.rgb_view())
                 .map_err(|e| anyhow!("frame {k_frame}: {e}"))?;
@@ -328,8 +325,9 @@ pub fn execute(
                 break "limit";
             }
         };
-        arm.release();
-        acting = renderer.scene().clone();
+        robot.sim().release();
+        // The finger stays where it let go.
+        acting = robot.into_scene();
         let final_angle_deg = measured.map(f64::abs);
         let true_final_angle_deg = true_angle_deg(&acting, body, &tips, t);
         out.push(Execution {
