@@ -25,9 +25,11 @@ fi
 echo "largest stack frames (bytes):"
 llvm-readobj --stack-sizes "$elf" | grep -E '^\s+(Functions|Size):' | paste - - |
     awk '{gsub(/[][]/, "", $2); print $4, $2}' |
-    while read -r size name; do echo "$((size)) $name"; done | sort -rn | head -n 8
+    while read -r size name; do echo "$((size)) $name"; done | sort -rn | sed -n 1,8p
 if command -v python3 >/dev/null; then
-    update=$(llvm-nm "$elf" | grep -oE '_RN[^ ]*Firmware6update' | head -n 1)
+    # `sed -n 1p`, not `head -n 1`: head would exit early, and a later write into the closed pipe
+    # would kill grep and, under pipefail, this script.
+    update=$(llvm-nm "$elf" | grep -oE '_RN[^ ]*Firmware6update' | sed -n 1p)
     if [[ $check == --check ]]; then
         # The whole program (reset's frame holds the state) within the part's 128 KiB of RAM.
         python3 stack_depth.py "$elf" "$update" reset=131072 || status=1
