@@ -12,16 +12,18 @@
 use std::path::Path;
 
 use anyhow::{anyhow, bail, Context};
-use ipercept_arm::SimArm;
+use ipercept_arm::{Arm, CartesianVelocity, Command, EnvelopeLimits, SimArm};
 use ipercept_sim::groundtruth::{frame_time, GroundTruth};
 use ipercept_sim::scene::{Joint, Scene};
 use kinematics_core::interact::{
     held_body, Input, InteractParams, Interaction, JointBelief, Phase, Policy, StopReason, Target,
 };
 use kinematics_core::joints::JointKind;
+use kinematics_core::se3::Se3;
 use nalgebra::Vector3;
 use serde::Serialize;
 use vision_core::camera::Pinhole;
+use vision_core::online::OnlineEstimator;
 
 use crate::events::{online_event, EventLog};
 use crate::formats::write_json_atomic;
@@ -65,7 +67,8 @@ pub struct InteractionReport {
     /// `active` or `random`.
     pub policy: String,
     /// The true joint motion until exploration last ended (path length: rad or m; the whole
-    /// run's when it never ended).
+    /// run's when it never ended). On hardware, where the truth is not known, the estimated
+    /// joint value's.
     pub explore_motion: f64,
     /// The hand's travel while exploring (m).
     pub explore_hand_travel_m: f64,
@@ -90,12 +93,126 @@ pub struct InteractionReport {
     pub target: Option<f64>,
     /// The model's value at the end (rad or m).
     pub final_estimated: Option<f64>,
-    /// The true value at the end (rad or m).
-    pub final_true: f64,
+    /// The true value at the end (rad or m; `None` on hardware, where it is not known).
+    pub final_true: Option<f64>,
     /// When exploration ended (s).
     pub explore_secs: Option<f64>,
     /// Frames processed.
     pub frames: usize,
+}
+
+/// The controller side of the loop, for any arm: each frame it reads the hand from
+/// [`Arm::state`], finds the held body and its joint belief in the estimator's model, steps
+/// [`Interaction`] and sends the velocity it asks for (a stop once it is done) through
+/// [`Arm::send`]. The sim run (below) drives `ipercept_arm::SimArm` with it and `live
+/// --interact` a Universal Robots arm ([`ipercept_arm::UrArm`], behind its own envelope).
+/// Everything the controller sees is in the camera frame; `base_from_cam` (the camera in the
+/// arm's base frame: the sim's world, or a hand-eye calibration) turns its velocity into the
+/// arm's command.
+pub(crate) struct InteractLoop {
+    ctl: Interaction,
+    base_from_cam: Se3,
+    /// Where the hand took hold of the handle (camera frame).
+    grasped_at: Vector3<f64>,
+}
+
+/// What one frame of [`InteractLoop::step`] did.
+pub(crate) struct Stepped {
+    /// The phase before the step.
+    pub before: Phase,
+    /// The belief about the held body's joint, when the held body is found.
+    pub belief: Option<JointBelief>,
+}
+
+impl InteractLoop {
+    /// The loop for an arm that holds the handle now; the first pull is horizontal in the base
+    /// frame (its z up), toward the camera.
+    ///
+    /// # Errors
+    /// When the arm reports no state.
+    pub(crate) fn new<A: Arm>(
+        arm: &mut A,
+        base_from_cam: Se3,
+        params: InteractParams,
+        policy: Policy,
+        target: Target,
+    ) -> anyhow::Result<Self>
+    where
+        A::Error: Send + Sync + 'static,
+    {
+        let hand = arm.state().context("arm state")?.base_from_tool.translation;
+        let pull = {
+            let mut d = base_from_cam.translation - hand;
+            d.z = 0.0;
+            d.try_normalize(1e-9).unwrap_or_else(|| -Vector3::y())
+        };
+        let cam_from_base = base_from_cam.inverse();
+        let grasped_at = cam_from_base * hand;
+        Ok(Self {
+            ctl: Interaction::new(
+                params,
+                policy,
+                target,
+                cam_from_base.rotation * pull,
+                grasped_at,
+            ),
+            base_from_cam,
+            grasped_at,
+        })
+    }
+
+    /// The controller.
+    pub(crate) fn controller(&self) -> &Interaction {
+        &self.ctl
+    }
+
+    /// One frame at `t` (s) with the estimator's state after it.
+    ///
+    /// # Errors
+    /// When the arm reports no state or refuses the command.
+    pub(crate) fn step<A: Arm>(
+        &mut self,
+        arm: &mut A,
+        est: &OnlineEstimator,
+        t: f64,
+    ) -> anyhow::Result<Stepped>
+    where
+        A::Error: Send + Sync + 'static,
+    {
+        let hand_base = arm.state().context("arm state")?.base_from_tool.translation;
+        let hand = self.base_from_cam.inverse() * hand_base;
+        let held = held_body(
+            &self.grasped_at,
+            &hand,
+            est.bodies()
+                .filter(|b| b.id > 0)
+                .filter_map(|b| est.body_state(b.id).map(|s| (b.id, s.pose))),
+        );
+        let belief = held.and_then(|(id, _)| {
+            let pair = est.model().pair(0, id)?;
+            Some(JointBelief {
+                probabilities: pair.probabilities(),
+                prismatic: pair.estimate(JointKind::Prismatic),
+                revolute: pair.estimate(JointKind::Revolute),
+            })
+        });
+        let before = self.ctl.phase();
+        let v_cam = self.ctl.step(&Input {
+            t_secs: t,
+            hand,
+            held_point: held.map(|(_, p)| p),
+            belief: belief.as_ref(),
+        });
+        let command = if matches!(self.ctl.phase(), Phase::Done(_)) {
+            Command::Stop
+        } else {
+            Command::Velocity(CartesianVelocity::linear(
+                self.base_from_cam.rotation * v_cam,
+            ))
+        };
+        arm.send(&command).context("arm")?;
+        Ok(Stepped { before, belief })
+    }
 }
 
 /// Runs the interaction on `scene_arg`.
@@ -135,7 +252,6 @@ pub fn run(
     let scene = sim.scene().clone();
     let hand_body = sim.hand().hand_body();
     let world_from_cam = scene.world_from_cam();
-    let cam_from_world = world_from_cam.inverse();
     // The workspace: half a metre around the handle.
     let mut robot = Robot::new(sim, opts.rate, WORKSPACE_HALF_M, None)?;
 
@@ -165,33 +281,22 @@ pub fn run(
     let mut rec = Recorder::default();
     let (mut pipeline_ms, io_ms) = (Vec::new(), Vec::new());
 
-    let pull = {
-        let cam_pos = world_from_cam.translation;
-        let mut d = cam_pos - handle;
-        d.z = 0.0;
-        d.try_normalize(1e-9).unwrap_or_else(|| -Vector3::y())
-    };
-    let grasped_at = cam_from_world * robot.hand()?;
     let policy = match iopts.policy {
         PolicyArg::Active => Policy::Active,
         PolicyArg::Random => Policy::Random { seed: scene.seed },
     };
-    let mut ctl = Interaction::new(
+    let mut control = InteractLoop::new(
+        robot.arm(),
+        world_from_cam,
         iopts.params,
         policy,
         iopts.target,
-        cam_from_world.rotation * pull,
-        grasped_at,
-    );
-    let true_value = |robot: &Robot, t: f64| robot.scene().bodies[body].joint_value(t);
+    )?;
+    let true_value = |robot: &Robot, t: f64| Some(robot.scene().bodies[body].joint_value(t));
     let frames = (iopts.max_secs * opts.rate).floor() as usize + 1;
-    let mut explore_motion = None;
-    let mut path = 0.0;
-    let mut explored: Option<ExploreEnd> = None;
-    let mut last_true = true_value(&robot, 0.0);
+    let mut progress = Progress::new(true_value(&robot, 0.0));
     let mut slipped = false;
     let mut k = 0;
-    let mut last_belief: Option<(JointKind, JointBelief)> = None;
     let truth = gt_joint(&scene, body, opts.rate);
     while k < frames {
         let t = frame_time(k, opts.rate);
@@ -218,44 +323,14 @@ pub fn run(
         rec.record(t, est);
         events.write(&online_event(k, t, est))?;
 
-        // The controller: the hand, the held body and its joint, in the camera frame.
-        let hand = cam_from_world * robot.hand().with_context(|| format!("frame {k}"))?;
-        let held = held_body(
-            &grasped_at,
-            &hand,
-            est.bodies()
-                .filter(|b| b.id > 0)
-                .filter_map(|b| est.body_state(b.id).map(|s| (b.id, s.pose))),
-        );
-        let belief = held.and_then(|(id, _)| {
-            let pair = est.model().pair(0, id)?;
-            Some(JointBelief {
-                probabilities: pair.probabilities(),
-                prismatic: pair.estimate(JointKind::Prismatic),
-                revolute: pair.estimate(JointKind::Revolute),
-            })
-        });
-        let phase_before = ctl.phase();
-        let v_cam = ctl.step(&Input {
-            t_secs: t,
-            hand,
-            held_point: held.map(|(_, p)| p),
-            belief: belief.as_ref(),
-        });
-        if let Some(b) = &belief {
-            last_belief = Some((b.selected().0, b.clone()));
-        }
-        let now_true = true_value(&robot, t);
-        path += (now_true - last_true).abs();
-        last_true = now_true;
-        // Exploration ends at the last switch to the drive (a drive that went back to exploring
-        // counts as exploration).
-        if matches!(phase_before, Phase::Explore) && matches!(ctl.phase(), Phase::Drive { .. }) {
-            explore_motion = Some(path);
-            explored = Some(ExploreEnd::new(t, belief.as_ref(), truth.as_ref()));
-        }
+        // The controller, through the envelope, in the arm's base (the world) frame.
+        let stepped = control
+            .step(robot.arm(), est, t)
+            .with_context(|| format!("frame {k}"))?;
+        let ctl = control.controller();
+        progress.update(&stepped, ctl, t, true_value(&robot, t), truth.as_ref());
         if let Phase::Done(_) = ctl.phase() {
-            robot.stop().with_context(|| format!("frame {k}"))?;
+            // The step sent the stop.
             k += 1;
             break;
         }
@@ -263,10 +338,7 @@ pub fn run(
             robot.sim().release();
             slipped = true;
         }
-        // The command, through the envelope, in the arm's base (the world) frame.
-        robot
-            .act(world_from_cam.rotation * v_cam)
-            .with_context(|| format!("frame {k}"))?;
+        robot.advance().with_context(|| format!("frame {k}"))?;
         k += 1;
     }
     let t_end = frame_time(k.saturating_sub(1), opts.rate);
@@ -284,49 +356,14 @@ pub fn run(
         f.mask = None;
     }
     write_json_atomic(&out.join("groundtruth.json"), &gt_light)?;
-    let stopped = match ctl.phase() {
-        Phase::Done(r) => r,
-        // The time budget ran out.
-        _ => StopReason::Limit,
-    };
-    let selected = last_belief.as_ref().map(|(k, _)| *k);
-    let final_estimated = last_belief.as_ref().and_then(|(kind, b)| match kind {
-        JointKind::Prismatic => Some(b.prismatic.value),
-        JointKind::Revolute => Some(b.revolute.value),
-        _ => None,
-    });
-    let report = InteractionReport {
-        scene: scene.name.clone(),
-        seed: scene.seed,
-        policy: match iopts.policy {
-            PolicyArg::Active => "active",
-            PolicyArg::Random => "random",
-        }
-        .to_owned(),
-        explore_motion: explore_motion.unwrap_or(path),
-        reexplorations: ctl.reexplorations(),
-        explore_hand_travel_m: ctl.explore_travel_m(),
-        stopped_on: stopped.name().to_owned(),
-        fault: match stopped {
-            StopReason::Fault(kinematics_core::interact::Fault::Slip) => Some("slip".to_owned()),
-            StopReason::Fault(_) => Some("non-finite input".to_owned()),
-            _ => None,
-        },
-        joint_type: selected.map(|k| k.name().to_owned()),
-        axis_std_deg: explored.as_ref().and_then(|e| e.axis_std_deg),
-        point_std_m: explored.as_ref().and_then(|e| e.point_std_m),
-        axis_error_deg: explored.as_ref().and_then(|e| e.axis_error_deg),
-        point_error_m: explored.as_ref().and_then(|e| e.point_error_m),
-        target: selected.and_then(|k| match k {
-            JointKind::Prismatic => Some(iopts.target.prismatic_m),
-            JointKind::Revolute => Some(iopts.target.revolute_rad),
-            _ => None,
-        }),
-        final_estimated,
+    let report = InteractionReport::new(
+        (&scene.name, scene.seed),
+        iopts,
+        control.controller(),
+        &progress,
         final_true,
-        explore_secs: explored.as_ref().map(|e| e.t),
-        frames: k,
-    };
+        k,
+    );
     let path = out.join("interaction.json");
     write_json_atomic(&path, &report)?;
     print!("{}", summary(&report));
@@ -335,6 +372,129 @@ pub fn run(
         println!("wrote {rrd}");
     }
     Ok(())
+}
+
+impl InteractionReport {
+    /// The report of a run named `scene` (with its seed) that ended with `ctl` after
+    /// `progress`; `final_true` is the true joint value at the end, when known.
+    fn new(
+        (scene, seed): (&str, u64),
+        iopts: &InteractOptions,
+        ctl: &Interaction,
+        progress: &Progress,
+        final_true: Option<f64>,
+        frames: usize,
+    ) -> Self {
+        let belief = progress.last_belief.as_ref();
+        let explored = progress.explored.as_ref();
+        let explore_motion = progress.explore_motion.unwrap_or(progress.path);
+        let stopped = match ctl.phase() {
+            Phase::Done(r) => r,
+            // The time budget ran out.
+            _ => StopReason::Limit,
+        };
+        let selected = belief.map(|(k, _)| *k);
+        let final_estimated = belief.and_then(|(kind, b)| match kind {
+            JointKind::Prismatic => Some(b.prismatic.value),
+            JointKind::Revolute => Some(b.revolute.value),
+            _ => None,
+        });
+        Self {
+            scene: scene.to_owned(),
+            seed,
+            policy: match iopts.policy {
+                PolicyArg::Active => "active",
+                PolicyArg::Random => "random",
+            }
+            .to_owned(),
+            explore_motion,
+            reexplorations: ctl.reexplorations(),
+            explore_hand_travel_m: ctl.explore_travel_m(),
+            stopped_on: stopped.name().to_owned(),
+            fault: match stopped {
+                StopReason::Fault(kinematics_core::interact::Fault::Slip) => {
+                    Some("slip".to_owned())
+                }
+                StopReason::Fault(_) => Some("non-finite input".to_owned()),
+                _ => None,
+            },
+            joint_type: selected.map(|k| k.name().to_owned()),
+            axis_std_deg: explored.and_then(|e| e.axis_std_deg),
+            point_std_m: explored.and_then(|e| e.point_std_m),
+            axis_error_deg: explored.and_then(|e| e.axis_error_deg),
+            point_error_m: explored.and_then(|e| e.point_error_m),
+            target: selected.and_then(|k| match k {
+                JointKind::Prismatic => Some(iopts.target.prismatic_m),
+                JointKind::Revolute => Some(iopts.target.revolute_rad),
+                _ => None,
+            }),
+            final_estimated,
+            final_true,
+            explore_secs: explored.map(|e| e.t),
+            frames,
+        }
+    }
+}
+
+/// What a run has seen so far, for its report: the last belief, the model when exploration
+/// ended, and the joint motion until then (the true value's path in simulation, the estimated
+/// one's on hardware).
+struct Progress {
+    last_belief: Option<(JointKind, JointBelief)>,
+    explored: Option<ExploreEnd>,
+    explore_motion: Option<f64>,
+    path: f64,
+    last_value: Option<f64>,
+}
+
+impl Progress {
+    fn new(value: Option<f64>) -> Self {
+        Self {
+            last_belief: None,
+            explored: None,
+            explore_motion: None,
+            path: 0.0,
+            last_value: value,
+        }
+    }
+
+    /// After a frame at `t` whose step was `stepped`, with the joint `value` then (`None`: not
+    /// known yet) and the `truth` the model is compared with.
+    fn update(
+        &mut self,
+        stepped: &Stepped,
+        ctl: &Interaction,
+        t: f64,
+        value: Option<f64>,
+        truth: Option<&ipercept_sim::groundtruth::GtJoint>,
+    ) {
+        if let Some(b) = &stepped.belief {
+            self.last_belief = Some((b.selected().0, b.clone()));
+        }
+        if let (Some(now), Some(last)) = (value, self.last_value) {
+            self.path += (now - last).abs();
+        }
+        if value.is_some() {
+            self.last_value = value;
+        }
+        // Exploration ends at the last switch to the drive (a drive that went back to exploring
+        // counts as exploration).
+        if matches!(stepped.before, Phase::Explore) && matches!(ctl.phase(), Phase::Drive { .. }) {
+            self.explore_motion = Some(self.path);
+            self.explored = Some(ExploreEnd::new(t, stepped.belief.as_ref(), truth));
+        }
+    }
+
+    /// The estimated value of the selected joint type (on hardware, the only one known).
+    #[cfg_attr(not(any(feature = "openni2", feature = "realsense")), allow(dead_code))]
+    fn estimated_value(belief: Option<&JointBelief>) -> Option<f64> {
+        let b = belief?;
+        match b.selected().0 {
+            JointKind::Prismatic => Some(b.prismatic.value),
+            JointKind::Revolute => Some(b.revolute.value),
+            _ => None,
+        }
+    }
 }
 
 /// The true joint of `body` (axis and point in the camera frame at t = 0).
@@ -410,6 +570,184 @@ fn summary(r: &InteractionReport) -> String {
         opt(r.point_error_m, &|v| format!("{:.1} mm", v * 1e3)),
         opt(r.target, &|v| unit(v)),
         opt(r.final_estimated, &|v| unit(v)),
-        unit(r.final_true),
+        opt(r.final_true, &|v| unit(v)),
     )
+}
+
+/// `live --ur HOST`: the loop of [`run`] on hardware, a Universal Robots arm whose gripper holds
+/// the handle of the part to explore, seen by a live RGB-D sensor.
+#[derive(Debug, Clone)]
+pub struct UrInteract {
+    /// The robot's host name or address.
+    pub host: String,
+    /// Its RTDE and URScript ports (UR: 30004 and 30002).
+    pub ports: (u16, u16),
+    /// The camera's pose in the arm's base frame (a hand-eye calibration).
+    pub base_from_cam: Se3,
+    /// The workspace box of the arm's safety envelope (m, base frame): lower and upper corner.
+    pub workspace: ([f64; 3], [f64; 3]),
+    /// The controller's options (`slip_at_secs` is not used; `max_secs` bounds the run, in the
+    /// sensor's time).
+    pub opts: InteractOptions,
+}
+
+/// Parses `X,Y,Z,QX,QY,QZ,QW` (m; a unit quaternion, normalised here).
+///
+/// # Errors
+/// Not seven finite numbers, or a zero quaternion.
+pub fn parse_pose(text: &str) -> anyhow::Result<Se3> {
+    let v = parse_numbers::<7>(text)?;
+    let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+    let q = nalgebra::UnitQuaternion::try_new(q, 1e-9)
+        .ok_or_else(|| anyhow!("the quaternion QX,QY,QZ,QW is zero"))?;
+    Ok(Se3::new(
+        q.to_rotation_matrix(),
+        Vector3::new(v[0], v[1], v[2]),
+    ))
+}
+
+/// Parses `MINX,MINY,MINZ,MAXX,MAXY,MAXZ` (m).
+///
+/// # Errors
+/// Not six finite numbers, or a box the envelope refuses (a corner not below the other).
+pub fn parse_workspace(text: &str) -> anyhow::Result<([f64; 3], [f64; 3])> {
+    let v = parse_numbers::<6>(text)?;
+    let (lo, hi) = ([v[0], v[1], v[2]], [v[3], v[4], v[5]]);
+    EnvelopeLimits::with_box(lo, hi)
+        .validate()
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok((lo, hi))
+}
+
+/// Parses `RTDE,SCRIPT` (two TCP ports).
+///
+/// # Errors
+/// Not two port numbers (1–65535).
+pub fn parse_ports(text: &str) -> anyhow::Result<(u16, u16)> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    let port = |p: &str| {
+        p.parse::<u16>()
+            .ok()
+            .filter(|&p| p > 0)
+            .ok_or_else(|| anyhow!("{p:?} is not a port (1-65535)"))
+    };
+    match parts[..] {
+        [a, b] => Ok((port(a)?, port(b)?)),
+        _ => bail!("expected two comma-separated ports, got {}", parts.len()),
+    }
+}
+
+fn parse_numbers<const N: usize>(text: &str) -> anyhow::Result<[f64; N]> {
+    let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+    if parts.len() != N {
+        bail!("expected {N} comma-separated numbers, got {}", parts.len());
+    }
+    let mut out = [0.0; N];
+    for (o, p) in out.iter_mut().zip(&parts) {
+        *o = p
+            .parse::<f64>()
+            .ok()
+            .filter(|x| x.is_finite())
+            .ok_or_else(|| anyhow!("{p:?} is not a finite number"))?;
+    }
+    Ok(out)
+}
+
+/// The online pipeline on `source` with the arm at `ur.host` driven by [`InteractLoop`] every
+/// frame, through the driver's safety envelope; writes `interaction.json` (no truth: `final_true`
+/// is null, `explore_motion` the estimated joint value's path) beside what
+/// [`crate::online::run_source`] writes. The arm is stopped at the end, whatever ended the run.
+///
+/// # Errors
+/// The arm cannot be connected or refuses, a frame is bad, or an output cannot be written.
+#[cfg_attr(not(any(feature = "openni2", feature = "realsense")), allow(dead_code))]
+pub(crate) fn run_on_ur<S: vision_core::source::FrameSource>(
+    source: &mut S,
+    run: &crate::online::SourceRun<'_>,
+    ropts: &crate::online::RunOptions,
+    ur: &UrInteract,
+    out: &Path,
+) -> anyhow::Result<()> {
+    let mut config = ipercept_arm::UrConfig::new(ur.host.clone());
+    (config.rtde_port, config.script_port) = ur.ports;
+    let limits = EnvelopeLimits {
+        // A speedl holds until the driver's watchdog: the box must hold that long.
+        horizon_secs: config.watchdog_timeout.as_secs_f64(),
+        ..EnvelopeLimits::with_box(ur.workspace.0, ur.workspace.1)
+    };
+    let mut arm = ipercept_arm::UrArm::connect(config, limits)
+        .with_context(|| format!("UR arm at {}", ur.host))?;
+    let policy = match ur.opts.policy {
+        PolicyArg::Active => Policy::Active,
+        PolicyArg::Random => Policy::Random { seed: 0 },
+    };
+    let mut control = InteractLoop::new(
+        &mut arm,
+        ur.base_from_cam,
+        ur.opts.params,
+        policy,
+        ur.opts.target,
+    )?;
+    let mut progress = Progress::new(None);
+    let (mut t0, mut frames) = (None, 0);
+    let result = crate::online::run_source_with(source, run, ropts, out, &mut |_, t, est| {
+        let start = *t0.get_or_insert(t);
+        let stepped = control.step(&mut arm, est, t)?;
+        frames += 1;
+        let value = Progress::estimated_value(stepped.belief.as_ref());
+        progress.update(&stepped, control.controller(), t, value, None);
+        Ok(!matches!(control.controller().phase(), Phase::Done(_)) && t - start < ur.opts.max_secs)
+    });
+    // Whatever ended the run, the arm stops.
+    let stopped = arm.stop().context("UR arm: stop");
+    let report = InteractionReport::new(
+        (run.name, 0),
+        &ur.opts,
+        control.controller(),
+        &progress,
+        None,
+        frames,
+    );
+    let path = out.join("interaction.json");
+    write_json_atomic(&path, &report)?;
+    print!("{}", summary(&report));
+    println!("wrote {}", path.display());
+    result?;
+    stopped
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn poses_boxes_and_ports_parse_or_name_what_is_wrong() {
+        let p = parse_pose("0.1, -0.8, 0.6, 0, 0, 0.7071068, 0.7071068").unwrap();
+        assert!((p.translation - Vector3::new(0.1, -0.8, 0.6)).norm() < 1e-12);
+        // A quarter turn about z, normalised from the rounded quaternion.
+        let x = p.rotation * Vector3::x();
+        assert!((x - Vector3::y()).norm() < 1e-6, "{x}");
+        assert!((p.rotation.matrix().determinant() - 1.0).abs() < 1e-12);
+        let e = parse_pose("1,2,3").unwrap_err().to_string();
+        assert!(e.contains("expected 7"), "{e}");
+        let e = parse_pose("1,2,3,0,0,0,0").unwrap_err().to_string();
+        assert!(e.contains("quaternion"), "{e}");
+        let e = parse_pose("1,2,NaN,0,0,0,1").unwrap_err().to_string();
+        assert!(e.contains("\"NaN\""), "{e}");
+
+        assert_eq!(
+            parse_workspace("-0.5,-0.5,0,0.5,0.5,0.8").unwrap(),
+            ([-0.5, -0.5, 0.0], [0.5, 0.5, 0.8])
+        );
+        let e = parse_workspace("0.5,-0.5,0,-0.5,0.5,0.8")
+            .unwrap_err()
+            .to_string();
+        assert!(!e.is_empty());
+        assert!(parse_workspace("1,2,3,4,5").is_err());
+
+        assert_eq!(parse_ports("30004,30002").unwrap(), (30004, 30002));
+        assert!(parse_ports("30004").is_err());
+        assert!(parse_ports("0,30002").is_err());
+        assert!(parse_ports("30004,70000").is_err());
+    }
 }

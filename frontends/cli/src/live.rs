@@ -10,6 +10,10 @@
 //!   [`crate::online::run_source`]) with the device's intrinsics; `OUT/model.json` is written
 //!   every [`crate::events::CHECKPOINT_FRAMES`] frames and at the end, `OUT/model.urdf` at the end.
 //!
+//! - `--ur HOST` with an RGB-D sensor: also the loop of `demo --interact` on a Universal Robots
+//!   arm whose gripper holds a handle ([`crate::interact::run_on_ur`]), `OUT/interaction.json`
+//!   at the end.
+//!
 //! Runs until `--frames N` frames are processed, the sensor fails or the user stops it (Ctrl-C;
 //! the masks and the last checkpoint stay). A sensor that is not there, or a build without its
 //! feature, is a one-line error naming the device (exit code 2).
@@ -53,6 +57,8 @@ pub struct LiveOptions {
     pub motion: MotionOptions,
     /// RGB-D: the Rerun recording (`OUT/run.rrd` by default).
     pub rrd: crate::rrd::RrdArgs,
+    /// RGB-D: close the loop of `demo --interact` on this Universal Robots arm.
+    pub ur: Option<crate::interact::UrInteract>,
 }
 
 /// `ipercept live`.
@@ -61,6 +67,13 @@ pub struct LiveOptions {
 /// The device cannot be opened (or this build lacks its feature), a frame fails, or the output
 /// cannot be written.
 pub fn run(device: &Device, opts: &LiveOptions, out: &Path) -> anyhow::Result<()> {
+    if let (Device::Webcam(path), Some(_)) = (device, &opts.ur) {
+        anyhow::bail!(
+            "{}: --ur needs an RGB-D sensor (--openni2 or --realsense): the model's joints are \
+             metric only with depth",
+            path.display()
+        );
+    }
     match device {
         Device::Webcam(path) => run_webcam(path, opts, out),
         Device::OpenNi2(uri) => run_openni2(uri.as_deref(), opts, out),
@@ -143,22 +156,22 @@ fn run_rgbd<S: vision_core::source::FrameSource>(
             crate::events::CHECKPOINT_FRAMES
         );
     }
-    crate::online::run_source(
-        source,
-        &crate::online::SourceRun {
-            name,
-            what: "stream",
-            robot: "live",
-            frames: opts.frames,
-        },
-        &crate::online::RunOptions {
-            features: opts.features,
-            params: opts.params,
-            arm_masks: None,
-            rrd: opts.rrd.clone(),
-        },
-        out,
-    )
+    let run = crate::online::SourceRun {
+        name,
+        what: "stream",
+        robot: "live",
+        frames: opts.frames,
+    };
+    let ropts = crate::online::RunOptions {
+        features: opts.features,
+        params: opts.params,
+        arm_masks: None,
+        rrd: opts.rrd.clone(),
+    };
+    match &opts.ur {
+        Some(ur) => crate::interact::run_on_ur(source, &run, &ropts, ur, out),
+        None => crate::online::run_source(source, &run, &ropts, out),
+    }
 }
 
 #[cfg(feature = "openni2")]
@@ -244,6 +257,7 @@ mod tests {
                 rrd_image_every: 5,
                 ..crate::rrd::RrdArgs::default()
             },
+            ur: None,
         };
         let scene = crate::sim::load_scene("pusher").unwrap();
         let mut renderer = ipercept_sim::render::Renderer::new(scene).unwrap();

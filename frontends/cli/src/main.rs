@@ -252,6 +252,38 @@ enum Command {
         /// 7000 scaled from 640x480).
         #[arg(long, value_name = "PIXELS")]
         t_manip: Option<u32>,
+        /// RGB-D: close the loop of `demo --interact` on the Universal Robots arm at HOST, whose
+        /// gripper holds the handle of the part to explore (needs --base-from-camera and
+        /// --workspace).
+        #[arg(long, value_name = "HOST", requires_all = ["base_from_camera", "workspace"])]
+        ur: Option<String>,
+        /// --ur: the robot's RTDE and URScript ports.
+        #[arg(
+            long,
+            value_name = "RTDE,SCRIPT",
+            default_value = "30004,30002",
+            requires = "ur"
+        )]
+        ur_ports: String,
+        /// --ur: the camera's pose in the arm's base frame (hand-eye calibration): position (m)
+        /// and unit quaternion.
+        #[arg(long, value_name = "X,Y,Z,QX,QY,QZ,QW", requires = "ur")]
+        base_from_camera: Option<String>,
+        /// --ur: the safety envelope's workspace box for the tool (m, base frame).
+        #[arg(long, value_name = "MINX,MINY,MINZ,MAXX,MAXY,MAXZ", requires = "ur")]
+        workspace: Option<String>,
+        /// --ur: how exploration chooses its directions.
+        #[arg(long, value_enum, default_value_t = interact::PolicyArg::Active, requires = "ur")]
+        policy: interact::PolicyArg,
+        /// --ur: the revolute target (deg from rest).
+        #[arg(long, value_name = "DEG", default_value_t = 45.0, requires = "ur")]
+        target_deg: f64,
+        /// --ur: the prismatic target (m from rest).
+        #[arg(long, value_name = "M", default_value_t = 0.15, requires = "ur")]
+        target_m: f64,
+        /// --ur: the longest interaction (s).
+        #[arg(long, value_name = "SECS", default_value_t = 60.0, requires = "ur")]
+        max_secs: f64,
         /// Directory for mask/ (webcam) or model.json (RGB-D) (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -374,6 +406,13 @@ Run on a live sensor until --frames N frames are processed or Ctrl-C.
 --openni2 [URI], --realsense [SERIAL]: the online RGB-D pipeline of `ipercept run` on the
   sensor's registered colour and depth, with its own intrinsics (or --intrinsics / --camera);
   writes OUT/model.json every 30 frames and at the end, OUT/model.urdf at the end.
+--ur HOST (with --openni2 or --realsense): also the loop of `demo --interact` on a Universal
+  Robots arm whose gripper already holds the handle of the part to explore: every frame the
+  controller reads the tool pose over RTDE, steps on the model and sends a speedl through the
+  driver's safety envelope (--workspace, the tool's box in the base frame); --base-from-camera
+  is the hand-eye calibration. Ends when the controller is done, after --max-secs, or at
+  --frames; the arm is stopped whatever ended the run, and OUT/interaction.json is written
+  (final_true null: the truth is not known on hardware).
 
 Each sensor needs its cargo feature of ipercept-cli (webcam, openni2, realsense; off by
 default). A sensor that is not connected, or a build without its feature, is a one-line error
@@ -556,9 +595,50 @@ fn run(command: Command) -> anyhow::Result<()> {
             config,
             t_motion,
             t_manip,
+            ur,
+            ur_ports,
+            base_from_camera,
+            workspace,
+            policy,
+            target_deg,
+            target_m,
+            max_secs,
             out,
             rrd,
         } => {
+            let ur = match ur {
+                None => None,
+                Some(host) => {
+                    // clap requires both with --ur.
+                    let pose = base_from_camera.unwrap_or_default();
+                    let base_from_cam = interact::parse_pose(&pose)
+                        .map_err(|e| anyhow::anyhow!("--base-from-camera {pose}: {e}"))?;
+                    let space = workspace.unwrap_or_default();
+                    let workspace = interact::parse_workspace(&space)
+                        .map_err(|e| anyhow::anyhow!("--workspace {space}: {e}"))?;
+                    if !(max_secs.is_finite() && max_secs > 0.0) {
+                        anyhow::bail!("--max-secs {max_secs}: must be positive");
+                    }
+                    let ports = interact::parse_ports(&ur_ports)
+                        .map_err(|e| anyhow::anyhow!("--ur-ports {ur_ports}: {e}"))?;
+                    Some(interact::UrInteract {
+                        host,
+                        ports,
+                        base_from_cam,
+                        workspace,
+                        opts: interact::InteractOptions {
+                            policy,
+                            slip_at_secs: None,
+                            max_secs,
+                            params: kinematics_core::interact::InteractParams::default(),
+                            target: kinematics_core::interact::Target {
+                                revolute_rad: target_deg.to_radians(),
+                                prismatic_m: target_m,
+                            },
+                        },
+                    })
+                }
+            };
             let intrinsics = match (intrinsics, camera) {
                 (Some(text), _) => Some(
                     ipercept_rgbd::parse_intrinsics(&text)
@@ -586,6 +666,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     no_accumulation: false,
                 },
                 rrd,
+                ur,
             };
             live::run(&device, &opts, &out)
         }

@@ -590,6 +590,22 @@ pub(crate) fn run_source<S: vision_core::source::FrameSource>(
     opts: &RunOptions,
     out: &Path,
 ) -> anyhow::Result<()> {
+    run_source_with(source, run, opts, out, &mut |_, _, _| Ok(true))
+}
+
+/// [`run_source`] with `on_frame(k, t, estimator)` called after each frame `k` at time `t`
+/// (e.g. a controller that commands an arm from the model): `false` ends the run there, an
+/// error ends it as a bad frame does (the model so far is written first).
+///
+/// # Errors
+/// As [`run_source`], and `on_frame`'s.
+pub(crate) fn run_source_with<S: vision_core::source::FrameSource>(
+    source: &mut S,
+    run: &SourceRun<'_>,
+    opts: &RunOptions,
+    out: &Path,
+    on_frame: &mut dyn FnMut(usize, f64, &OnlineEstimator) -> anyhow::Result<bool>,
+) -> anyhow::Result<()> {
     let (name, what) = (run.name, run.what);
     std::fs::create_dir_all(out).map_err(|e| anyhow!("cannot write {}: {e}", out.display()))?;
     let mut level = klt_level(opts.features, opts.params, source.intrinsics())?;
@@ -659,7 +675,16 @@ pub(crate) fn run_source<S: vision_core::source::FrameSource>(
             write_json_atomic(&model_path, &partial)?;
         }
         rrd.rgbd_frame(k, &frame, level.estimator(), level.observations());
+        let go_on = on_frame(k, frame.t_secs, level.estimator());
         k += 1;
+        match go_on {
+            Ok(true) => {}
+            Ok(false) => break,
+            Err(e) => {
+                failure = Some(e.context(format!("frame {}", k - 1)));
+                break;
+            }
+        }
         if tty && (k % 10 == 0 || Some(k) == run.frames) {
             match run.frames {
                 Some(total) => eprint!("\rframe {k}/{total}"),

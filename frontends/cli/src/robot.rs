@@ -80,6 +80,12 @@ impl Robot {
         self.arm.inner().scene()
     }
 
+    /// The arm behind the envelope, as any [`Arm`]: what a controller written for hardware
+    /// drives (then [`Robot::advance`] lets the period pass).
+    pub(crate) fn arm(&mut self) -> &mut Guarded<SimArm> {
+        &mut self.arm
+    }
+
     /// The simulated arm, for what a gripper does beyond moving (grasp, touch, release).
     pub(crate) fn sim(&mut self) -> &mut SimArm {
         self.arm.inner_mut()
