@@ -267,10 +267,20 @@ enum Command {
         ur_ports: String,
         /// --ur: the camera's pose in the arm's base frame (hand-eye calibration): position (m)
         /// and unit quaternion.
-        #[arg(long, value_name = "X,Y,Z,QX,QY,QZ,QW", requires = "ur")]
+        #[arg(
+            long,
+            value_name = "X,Y,Z,QX,QY,QZ,QW",
+            requires = "ur",
+            allow_hyphen_values = true
+        )]
         base_from_camera: Option<String>,
         /// --ur: the safety envelope's workspace box for the tool (m, base frame).
-        #[arg(long, value_name = "MINX,MINY,MINZ,MAXX,MAXY,MAXZ", requires = "ur")]
+        #[arg(
+            long,
+            value_name = "MINX,MINY,MINZ,MAXX,MAXY,MAXZ",
+            requires = "ur",
+            allow_hyphen_values = true
+        )]
         workspace: Option<String>,
         /// --ur: how exploration chooses its directions.
         #[arg(long, value_enum, default_value_t = interact::PolicyArg::Active, requires = "ur")]

@@ -184,6 +184,13 @@ fn openni2_dummy_device_drives_a_mock_ur_arm_through_the_envelope() {
             (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
         })
         .collect();
+    eprintln!(
+        "{} URScript lines: {} speedl (fastest {:.4} m/s), last {:?}",
+        lines.len(),
+        speeds.len(),
+        speeds.iter().copied().fold(0.0, f64::max),
+        lines.last()
+    );
     assert!(!speeds.is_empty(), "no speedl: {lines:?}");
     // The controller explores at 5 cm/s; the envelope (0.25 m/s) never needs to cut it.
     assert!(speeds.iter().all(|&s| s <= 0.05 + 1e-6), "{speeds:?}");
