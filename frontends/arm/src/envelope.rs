@@ -5,8 +5,11 @@
 //! `v_prev`:
 //!
 //! ```text
-//!   workspace box  lo_i <= p_i + h v_lin,i <= hi_i   (per axis; a tool already outside may only
-//!                                                     move back, not further out)
+//!   workspace box  |v_i| h + v_i² / (2 b) <= d_i     (per axis, d_i the distance to the wall
+//!                                                     v_i heads for, b = a_max / √3: the tool
+//!                                                     can hold v for the horizon and still
+//!                                                     stop before the wall; a tool already
+//!                                                     outside may only move back)
 //!   speed          |v_lin| <= v_max,  |v_ang| <= w_max
 //!   acceleration   |v_lin - v_prev,lin| <= a_max dt,  |v_ang - v_prev,ang| <= alpha_max dt
 //!   force          if |f| > f_max:  f · v_lin >= 0   (f: external force on the tool; only
@@ -213,15 +216,30 @@ fn cap_norm(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     }
 }
 
-/// The per-axis bounds of `v_lin` that keep `p + h v_lin` in the box (or, outside it, not
-/// further out), capped at twice the speed limit (the speed limit binds before that).
+/// The fastest speed (m/s) toward a wall `d` m ahead from which the arm, after holding it for
+/// the horizon `h`, can still stop before the wall braking at `a` (m/s²): the `v` with
+/// `v h + v² / (2 a) = d`, written without cancellation for small `d`.
+fn stopping_speed(d: f64, h: f64, a: f64) -> f64 {
+    2.0 * d / ((h * h + 2.0 * d / a).sqrt() + h)
+}
+
+/// The per-axis bounds of `v_lin` that keep the tool in the box: towards each wall at most the
+/// speed from which it can stop before it ([`stopping_speed`], braking at `a_max / √3` per
+/// axis, so that braking on all three axes at once fits the acceleration limit); outside the
+/// box, not further out. Capped at twice the speed limit (the speed limit binds before that).
+///
+/// The bound falls no faster than braking does: a tool that obeyed it last period can obey it
+/// now within the acceleration limit, so closing in on a wall never makes the request
+/// infeasible.
 fn box_bounds(l: &EnvelopeLimits, p: &Vector3<f64>) -> ([f64; 3], [f64; 3]) {
     let cap = 2.0 * l.max_speed_m_s;
+    let brake = l.max_accel_m_s2 / 3f64.sqrt();
+    let reach = |d: f64| stopping_speed(d.max(0.0), l.horizon_secs, brake).min(cap);
     let mut lo = [0.0; 3];
     let mut hi = [0.0; 3];
     for i in 0..3 {
-        lo[i] = ((l.box_min_m[i] - p[i]).min(0.0) / l.horizon_secs).max(-cap);
-        hi[i] = ((l.box_max_m[i] - p[i]).max(0.0) / l.horizon_secs).min(cap);
+        lo[i] = -reach(p[i] - l.box_min_m[i]);
+        hi[i] = reach(l.box_max_m[i] - p[i]);
     }
     (lo, hi)
 }

@@ -42,17 +42,31 @@ fn velocity_of(c: Command) -> CartesianVelocity {
     }
 }
 
+/// The fastest speed towards a wall `d` ahead that can be held for the horizon `h` and then
+/// braked to rest before the wall at `b` per axis: the positive root of `v h + v²/(2b) = d`.
+fn stopping_speed(d: f64, h: f64, b: f64) -> f64 {
+    b * (-h + (h * h + 2.0 * d / b).sqrt())
+}
+
+/// The envelope's per-axis braking: its acceleration limit shared by three axes.
+fn braking(l: &EnvelopeLimits) -> f64 {
+    l.max_accel_m_s2 / 3f64.sqrt()
+}
+
 #[test]
 fn a_request_towards_a_wall_is_cut_at_the_wall_and_the_rest_kept() {
     let l = limits();
     let mut e = Envelope::new(l).unwrap();
-    // 1 mm from the +x wall: over the 0.1 s horizon at most 0.01 m/s towards it.
+    // 1 mm from the +x wall: held for the 0.1 s horizon and braked at 1/√3 m/s², about
+    // 0.0093 m/s towards it.
     let s = state_at([0.499, 0.0, 0.4], CartesianVelocity::ZERO, None);
     let v = velocity_of(
         e.filter(&s, &Command::Velocity(lin(0.02, 0.01, 0.0)))
             .unwrap(),
     );
-    assert!((v.linear.x - 0.01).abs() < 1e-6, "{v:?}");
+    let cut = stopping_speed(0.001, l.horizon_secs, braking(&l));
+    assert!((cut - 0.00926).abs() < 1e-5, "{cut}");
+    assert!((v.linear.x - cut).abs() < 1e-6, "{v:?}");
     assert!((v.linear.y - 0.01).abs() < 1e-6, "{v:?}");
     assert!(v.linear.z.abs() < 1e-6);
 }
@@ -274,11 +288,18 @@ fn check(
                 return Err("not finite".into());
             }
             for i in 0..3 {
-                let next = p[i] + l.horizon_secs * v.linear[i];
-                let out_hi = next > l.box_max_m[i] + TOL && v.linear[i] > TOL;
-                let out_lo = next < l.box_min_m[i] - TOL && v.linear[i] < -TOL;
-                if out_hi || out_lo {
-                    return Err(format!("axis {i}: leaves the box to {next}"));
+                let (h, b) = (l.horizon_secs, braking(l));
+                let ahead = if v.linear[i] > 0.0 {
+                    l.box_max_m[i] - p[i]
+                } else {
+                    p[i] - l.box_min_m[i]
+                };
+                let limit = stopping_speed(ahead.max(0.0), h, b);
+                if v.linear[i].abs() > limit * (1.0 + 1e-9) + TOL {
+                    return Err(format!(
+                        "axis {i}: {} m/s cannot stop within {ahead} m",
+                        v.linear[i]
+                    ));
                 }
             }
             if norm(&v.linear) > l.max_speed_m_s + TOL {
@@ -487,8 +508,11 @@ proptest! {
             angular: prev.angular + Vector3::new(delta[3], delta[4], delta[5]) * dw,
         };
         prop_assume!(v.linear.norm() < l.max_speed_m_s && v.angular.norm() < l.max_angular_speed_rad_s);
-        let next = p + v.linear * l.horizon_secs;
-        prop_assume!((0..3).all(|i| next[i] > l.box_min_m[i] && next[i] < l.box_max_m[i]));
+        // Every axis slow enough to stop before the wall it heads for.
+        prop_assume!((0..3).all(|i| {
+            let ahead = if v.linear[i] > 0.0 { l.box_max_m[i] - p[i] } else { p[i] - l.box_min_m[i] };
+            v.linear[i].abs() < 0.999 * stopping_speed(ahead, l.horizon_secs, braking(&l))
+        }));
         // A contact above the limit on the far side of the motion (the request backs off), or
         // a contact below the limit anywhere.
         let force = contact.map(|c| {
@@ -510,6 +534,38 @@ proptest! {
         // And the next command from there, within the limits again, passes too.
         let same = Command::Velocity(v);
         prop_assert_eq!(e.filter(&state, &same), Ok(same));
+    }
+
+    /// A tool commanded at a constant velocity, whatever its direction and size, is slowed
+    /// down before the walls and stopped inside the box, without a single refusal: the arm
+    /// follows every emitted command for a period (its measured velocity is the command).
+    #[test]
+    fn closing_in_on_the_walls_slows_down_and_is_never_refused(
+        l in limits_strategy(),
+        at in [0.05..0.95f64, 0.05..0.95, 0.05..0.95],
+        dir in [-1.0..1.0f64, -1.0..1.0, -1.0..1.0],
+        speed in 0.1..3.0f64,
+    ) {
+        let mut p = Vector3::from_fn(|i, _| l.box_min_m[i] + at[i] * (l.box_max_m[i] - l.box_min_m[i]));
+        let request = Command::Velocity(lin(dir[0] * speed, dir[1] * speed, dir[2] * speed));
+        let mut e = Envelope::new(l).unwrap();
+        let mut v = CartesianVelocity::ZERO;
+        let steps = (3.0 / l.period_secs).ceil() as usize;
+        for k in 0..steps {
+            let state = state_at(p.into(), v, None);
+            let emitted = e.filter(&state, &request);
+            prop_assert!(emitted.is_ok(), "step {}: {:?} at {} moving {:?}", k, emitted, p, v);
+            let emitted = emitted.unwrap();
+            prop_assert_eq!(check(&l, &state, Some(&v), &request, &emitted), Ok(()));
+            v = velocity_of(emitted);
+            p += v.linear * l.period_secs;
+            for i in 0..3 {
+                prop_assert!(
+                    p[i] >= l.box_min_m[i] - 1e-9 && p[i] <= l.box_max_m[i] + 1e-9,
+                    "step {}: left the box at {}", k, p
+                );
+            }
+        }
     }
 
     #[test]
