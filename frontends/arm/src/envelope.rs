@@ -49,7 +49,7 @@ use crate::{ArmState, CartesianVelocity, Command};
 pub const SPEED_TOL: f64 = 1e-9;
 /// Tolerance (m) of the position constraints in the final check of an emitted pose target.
 pub const POS_TOL_M: f64 = 1e-9;
-/// The QP is solved with radii and box bounds shrunk by this fraction of the speed limit (or
+/// The QP is solved with radii and box bounds shrunk by this fraction of the speed limits (or
 /// of the box's size), so that the solver's own tolerance lands inside the exact constraints.
 const QP_MARGIN: f64 = 1e-7;
 /// Smallest box extent (m) per axis accepted by [`EnvelopeLimits::validate`].
@@ -425,7 +425,6 @@ impl Envelope {
         }
 
         // x = [v_lin; v_ang]; constraints a x + s = b, s in the cones.
-        let shrink = 1.0 - QP_MARGIN;
         let mut rows: Vec<[f64; 6]> = Vec::with_capacity(23);
         let mut b: Vec<f64> = Vec::with_capacity(23);
         let margin = QP_MARGIN * l.max_speed_m_s;
@@ -444,9 +443,13 @@ impl Envelope {
         }
         let n_nonneg = rows.len();
         // Second-order cones (t, y) with t >= |y|: t = b0 (row of zeros), y = b - a x.
-        let mut cone = |radius: f64, offset: usize, center: &Vector3<f64>| {
+        // Each radius shrunk by the margin of its speed limit (absolute, as the box bounds': a
+        // small acceleration ball beside a large request gets the solver's absolute error),
+        // never by more than half.
+        let angular_margin = QP_MARGIN * l.max_angular_speed_rad_s;
+        let mut cone = |radius: f64, margin: f64, offset: usize, center: &Vector3<f64>| {
             rows.push([0.0; 6]);
-            b.push(radius * shrink);
+            b.push((radius - margin).max(0.5 * radius));
             for k in 0..3 {
                 let mut row = [0.0; 6];
                 row[offset + k] = -1.0;
@@ -455,11 +458,17 @@ impl Envelope {
             }
         };
         let zero = Vector3::zeros();
-        cone(l.max_speed_m_s, 0, &zero);
-        cone(l.max_angular_speed_rad_s, 3, &zero);
-        cone(l.max_accel_m_s2 * l.period_secs, 0, &previous.linear);
+        cone(l.max_speed_m_s, margin, 0, &zero);
+        cone(l.max_angular_speed_rad_s, angular_margin, 3, &zero);
+        cone(
+            l.max_accel_m_s2 * l.period_secs,
+            margin,
+            0,
+            &previous.linear,
+        );
         cone(
             l.max_angular_accel_rad_s2 * l.period_secs,
+            angular_margin,
             3,
             &previous.angular,
         );

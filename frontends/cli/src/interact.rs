@@ -105,7 +105,7 @@ pub struct InteractionReport {
 /// [`Arm::state`], finds the held body and its joint belief in the estimator's model, steps
 /// [`Interaction`] and sends the velocity it asks for (a stop once it is done) through
 /// [`Arm::send`]. The sim run (below) drives `ipercept_arm::SimArm` with it and `live
-/// --interact` a Universal Robots arm ([`ipercept_arm::UrArm`], behind its own envelope).
+/// --ur` a Universal Robots arm ([`ipercept_arm::UrArm`], behind its own envelope).
 /// Everything the controller sees is in the camera frame; `base_from_cam` (the camera in the
 /// arm's base frame: the sim's world, or a hand-eye calibration) turns its velocity into the
 /// arm's command.
