@@ -6,27 +6,17 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::PathBuf;
-use std::process::Command;
 
 use serde_json::Value;
 
-/// Exit code for bad usage or bad input.
-const EXIT_BAD_INPUT: i32 = 2;
+mod common;
+use common::{ipercept, scratch, EXIT_BAD_INPUT};
 
-fn ipercept() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ipercept"))
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-classify-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "classify";
 
 fn classify(set: &str) -> Value {
-    let dir = scratch(set);
+    let dir = scratch(SUITE, set);
     let out = ipercept()
         .args(["classify", "--set", set, "--seed", "7", "--out"])
         .arg(&dir)
@@ -129,7 +119,7 @@ fn every_sock_is_matched_and_each_moves_as_one_piece() {
 
 #[test]
 fn an_unknown_set_exits_2_naming_it() {
-    let dir = scratch("bad");
+    let dir = scratch(SUITE, "bad");
     let out = ipercept()
         .args(["classify", "--set", "teapots", "--out"])
         .arg(&dir)

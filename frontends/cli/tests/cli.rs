@@ -7,27 +7,19 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use serde_json::Value;
 
+mod common;
+use common::{ipercept, scratch, EXIT_BAD_INPUT};
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "cli";
+
 /// Largest acceptable axis error of the demo scenes (deg).
 const AXIS_TOL_DEG: f64 = 1.0;
-/// Exit code for bad usage or bad input.
-const EXIT_BAD_INPUT: i32 = 2;
-
-fn ipercept() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ipercept"))
-}
-
-/// A fresh directory for one test (unique per test name and test process).
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-cli-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn stderr(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
@@ -133,7 +125,7 @@ fn version_and_help() {
 
 #[test]
 fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
-    let dir = scratch("demo-revolute");
+    let dir = scratch(SUITE, "demo-revolute");
     let out = ipercept()
         .args(["demo", "--points", "revolute", "--out", "out/demo"])
         .current_dir(&dir)
@@ -181,7 +173,7 @@ fn demo_points_revolute_is_accurate_and_leaves_no_temporary_file() {
 /// texture gets too few corners for it to be found yet: see the issue notes.)
 #[test]
 fn demo_defaults_to_the_cabinet_with_klt() {
-    let dir = scratch("demo-cabinet");
+    let dir = scratch(SUITE, "demo-cabinet");
     let out = ipercept().arg("demo").current_dir(&dir).output().unwrap();
     assert!(out.status.success(), "{}", stderr(&out));
     let text = String::from_utf8(out.stdout).unwrap();
@@ -207,7 +199,7 @@ fn demo_defaults_to_the_cabinet_with_klt() {
 /// prismatic within the issue's 2°.
 #[test]
 fn demo_cabinet_with_the_oracle_tracker_finds_both_joints() {
-    let dir = scratch("demo-cabinet-oracle");
+    let dir = scratch(SUITE, "demo-cabinet-oracle");
     let (_, _) = demo(&dir, &["cabinet", "--tracker", "oracle"]);
     let m = eval(&dir, &[]);
     for (j, kind) in [(0, "revolute"), (1, "prismatic")] {
@@ -222,7 +214,7 @@ fn demo_cabinet_with_the_oracle_tracker_finds_both_joints() {
 /// the issue's 2°, joint value RMS within 5 mm after convergence.
 #[test]
 fn demo_drawer_with_klt_is_prismatic_and_accurate() {
-    let dir = scratch("demo-drawer-klt");
+    let dir = scratch(SUITE, "demo-drawer-klt");
     let (_, _) = demo(&dir, &["drawer"]);
     let m = eval(&dir, &[]);
     let joint = &m["joints"][0];
@@ -240,7 +232,7 @@ fn demo_drawer_with_klt_is_prismatic_and_accurate() {
 /// an open item of the issue).
 #[test]
 fn demo_laptop_lid_is_revolute_on_the_pushed_base() {
-    let dir = scratch("demo-laptop");
+    let dir = scratch(SUITE, "demo-laptop");
     let (_, _) = demo(&dir, &["laptop"]);
     let m = eval(&dir, &[]);
     let (base, lid) = (&m["joints"][0], &m["joints"][1]);
@@ -269,7 +261,7 @@ fn eval(dir: &Path, extra: &[&str]) -> Value {
 
 #[test]
 fn demo_prismatic_is_accurate() {
-    let dir = scratch("demo-prismatic");
+    let dir = scratch(SUITE, "demo-prismatic");
     let (model, gt) = demo(&dir, &["--points", "prismatic", "--seed", "1"]);
     check_single_joint(&model, &gt, "prismatic");
     let _ = fs::remove_dir_all(&dir);
@@ -277,7 +269,7 @@ fn demo_prismatic_is_accurate() {
 
 #[test]
 fn eval_scores_the_demo_output() {
-    let dir = scratch("eval");
+    let dir = scratch(SUITE, "eval");
     demo(&dir, &["--points", "revolute", "--seed", "2"]);
     let out = ipercept()
         .arg("eval")
@@ -306,7 +298,7 @@ fn eval_scores_the_demo_output() {
 
 #[test]
 fn eval_with_a_missing_file_exits_2_and_names_it() {
-    let dir = scratch("eval-missing");
+    let dir = scratch(SUITE, "eval-missing");
     let missing = dir.join("no-such-model.json");
     let gt = dir.join("groundtruth.json");
     fs::write(&gt, "{}").unwrap();
@@ -328,7 +320,7 @@ fn eval_with_a_missing_file_exits_2_and_names_it() {
 
 #[test]
 fn eval_with_corrupt_json_exits_2() {
-    let dir = scratch("eval-corrupt");
+    let dir = scratch(SUITE, "eval-corrupt");
     let (model, gt) = (dir.join("model.json"), dir.join("groundtruth.json"));
     fs::write(&model, "{\"format\": \"ipercept.model/1\", \"frames\": ").unwrap();
     fs::write(&gt, "{}").unwrap();
@@ -367,7 +359,7 @@ fn demo_with_an_unknown_scene_exits_2() {
 
 #[test]
 fn demo_with_an_unwritable_out_exits_2() {
-    let dir = scratch("demo-unwritable");
+    let dir = scratch(SUITE, "demo-unwritable");
     // A regular file where the output directory should be: even root cannot write there.
     let blocker = dir.join("file");
     fs::write(&blocker, "").unwrap();
@@ -389,7 +381,7 @@ fn demo_with_an_unwritable_out_exits_2() {
 /// 10° it reports 10°.
 #[test]
 fn eval_of_the_truth_is_exact_and_a_rotated_axis_is_measured() {
-    let dir = scratch("eval-truth");
+    let dir = scratch(SUITE, "eval-truth");
     let (mut model, gt) = demo(&dir, &["--points", "revolute", "--seed", "4"]);
     let tj = &gt["joints"][0];
     let axis = vec3(&tj["axis"]);
@@ -467,7 +459,7 @@ fn rotate_orthogonally(axis: [f64; 3], angle: f64) -> [f64; 3] {
 /// and drawer held shut, at high noise, through the whole KLT pipeline.
 #[test]
 fn a_static_cabinet_at_high_noise_has_only_the_environment() {
-    let dir = scratch("demo-static");
+    let dir = scratch(SUITE, "demo-static");
     fs::create_dir_all(&dir).unwrap();
     let mut scene = ipercept_sim::scene::Scene::cabinet();
     for b in &mut scene.bodies {

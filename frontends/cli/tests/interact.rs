@@ -9,10 +9,16 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
+
+mod common;
+use common::scratch;
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "interact";
 
 /// Seeds of the trials.
 const SEEDS: std::ops::RangeInclusive<u64> = 1..=10;
@@ -25,13 +31,6 @@ const DRAWER_MEAN_MOTION_M: f64 = 0.05;
 /// Issue 10: the final value within ±1° of 45° and ±5 mm of 15 cm in every trial.
 const DOOR_FINAL_TOL_RAD: f64 = std::f64::consts::PI / 180.0;
 const DRAWER_FINAL_TOL_M: f64 = 0.005;
-
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-interact-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn read_json(path: &Path) -> Value {
     let text = fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -144,7 +143,7 @@ fn check_trial(scene: &str, kind: &str, (report, model, gt): &(Value, Value, Val
 }
 
 fn trials(scene: &str, kind: &str, mean_bound: f64) {
-    let dir = scratch(scene);
+    let dir = scratch(SUITE, scene);
     let mut active = Vec::new();
     let mut random = Vec::new();
     for seed in SEEDS {
@@ -186,7 +185,7 @@ fn drawer_ten_trials_meet_the_bound_and_reach_15_cm() {
 /// The whole pipeline (rendered images, KLT, depth) closes the loop too.
 #[test]
 fn klt_pipeline_closes_the_loop_on_door_and_drawer() {
-    let dir = scratch("klt");
+    let dir = scratch(SUITE, "klt");
     for (scene, kind) in [("door", "revolute"), ("drawer", "prismatic")] {
         check_trial(scene, kind, &interact(&dir, scene, 1, &[]));
     }
@@ -198,7 +197,7 @@ fn klt_pipeline_closes_the_loop_on_door_and_drawer() {
 /// few centimetres of hand travel after the slip.
 #[test]
 fn a_slipping_grasp_is_reported_and_stops_the_run() {
-    let dir = scratch("slip");
+    let dir = scratch(SUITE, "slip");
     for scene in ["door", "drawer"] {
         let (report, _, _) = interact(&dir, scene, 1, &["--tracker", "oracle", "--slip-at", "0.5"]);
         assert_eq!(report["stopped_on"], "fault", "{scene}: {report}");

@@ -5,32 +5,23 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::PathBuf;
-use std::process::Command;
 
 use serde_json::Value;
 
-/// Exit code for bad usage or bad input.
-const EXIT_BAD_INPUT: i32 = 2;
+mod common;
+use common::{ipercept, scratch, EXIT_BAD_INPUT};
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "planar";
+
 /// Issue 8: joint location error at 640×480, px.
 const MAX_JOINT_ERROR_PX: f64 = 3.0;
 /// Issue 8: final angle after the push, within this of the target (deg).
 const MAX_FINAL_ANGLE_ERROR_DEG: f64 = 3.0;
 
-fn ipercept() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ipercept"))
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-planar-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 #[test]
 fn planar_on_the_pliers_finds_the_pivot() {
-    let dir = scratch("pliers");
+    let dir = scratch(SUITE, "pliers");
     let out = ipercept()
         .args(["planar", "--input", "pliers", "--target-deg", "90", "--out"])
         .arg(&dir)
@@ -82,7 +73,7 @@ fn planar_on_the_pliers_finds_the_pivot() {
 
 #[test]
 fn planar_with_bad_input_exits_2_with_one_line() {
-    let dir = scratch("bad");
+    let dir = scratch(SUITE, "bad");
     let cases: [(&[&str], &str); 3] = [
         (&["--input", "no-such-scene"], "no-such-scene"),
         (
@@ -116,7 +107,7 @@ fn planar_with_bad_input_exits_2_with_one_line() {
 fn execute_turns_every_one_joint_tool_to_the_target() {
     let mut report = Vec::new();
     for scene in ["scissors", "shears", "pliers", "stapler"] {
-        let dir = scratch(&format!("execute-{scene}"));
+        let dir = scratch(SUITE, &format!("execute-{scene}"));
         let out = ipercept()
             .args(["planar", "--input", scene, "--execute", "--out"])
             .arg(&dir)
@@ -155,7 +146,7 @@ fn execute_turns_every_one_joint_tool_to_the_target() {
 
 #[test]
 fn execute_on_a_recording_exits_2() {
-    let dir = scratch("execute-recording");
+    let dir = scratch(SUITE, "execute-recording");
     fs::write(dir.join("rgb.txt"), "# no frames\n").unwrap();
     let out = ipercept()
         .args(["planar", "--execute", "--input"])

@@ -9,27 +9,20 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
 
+mod common;
+use common::{ipercept, scratch, EXIT_BAD_INPUT};
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "rrd";
+
 /// The Python SDK matching the `rerun` crate of the workspace.
 const RERUN_SDK: &str = "rerun-sdk==0.36.3";
 const RERUN_VERSION: &str = "0.36.3";
-/// Exit code for bad usage or bad input.
-const EXIT_BAD_INPUT: i32 = 2;
-
-fn ipercept() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ipercept"))
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-rrd-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// A Python with `rerun-sdk` of the right version (installed with pip if needed), or `None`
 /// (with the reason printed) when there is no Python or no pip.
@@ -142,7 +135,7 @@ fn run_demo(dir: &Path, args: &[&str]) -> String {
 #[test]
 fn demo_scene_recording_has_images_features_and_bodies() {
     // Check the binary's side first, so it is tested even without Python.
-    let dir = scratch("scene");
+    let dir = scratch(SUITE, "scene");
     const FRAMES: u64 = 16;
     let stdout = run_demo(
         &dir,
@@ -201,7 +194,7 @@ fn demo_scene_recording_has_images_features_and_bodies() {
 
 #[test]
 fn demo_points_recording_has_joint_axes_uncertainty_and_series() {
-    let dir = scratch("points");
+    let dir = scratch(SUITE, "points");
     let rrd = dir.join("elsewhere").join("door.rrd");
     let stdout = run_demo(
         &dir,
@@ -281,7 +274,7 @@ fn demo_points_recording_has_joint_axes_uncertainty_and_series() {
 
 #[test]
 fn no_rrd_writes_none_and_bad_options_exit_2() {
-    let dir = scratch("options");
+    let dir = scratch(SUITE, "options");
     run_demo(&dir, &["--points", "prismatic", "--no-rrd"]);
     assert!(dir.join("model.json").exists());
     assert!(!dir.join("run.rrd").exists(), "--no-rrd");

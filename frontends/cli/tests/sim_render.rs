@@ -4,27 +4,21 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::PathBuf;
-use std::process::Command;
 
 use ipercept_rgbd::{CameraInfo, TumReader};
 use vision_core::source::FrameSource;
 
+mod common;
+use common::{fresh_path, ipercept};
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "sim";
+
 const FRAMES: usize = 6;
-
-fn ipercept() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ipercept"))
-}
-
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-sim-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    dir
-}
 
 #[test]
 fn drawer_renders_to_a_readable_recording_with_ground_truth() {
-    let out = scratch("drawer");
+    let out = fresh_path(SUITE, "drawer");
     let status = ipercept()
         .args([
             "sim",
@@ -77,7 +71,7 @@ fn drawer_renders_to_a_readable_recording_with_ground_truth() {
 
 #[test]
 fn bad_scene_arguments_exit_2_with_a_cause() {
-    let out = scratch("bad");
+    let out = fresh_path(SUITE, "bad");
     for (args, needle) in [
         (vec!["sim", "render", "no-such-scene"], "no-such-scene"),
         (
@@ -123,7 +117,7 @@ fn eval_matches_bodies_through_pixels_and_scores_masks() {
     use serde_json::{json, Value};
 
     const N: usize = 60;
-    let out = scratch("eval");
+    let out = fresh_path(SUITE, "eval");
     let status = ipercept()
         .args([
             "sim",
@@ -236,7 +230,7 @@ fn eval_matches_bodies_through_pixels_and_scores_masks() {
 fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corrupt() {
     use serde_json::Value;
 
-    let rec = scratch("run-rec");
+    let rec = fresh_path(SUITE, "run-rec");
     let status = ipercept()
         .args(["sim", "render", "drawer", "--out"])
         .arg(&rec)
@@ -374,7 +368,7 @@ fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corru
 fn segment_writes_masks_that_eval_scores() {
     use serde_json::Value;
 
-    let rec = scratch("segment-rec");
+    let rec = fresh_path(SUITE, "segment-rec");
     let status = ipercept()
         .args(["sim", "render", "drawer", "--frames", "50", "--out"])
         .arg(&rec)
@@ -444,7 +438,7 @@ fn segment_writes_masks_that_eval_scores() {
 fn motion_segment_writes_template_masks() {
     use serde_json::Value;
 
-    let rec = scratch("motion-rec");
+    let rec = fresh_path(SUITE, "motion-rec");
     let status = ipercept()
         .args([
             "sim", "render", "pusher", "--rate", "12", "--frames", "48", "--out",

@@ -8,17 +8,16 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use serde_json::Value;
 
-fn scratch(test: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ipercept-urdf-{test}-{}", std::process::id()));
-    let _ = fs::remove_dir_all(&dir);
-    fs::create_dir_all(&dir).unwrap();
-    dir
-}
+mod common;
+use common::scratch;
+
+/// Scratch directories of this suite are named after it.
+const SUITE: &str = "urdf";
 
 fn read_json(path: &Path) -> Value {
     serde_json::from_str(&fs::read_to_string(path).unwrap()).unwrap()
@@ -85,7 +84,7 @@ fn check_urdf(path: &Path) -> Option<String> {
 /// true hinge point).
 #[test]
 fn the_cabinets_urdf_parses_and_matches_the_ground_truth() {
-    let dir = scratch("cabinet");
+    let dir = scratch(SUITE, "cabinet");
     let out = Command::new(env!("CARGO_BIN_EXE_ipercept"))
         .args(["demo", "cabinet", "--tracker", "oracle", "--out"])
         .arg(&dir)
