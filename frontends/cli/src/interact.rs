@@ -112,6 +112,7 @@ pub struct InteractionReport {
 pub(crate) struct InteractLoop {
     ctl: Interaction,
     base_from_cam: Se3,
+    cam_from_base: Se3,
     /// Where the hand took hold of the handle (camera frame).
     grasped_at: Vector3<f64>,
 }
@@ -157,6 +158,7 @@ impl InteractLoop {
                 grasped_at,
             ),
             base_from_cam,
+            cam_from_base,
             grasped_at,
         })
     }
@@ -180,7 +182,7 @@ impl InteractLoop {
         A::Error: Send + Sync + 'static,
     {
         let hand_base = arm.state().context("arm state")?.base_from_tool.translation;
-        let hand = self.base_from_cam.inverse() * hand_base;
+        let hand = self.cam_from_base * hand_base;
         let held = held_body(
             &self.grasped_at,
             &hand,
@@ -394,11 +396,7 @@ impl InteractionReport {
             _ => StopReason::Limit,
         };
         let selected = belief.map(|(k, _)| *k);
-        let final_estimated = belief.and_then(|(kind, b)| match kind {
-            JointKind::Prismatic => Some(b.prismatic.value),
-            JointKind::Revolute => Some(b.revolute.value),
-            _ => None,
-        });
+        let final_estimated = belief.and_then(|(kind, b)| joint_value(*kind, b));
         Self {
             scene: scene.to_owned(),
             seed,
@@ -489,11 +487,16 @@ impl Progress {
     #[cfg_attr(not(any(feature = "openni2", feature = "realsense")), allow(dead_code))]
     fn estimated_value(belief: Option<&JointBelief>) -> Option<f64> {
         let b = belief?;
-        match b.selected().0 {
-            JointKind::Prismatic => Some(b.prismatic.value),
-            JointKind::Revolute => Some(b.revolute.value),
-            _ => None,
-        }
+        joint_value(b.selected().0, b)
+    }
+}
+
+/// The estimated value of `b`'s `kind` hypothesis (rad or m; none for the others).
+fn joint_value(kind: JointKind, b: &JointBelief) -> Option<f64> {
+    match kind {
+        JointKind::Prismatic => Some(b.prismatic.value),
+        JointKind::Revolute => Some(b.revolute.value),
+        _ => None,
     }
 }
 
