@@ -1836,8 +1836,12 @@ mod tests {
             ).unwrap();
             let params = FixationParams { max_radius_px: max_radius, ..FixationParams::default() };
             let mut seg = FixationSegmenter::new(params).unwrap();
-            // Anywhere in the pixel area (-0.5, n - 0.5).
-            let f = [fx * w as f32 - 0.499, fy * h as f32 - 0.499];
+            // Anywhere in the pixel area (-0.5, n - 0.5): from -0.499 to n - 0.501 (not
+            // `fx * n - 0.499`, which reaches n - 0.499 as `fx` nears 1).
+            let f = [
+                fx * (w as f32 - 0.002) - 0.499,
+                fy * (h as f32 - 0.002) - 0.499,
+            ];
             let stride = w + 3;
             let mut mask = vec![9u8; (h - 1) * stride + w + 2];
             seg.segment(&edges, f, ImageViewMut::new(w, h, stride, &mut mask).unwrap()).unwrap();
