@@ -128,9 +128,10 @@ fn bench_fundamental(c: &mut Criterion) {
 /// Issue 6's graph step: 500 features over a 30-frame window (the pushed box of [`scene`]
 /// moving linearly through the window), the triangulation and J-Linkage results between the
 /// window's ends, the feature graph of all predictors but colour (which needs an image; its
-/// cost is one walk along each edge's segment) and HCS. Target: under 20 ms.
+/// cost is one walk along each edge's segment) and HCS, with the segmenter's default (exact)
+/// HCS and with its `FAST_HCS`. Target: under 20 ms.
 fn bench_graph(c: &mut Criterion) {
-    use kinematics_core::graph::{hcs, HcsParams};
+    use kinematics_core::graph::hcs;
     use vision_core::predictors::{
         FeatureGraph, GlobalBeliefs, PredictorParams, PredictorSet, TrackSample, Trajectories,
     };
@@ -158,43 +159,49 @@ fn bench_graph(c: &mut Criterion) {
         },
         ..PredictorParams::default()
     };
-    let hcs_params = HcsParams {
-        min_cluster_size: 5,
-        connectivity: 0.5,
-    };
+    // The segmenter's own HCS parameters.
+    let hcs_params = vision_core::segment::GraphSegmentParams::default().hcs;
     let mut predictor = TriangulationConsistency::new(TriangulationParams::default());
     let mut jl = JLinkage::new(FundamentalParams::default()).unwrap_or_else(|e| panic!("{e}"));
     let mut builder = FeatureGraph::new();
     let (mut edges, mut labels, mut violations) = (Vec::new(), Vec::new(), Vec::new());
     let mut group = c.benchmark_group("feature_graph");
     group.sample_size(10);
-    group.bench_function("500_features_30_frames", |bench| {
-        bench.iter(|| {
-            predictor
-                .edges(&at_t, &at_t1, &mut edges)
-                .unwrap_or_else(|e| panic!("{e}"));
-            violations.clear();
-            violations.extend(edges.iter().filter(|e| e.2 == 0.0).map(|e| (e.0, e.1)));
-            jl.cluster(&at_t, &at_t1, &mut labels)
-                .unwrap_or_else(|e| panic!("{e}"));
-            let motion: Vec<Option<u32>> = labels
-                .iter()
-                .map(|&l| (l != vision_core::fundamental::UNCLUSTERED).then_some(l))
-                .collect();
-            let graph = builder
-                .build(
-                    &tracks,
-                    &params,
-                    None,
-                    GlobalBeliefs {
-                        triangulation_violations: Some(&violations),
-                        motion_labels: Some(&motion),
-                    },
-                )
-                .unwrap_or_else(|e| panic!("{e}"));
-            black_box(hcs(&graph, &hcs_params).unwrap_or_else(|e| panic!("{e}")))
+    for (name, hcs_params) in [
+        ("500_features_30_frames", hcs_params),
+        (
+            "500_features_30_frames_fast_hcs",
+            vision_core::segment::GraphSegmentParams::FAST_HCS,
+        ),
+    ] {
+        group.bench_function(name, |bench| {
+            bench.iter(|| {
+                predictor
+                    .edges(&at_t, &at_t1, &mut edges)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                violations.clear();
+                violations.extend(edges.iter().filter(|e| e.2 == 0.0).map(|e| (e.0, e.1)));
+                jl.cluster(&at_t, &at_t1, &mut labels)
+                    .unwrap_or_else(|e| panic!("{e}"));
+                let motion: Vec<Option<u32>> = labels
+                    .iter()
+                    .map(|&l| (l != vision_core::fundamental::UNCLUSTERED).then_some(l))
+                    .collect();
+                let graph = builder
+                    .build(
+                        &tracks,
+                        &params,
+                        None,
+                        GlobalBeliefs {
+                            triangulation_violations: Some(&violations),
+                            motion_labels: Some(&motion),
+                        },
+                    )
+                    .unwrap_or_else(|e| panic!("{e}"));
+                black_box(hcs(&graph, &hcs_params).unwrap_or_else(|e| panic!("{e}")))
+            });
         });
-    });
+    }
     group.finish();
 }
 

@@ -13,7 +13,9 @@
 #![no_main]
 
 use ipercept_fuzz::Bytes;
-use kinematics_core::graph::{hcs, stoer_wagner, Graph, GraphError, HcsParams, MAX_TOTAL_WEIGHT};
+use kinematics_core::graph::{
+    hcs, stoer_wagner, Graph, GraphError, HcsParams, HcsRule, MAX_TOTAL_WEIGHT,
+};
 use libfuzzer_sys::fuzz_target;
 
 const MAX_NODES: usize = 12;
@@ -130,6 +132,12 @@ fn run(data: &[u8]) {
             1 => 1.0,
             _ => b.f64_in(0.0, 3.0),
         },
+        rule: if b.u8() % 2 == 0 {
+            HcsRule::HalfNodes
+        } else {
+            HcsRule::HalfMeanDegree
+        },
+        peel_low_degree: b.u8() % 2 == 0,
     };
     let valid = params.connectivity.is_finite() && params.connectivity >= 0.0;
     match hcs(&g, &params) {
@@ -148,6 +156,20 @@ fn run(data: &[u8]) {
                 assert!(
                     is_connected(&g, c),
                     "cluster {c:?} not connected: {edges:?}"
+                );
+                // Every cluster passes the rule (Stoer–Wagner is checked against brute force
+                // above).
+                let sub = g.induced_subgraph(c).unwrap();
+                let threshold = params.rule.threshold(
+                    params.connectivity,
+                    c.len(),
+                    sub.graph.edge_count(),
+                    sub.graph.total_weight(),
+                );
+                let cut = stoer_wagner(&sub.graph).map_or(0.0, |cut| cut.weight);
+                assert!(
+                    threshold.is_some_and(|t| cut >= t * (1.0 - CUT_REL_TOL)),
+                    "cluster {c:?} cut {cut} under the threshold {threshold:?}: {params:?}"
                 );
                 all.extend_from_slice(c);
             }

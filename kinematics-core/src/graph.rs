@@ -27,6 +27,24 @@
 //! change when all weights are scaled. Equality (up to [`HC_REL_TOL`]) is *not* highly connected, as
 //! in the paper.
 //!
+//! On *local* graphs, where a node only has edges to nodes within some reach (the feature graphs
+//! of paper 000 join features at most 160 px apart), `n / 2` outgrows every node's degree as the
+//! graph grows, and HCS peels a large piece node by node, one minimum cut each, until it is small
+//! enough. [`HcsRule::HalfMeanDegree`] compares the cut with half the mean weighted degree
+//! instead,
+//!
+//! ```text
+//! λ(H) > connectivity · W / n        (2 W / n = mean weighted degree of H)
+//! ```
+//!
+//! the same as the classic rule on a complete graph with unit weights (`W / n = (n − 1) / 2`), but
+//! independent of `n` on a graph of bounded reach. With [`HcsParams::peel_low_degree`], nodes
+//! whose degree is itself at most the threshold are removed as noise before a piece is cut, the
+//! lowest first, each removal updating the degrees and the threshold: Hartuv & Shamir's
+//! low-degree heuristic, which replaces a minimum cut per such node by a degree update. It is
+//! not exact (exact HCS would cut first where the minimum cut is, and a node may then meet the
+//! smaller threshold of its side), but every returned cluster still passes the rule.
+//!
 //! # Example
 //!
 //! ```
@@ -1144,6 +1162,40 @@ fn add_and_argmax(attach: &mut [f64], row: &[f64]) -> (usize, f64) {
     result
 }
 
+/// The threshold a piece's minimum cut must exceed to be highly connected (see the
+/// [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum HcsRule {
+    /// Hartuv & Shamir's, weighted: `λ > connectivity · (n / 2) · (W / m)`.
+    #[default]
+    HalfNodes,
+    /// For graphs of bounded reach: `λ > connectivity · W / n`, half the mean weighted degree.
+    HalfMeanDegree,
+}
+
+impl HcsRule {
+    /// The threshold for a piece of `node_count` nodes and `edge_count` edges of total weight
+    /// `total_weight` (`None` without edges: never highly connected).
+    #[must_use]
+    pub fn threshold(
+        self,
+        connectivity: f64,
+        node_count: usize,
+        edge_count: usize,
+        total_weight: f64,
+    ) -> Option<f64> {
+        if edge_count == 0 || node_count == 0 {
+            return None;
+        }
+        Some(match self {
+            Self::HalfNodes => {
+                connectivity * 0.5 * node_count as f64 * (total_weight / edge_count as f64)
+            }
+            Self::HalfMeanDegree => connectivity * total_weight / node_count as f64,
+        })
+    }
+}
+
 /// Parameters of [`hcs`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HcsParams {
@@ -1154,6 +1206,11 @@ pub struct HcsParams {
     /// Factor on the HCS threshold (see the [module docs](self)); 1.0 (default) is Hartuv & Shamir's
     /// rule, larger values demand denser clusters, 0.0 accepts every connected piece.
     pub connectivity: f64,
+    /// The threshold's form (default [`HcsRule::HalfNodes`], Hartuv & Shamir's).
+    pub rule: HcsRule,
+    /// Remove nodes whose degree is at most the threshold before cutting a piece (default
+    /// false: exact HCS). See the [module docs](self).
+    pub peel_low_degree: bool,
 }
 
 impl Default for HcsParams {
@@ -1161,6 +1218,8 @@ impl Default for HcsParams {
         Self {
             min_cluster_size: 3,
             connectivity: 1.0,
+            rule: HcsRule::HalfNodes,
+            peel_low_degree: false,
         }
     }
 }
@@ -1208,6 +1267,7 @@ pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
     parent.load_graph(graph);
     let mut local = vec![NO_NODE; graph.node_count()];
     let mut rows = Rows::default();
+    let mut peel = Peel::default();
     let mut out = Clusters::default();
     let mut work = graph.connected_components();
     work.reverse();
@@ -1218,12 +1278,26 @@ pub fn hcs(graph: &Graph, params: &HcsParams) -> Result<Clusters, GraphError> {
             continue;
         }
         let (edge_count, total_weight) = rows.load_induced(&parent, &nodes, &mut local);
+        if params.peel_low_degree && peel.run(&rows, edge_count, total_weight, params) {
+            // Some nodes went: the rest, in its connected pieces, is new work.
+            for (i, &v) in nodes.iter().enumerate() {
+                if peel.removed[i] {
+                    out.noise.push(v);
+                }
+            }
+            let start = work.len();
+            peel.remaining_components(&rows, |component| {
+                work.push(component.iter().map(|&l| nodes[l]).collect());
+            });
+            work[start..].reverse();
+            continue;
+        }
         let Some(cut) = cutter.min_cut_of_rows(&rows) else {
             out.noise.extend_from_slice(&nodes);
             continue;
         };
         let n = nodes.len();
-        if is_highly_connected(n, edge_count, total_weight, cut.weight, params.connectivity) {
+        if is_highly_connected(n, edge_count, total_weight, cut.weight, params) {
             out.clusters.push(nodes);
             continue;
         }
@@ -1246,14 +1320,102 @@ fn is_highly_connected(
     edge_count: usize,
     total_weight: f64,
     cut_weight: f64,
-    connectivity: f64,
+    params: &HcsParams,
 ) -> bool {
-    if edge_count == 0 {
-        return false;
+    params
+        .rule
+        .threshold(params.connectivity, node_count, edge_count, total_weight)
+        .is_some_and(|threshold| cut_weight > threshold * (1.0 + HC_REL_TOL))
+}
+
+/// Scratch of the low-degree peeling of [`hcs`].
+#[derive(Debug, Default)]
+struct Peel {
+    /// Weighted degree of each node among the nodes not removed.
+    degree: Vec<f64>,
+    removed: Vec<bool>,
+    stack: Vec<usize>,
+    component: Vec<usize>,
+}
+
+impl Peel {
+    /// Removes, lowest degree first (ties: lowest id), every node whose degree is at most the
+    /// threshold of the nodes left, until none is; `true` when any was removed (`removed`
+    /// flags them). A piece's last node is never removed here.
+    fn run(
+        &mut self,
+        rows: &Rows,
+        edge_count: usize,
+        total_weight: f64,
+        params: &HcsParams,
+    ) -> bool {
+        let n = rows.node_count();
+        self.removed.clear();
+        self.removed.resize(n, false);
+        self.degree.clear();
+        self.degree
+            .extend((0..n).map(|a| rows.row(a).1.iter().sum::<f64>()));
+        let (mut left, mut edges, mut total) = (n, edge_count, total_weight);
+        let mut any = false;
+        while left > 1 {
+            let Some(threshold) = params
+                .rule
+                .threshold(params.connectivity, left, edges, total)
+            else {
+                break;
+            };
+            let mut lowest: Option<(usize, f64)> = None;
+            for (a, (&d, &gone)) in self.degree.iter().zip(&self.removed).enumerate() {
+                if !gone && lowest.is_none_or(|(_, l)| d < l) {
+                    lowest = Some((a, d));
+                }
+            }
+            let Some((v, d)) = lowest else { break };
+            if d > threshold * (1.0 + HC_REL_TOL) {
+                break;
+            }
+            self.removed[v] = true;
+            any = true;
+            left -= 1;
+            let (targets, weights) = rows.row(v);
+            for (&u, &w) in targets.iter().zip(weights) {
+                if !self.removed[u] {
+                    self.degree[u] -= w;
+                    edges -= 1;
+                    total -= w;
+                }
+            }
+        }
+        any
     }
-    let mean_weight = total_weight / edge_count as f64;
-    let threshold = connectivity * 0.5 * node_count as f64 * mean_weight;
-    cut_weight > threshold * (1.0 + HC_REL_TOL)
+
+    /// Calls `emit` with each connected component of the nodes not removed, sorted, in the
+    /// order of their smallest node.
+    fn remaining_components(&mut self, rows: &Rows, mut emit: impl FnMut(&[usize])) {
+        let n = rows.node_count();
+        let mut seen = core::mem::take(&mut self.removed);
+        for start in 0..n {
+            if seen[start] {
+                continue;
+            }
+            seen[start] = true;
+            self.component.clear();
+            self.stack.clear();
+            self.stack.push(start);
+            while let Some(v) = self.stack.pop() {
+                self.component.push(v);
+                for &u in rows.row(v).0 {
+                    if !seen[u] {
+                        seen[u] = true;
+                        self.stack.push(u);
+                    }
+                }
+            }
+            self.component.sort_unstable();
+            emit(&self.component);
+        }
+        self.removed = seen;
+    }
 }
 
 #[cfg(test)]
@@ -1278,7 +1440,10 @@ mod tests {
             graph.edge_count(),
             graph.total_weight(),
             cut_weight,
-            connectivity,
+            &HcsParams {
+                connectivity,
+                ..HcsParams::default()
+            },
         )
     }
 
@@ -1415,9 +1580,13 @@ mod tests {
         }
 
         #[test]
-        fn hcs_partitions_into_highly_connected_clusters((n, edges) in graph_strategy(24)) {
+        fn hcs_partitions_into_highly_connected_clusters(
+            (n, edges) in graph_strategy(24),
+            rule in prop_oneof![Just(HcsRule::HalfNodes), Just(HcsRule::HalfMeanDegree)],
+            peel_low_degree in any::<bool>(),
+        ) {
             let g = graph_from(n, &edges);
-            let params = HcsParams::default();
+            let params = HcsParams { rule, peel_low_degree, ..HcsParams::default() };
             let found = hcs(&g, &params).unwrap();
             prop_assert_eq!(&found, &hcs(&g, &params).unwrap());
             let mut all: Vec<usize> = found.clusters.iter().flatten().copied().collect();
@@ -1431,26 +1600,72 @@ mod tests {
                 prop_assert!(cluster.windows(2).all(|p| p[0] < p[1]));
                 let sub = g.induced_subgraph(cluster).unwrap();
                 let cut = stoer_wagner(&sub.graph).unwrap();
-                prop_assert!(hc(&sub.graph, cut.weight, params.connectivity));
+                prop_assert!(is_highly_connected(
+                    cluster.len(),
+                    sub.graph.edge_count(),
+                    sub.graph.total_weight(),
+                    cut.weight,
+                    &params,
+                ));
             }
         }
     }
 
-    /// HCS as published, with nothing but dense Stoer–Wagner cuts: the oracle of [`hcs`]'s
-    /// faster cuts and single-node steps.
+    /// HCS as published, with nothing but dense Stoer–Wagner cuts, and the low-degree peeling
+    /// done naively (a fresh induced subgraph per removal): the oracle of [`hcs`]'s faster cuts,
+    /// single-node steps and peeling.
     fn reference_hcs(graph: &Graph, params: &HcsParams) -> Clusters {
         let min_size = params.min_cluster_size.max(2);
         let mut cutter = StoerWagner::with_algorithm(MinCutAlgorithm::Dense);
         let mut out = Clusters::default();
         let mut work = graph.connected_components();
-        while let Some(nodes) = work.pop() {
+        while let Some(mut nodes) = work.pop() {
             if nodes.len() < min_size {
                 out.noise.extend_from_slice(&nodes);
                 continue;
             }
+            if params.peel_low_degree {
+                let before = nodes.len();
+                while nodes.len() > 1 {
+                    let sub = graph.induced_subgraph(&nodes).unwrap();
+                    let Some(threshold) = params.rule.threshold(
+                        params.connectivity,
+                        nodes.len(),
+                        sub.graph.edge_count(),
+                        sub.graph.total_weight(),
+                    ) else {
+                        break;
+                    };
+                    let (v, d) = (0..nodes.len())
+                        .map(|v| (v, sub.graph.neighbours(v).map(|(_, w)| w).sum::<f64>()))
+                        .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+                    if d > threshold * (1.0 + HC_REL_TOL) {
+                        break;
+                    }
+                    out.noise.push(nodes.remove(v));
+                }
+                if nodes.len() < before {
+                    let sub = graph.induced_subgraph(&nodes).unwrap();
+                    let mut parts: Vec<Vec<usize>> = sub
+                        .graph
+                        .connected_components()
+                        .into_iter()
+                        .map(|c| c.into_iter().map(|l| sub.original_from_local[l]).collect())
+                        .collect();
+                    parts.reverse();
+                    work.extend(parts);
+                    continue;
+                }
+            }
             let sub = graph.induced_subgraph(&nodes).unwrap();
             let cut = cutter.min_cut(&sub.graph).unwrap();
-            if hc(&sub.graph, cut.weight, params.connectivity) {
+            if is_highly_connected(
+                nodes.len(),
+                sub.graph.edge_count(),
+                sub.graph.total_weight(),
+                cut.weight,
+                params,
+            ) {
                 out.clusters.push(nodes);
             } else {
                 let map = |side: Vec<usize>| -> Vec<usize> {
@@ -1497,10 +1712,12 @@ mod tests {
         fn hcs_matches_the_published_algorithm(
             (n, edges) in geometric_strategy(),
             connectivity in prop_oneof![Just(0.5), Just(1.0)],
+            rule in prop_oneof![Just(HcsRule::HalfNodes), Just(HcsRule::HalfMeanDegree)],
+            peel_low_degree in any::<bool>(),
         ) {
             let g = graph_from(n, &edges);
             for min_cluster_size in [3, 5] {
-                let params = HcsParams { min_cluster_size, connectivity };
+                let params = HcsParams { min_cluster_size, connectivity, rule, peel_low_degree };
                 prop_assert_eq!(hcs(&g, &params).unwrap(), reference_hcs(&g, &params));
             }
         }
@@ -1665,6 +1882,56 @@ mod tests {
         let cut = stoer_wagner(&graph_from(8, &edges)).unwrap();
         assert_eq!(cut.weight, 4.0);
         assert_eq!(cut.other_side(8), [2, 3, 6, 7]);
+    }
+
+    #[test]
+    fn half_mean_degree_is_the_classic_rule_on_complete_graphs() {
+        for n in [3usize, 10, 50] {
+            let m = n * (n - 1) / 2;
+            let half_nodes = HcsRule::HalfNodes.threshold(1.0, n, m, m as f64).unwrap();
+            let half_degree = HcsRule::HalfMeanDegree
+                .threshold(1.0, n, m, m as f64)
+                .unwrap();
+            assert!(close(half_nodes, n as f64 / 2.0), "{half_nodes}");
+            assert!(close(half_degree, (n as f64 - 1.0) / 2.0), "{half_degree}");
+        }
+        assert_eq!(HcsRule::HalfMeanDegree.threshold(1.0, 4, 0, 0.0), None);
+    }
+
+    /// A 20 × 20 grid (4-neighbours, unit weights) is as uniform as a local graph gets: its
+    /// minimum cut (2, at a corner) is above half its mean degree (1.9), so the mean-degree rule
+    /// keeps it whole, with or without peeling, where `n / 2 = 200` sheds it node by node.
+    #[test]
+    fn the_mean_degree_rule_keeps_a_large_grid_whole() {
+        let side = 20;
+        let mut g = Graph::new(side * side);
+        for y in 0..side {
+            for x in 0..side {
+                let v = y * side + x;
+                if x + 1 < side {
+                    g.add_edge(v, v + 1, 1.0).unwrap();
+                }
+                if y + 1 < side {
+                    g.add_edge(v, v + side, 1.0).unwrap();
+                }
+            }
+        }
+        for peel_low_degree in [false, true] {
+            let params = HcsParams {
+                rule: HcsRule::HalfMeanDegree,
+                peel_low_degree,
+                ..HcsParams::default()
+            };
+            let found = hcs(&g, &params).unwrap();
+            assert_eq!(found.clusters, [(0..side * side).collect::<Vec<_>>()]);
+            assert!(found.noise.is_empty());
+        }
+        let classic = hcs(&g, &HcsParams::default()).unwrap();
+        assert!(
+            classic.clusters.iter().all(|c| c.len() < 10),
+            "{:?}",
+            classic.clusters
+        );
     }
 
     #[test]

@@ -1303,6 +1303,7 @@ pub fn extract(tracks: &Tracks<'_>, params: &PlanarParams) -> Result<PlanarModel
         &HcsParams {
             min_cluster_size: params.min_piece_features.max(2),
             connectivity: params.connectivity,
+            ..HcsParams::default()
         },
     )?;
     let mut dropped = found.noise;

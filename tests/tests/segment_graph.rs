@@ -215,6 +215,23 @@ fn moving_bodies_are_counted_right() {
     }
 }
 
+/// The same count with the fast HCS for local graphs (`GraphSegmentParams::FAST_HCS`).
+#[test]
+fn the_fast_hcs_counts_the_moving_bodies_right() {
+    for (name, expected) in [("drawer", 1), ("door", 1), ("train", 2)] {
+        let params = GraphSegmentParams {
+            hcs: GraphSegmentParams::FAST_HCS,
+            ..GraphSegmentParams::default()
+        };
+        let out = run(Scene::builtin(name).unwrap(), params, false);
+        println!(
+            "{name}: {} moving bodies, purity {:.3}, members {:?}",
+            out.bodies, out.purity, out.members
+        );
+        assert_eq!(out.bodies, expected, "{name}: {:?}", out.members);
+    }
+}
+
 /// The paper's Fig. 8, on the door: the relative-motion, short-distance and colour predictors
 /// alone put the door's features with the frame's; all six separate them.
 #[test]

@@ -24,7 +24,7 @@ use alloc::collections::BTreeMap;
 use alloc::vec::Vec;
 use core::fmt;
 
-use kinematics_core::graph::{hcs, GraphError, HcsParams};
+use kinematics_core::graph::{hcs, GraphError, HcsParams, HcsRule};
 
 use crate::corners::CornerParams;
 use crate::delaunay::{DelaunayError, TriangulationConsistency, TriangulationParams, VIOLATED};
@@ -121,6 +121,11 @@ pub struct GraphSegmentParams {
     /// HCS (default: clusters of 5 features or more; connectivity 0.5, since the long-distance
     /// predictor joins only features within 160 px, so a body's graph is local and its min cut
     /// grows with a feature's neighbourhood, not with the body's size).
+    ///
+    /// The default is exact HCS with Hartuv & Shamir's `n / 2` rule, which on such a local
+    /// graph peels the static background node by node, a minimum cut each (500 features: 259
+    /// cuts, half the features noise, ~200 ms). [`GraphSegmentParams::FAST_HCS`] is the
+    /// alternative for local graphs, ~40× faster on 500 features.
     pub hcs: HcsParams,
     /// A cluster whose median feature displacement over the window is below this is static
     /// (px, default 3).
@@ -142,6 +147,23 @@ pub struct GraphSegmentParams {
     pub fixation_share: f32,
 }
 
+impl GraphSegmentParams {
+    /// HCS for the local feature graph: the half-mean-degree rule at connectivity 0.75 with
+    /// low-degree peeling ([`kinematics_core::graph`]'s module docs). On issue 6's 500-feature
+    /// graph bench it clusters in ~6 ms instead of ~250 ms (box 61 of its 62 features kept,
+    /// background 420 features, 19 noise; the exact default: 62, 182 and 256). On the rendered
+    /// scenes (purity; IoU per moving body), exact default → this: drawer 0.977; 0.851 →
+    /// 0.979; 0.848, door 0.868; 0.607 → 0.878; 0.602, flapbox 0.946; 0.549 → 0.922; 0.548,
+    /// train 0.930; 0.649, 0.674 → 0.943; 0.656, 0.734, laptop 0.702; 0.376, 0.479 → 0.720;
+    /// 0.313, 0.378. Not the default while the drawer's IoU falls below issue 6's 0.85 with it.
+    pub const FAST_HCS: HcsParams = HcsParams {
+        min_cluster_size: 5,
+        connectivity: 0.75,
+        rule: HcsRule::HalfMeanDegree,
+        peel_low_degree: true,
+    };
+}
+
 impl Default for GraphSegmentParams {
     fn default() -> Self {
         Self {
@@ -158,6 +180,7 @@ impl Default for GraphSegmentParams {
             hcs: HcsParams {
                 min_cluster_size: 5,
                 connectivity: 0.5,
+                ..HcsParams::default()
             },
             static_px: 3.0,
             merge_inliers: 0.9,
