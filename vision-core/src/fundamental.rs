@@ -466,6 +466,8 @@ pub struct JLinkage {
     /// hypothesis, when on, is the last bit).
     prefs: Vec<u64>,
     words: usize,
+    /// The correspondences as `f64` columns `x₀, y₀, x₁, y₁` (for the preference loop).
+    columns: [Vec<f64>; 4],
     grid: SamplingGrid,
     // Clustering state, per cluster (a cluster is named by its first feature).
     active: Vec<bool>,
@@ -498,6 +500,7 @@ impl JLinkage {
             hypotheses: Vec::new(),
             prefs: Vec::new(),
             words: 0,
+            columns: Default::default(),
             grid: SamplingGrid::default(),
             active: Vec::new(),
             size: Vec::new(),
@@ -583,12 +586,43 @@ impl JLinkage {
         self.prefs.clear();
         self.prefs.resize(n * self.words, 0);
         let thr_sq = self.params.inlier_px * self.params.inlier_px;
+        // Sampson distances as `sampson_distance_sq` computes them, operation for operation,
+        // over `f64` columns in a branch-free loop the compiler vectorises.
+        let [x0, y0, x1, y1] = &mut self.columns;
+        for (col, src, k) in [
+            (&mut *x0, pts_t, 0),
+            (&mut *y0, pts_t, 1),
+            (&mut *x1, pts_t1, 0),
+            (&mut *y1, pts_t1, 1),
+        ] {
+            col.clear();
+            col.extend(src.iter().map(|p| f64::from(p[k])));
+        }
         for (h, f) in self.hypotheses.iter().enumerate() {
-            let (w, bit) = (h / 64, 1u64 << (h % 64));
-            for (i, (&a, &b)) in pts_t.iter().zip(pts_t1).enumerate() {
-                if sampson_distance_sq(f, a, b) <= thr_sq {
-                    self.prefs[i * self.words + w] |= bit;
-                }
+            let (w, shift) = (h / 64, h % 64);
+            let words = self.words;
+            let prefs = &mut self.prefs;
+            let rows = x0.iter().zip(y0.iter()).zip(x1.iter().zip(y1.iter()));
+            for (i, ((&x0, &y0), (&x1, &y1))) in rows.enumerate() {
+                let l1 = [
+                    f[(0, 0)] * x0 + f[(0, 1)] * y0 + f[(0, 2)],
+                    f[(1, 0)] * x0 + f[(1, 1)] * y0 + f[(1, 2)],
+                    f[(2, 0)] * x0 + f[(2, 1)] * y0 + f[(2, 2)],
+                ];
+                let l0 = [
+                    f[(0, 0)] * x1 + f[(1, 0)] * y1 + f[(2, 0)],
+                    f[(0, 1)] * x1 + f[(1, 1)] * y1 + f[(2, 1)],
+                ];
+                let e = x1 * l1[0] + y1 * l1[1] + l1[2];
+                let g = l1[0] * l1[0] + l1[1] * l1[1] + l0[0] * l0[0] + l0[1] * l0[1];
+                let d = if g > 0.0 {
+                    e * e / g
+                } else if e == 0.0 {
+                    0.0
+                } else {
+                    f64::INFINITY
+                };
+                prefs[i * words + w] |= u64::from(d <= thr_sq) << shift;
             }
         }
         if self.params.static_hypothesis {

@@ -366,9 +366,9 @@ impl fmt::Display for PredictorError {
 impl core::error::Error for PredictorError {}
 
 #[inline]
-fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
+fn distance_sq(a: [f32; 2], b: [f32; 2]) -> f32 {
     let (dx, dy) = (a[0] - b[0], a[1] - b[1]);
-    sqrtf(dx * dx + dy * dy)
+    dx * dx + dy * dy
 }
 
 /// Relative motion: 1 when the distance of `a` and `b` (same length, one sample per frame)
@@ -377,13 +377,15 @@ fn distance(a: [f32; 2], b: [f32; 2]) -> f32 {
 /// plane).
 #[must_use]
 pub fn relative_motion(a: &[TrackSample], b: &[TrackSample], params: &PredictorParams) -> f32 {
+    // Extremes of the squared distance, then two square roots: the same extremes of the
+    // distance, bit for bit (a correctly rounded square root is monotone).
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for (sa, sb) in a.iter().zip(b) {
-        let d = distance(sa.pos, sb.pos);
-        lo = lo.min(d);
-        hi = hi.max(d);
+        let d2 = distance_sq(sa.pos, sb.pos);
+        lo = lo.min(d2);
+        hi = hi.max(d2);
     }
-    if hi - lo < params.relative_motion_px {
+    if sqrtf(hi) - sqrtf(lo) < params.relative_motion_px {
         1.0
     } else {
         0.5
@@ -553,9 +555,17 @@ impl FeatureGraph {
         } else {
             None
         };
+        // Pairs whose squared distance is clearly beyond the long-distance reach are skipped
+        // without a square root (the margin dwarfs the rounding, so no pair the exact test
+        // keeps is skipped).
+        let far_sq = params.long_far_px * params.long_far_px * 1.001;
         for i in 0..n {
             for j in i + 1..n {
-                let d = distance(self.last[i], self.last[j]);
+                let d2 = distance_sq(self.last[i], self.last[j]);
+                if on.long_distance && d2 > far_sq {
+                    continue;
+                }
+                let d = sqrtf(d2);
                 if on.long_distance && d > params.long_far_px {
                     continue;
                 }
