@@ -169,6 +169,10 @@ enum Command {
         /// `motion`: no accumulation of motion into the templates (for comparison).
         #[arg(long)]
         no_accumulation: bool,
+        /// `graph`: cluster with the fast HCS for local graphs (half-mean-degree rule with
+        /// low-degree peeling; ~10x faster on 500 features) instead of exact HCS.
+        #[arg(long)]
+        fast_hcs: bool,
         /// Directory for mask/ and clusters.json (created if missing).
         #[arg(long, value_name = "DIR", default_value = "ipercept-out")]
         out: PathBuf,
@@ -568,6 +572,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             t_motion,
             t_manip,
             no_accumulation,
+            fast_hcs,
             out,
         } => segment::run(
             &input,
@@ -577,6 +582,11 @@ fn run(command: Command) -> anyhow::Result<()> {
             vision_core::segment::GraphSegmentParams {
                 features,
                 window_frames: window,
+                hcs: if fast_hcs {
+                    vision_core::segment::GraphSegmentParams::FAST_HCS
+                } else {
+                    vision_core::segment::GraphSegmentParams::default().hcs
+                },
                 ..vision_core::segment::GraphSegmentParams::default()
             },
             segment::MotionOptions {
