@@ -317,8 +317,17 @@ pub fn fundamental_8point(
 #[inline]
 #[must_use]
 pub fn sampson_distance_sq(f: &Matrix3<f64>, p_t: [f32; 2], p_t1: [f32; 2]) -> f64 {
-    let (x0, y0) = (f64::from(p_t[0]), f64::from(p_t[1]));
-    let (x1, y1) = (f64::from(p_t1[0]), f64::from(p_t1[1]));
+    sampson_sq(
+        f,
+        [f64::from(p_t[0]), f64::from(p_t[1])],
+        [f64::from(p_t1[0]), f64::from(p_t1[1])],
+    )
+}
+
+/// [`sampson_distance_sq`] on `f64` positions, branch-free enough to vectorise when inlined
+/// into a loop over points.
+#[inline]
+fn sampson_sq(f: &Matrix3<f64>, [x0, y0]: [f64; 2], [x1, y1]: [f64; 2]) -> f64 {
     // F x₀ and Fᵀ x₁ (first two components), and x₁ᵀ F x₀.
     let l1 = [
         f[(0, 0)] * x0 + f[(0, 1)] * y0 + f[(0, 2)],
@@ -586,8 +595,7 @@ impl JLinkage {
         self.prefs.clear();
         self.prefs.resize(n * self.words, 0);
         let thr_sq = self.params.inlier_px * self.params.inlier_px;
-        // Sampson distances as `sampson_distance_sq` computes them, operation for operation,
-        // over `f64` columns in a branch-free loop the compiler vectorises.
+        // Sampson distances over `f64` columns: a loop the compiler vectorises.
         let [x0, y0, x1, y1] = &mut self.columns;
         for (col, src, k) in [
             (&mut *x0, pts_t, 0),
@@ -604,24 +612,7 @@ impl JLinkage {
             let prefs = &mut self.prefs;
             let rows = x0.iter().zip(y0.iter()).zip(x1.iter().zip(y1.iter()));
             for (i, ((&x0, &y0), (&x1, &y1))) in rows.enumerate() {
-                let l1 = [
-                    f[(0, 0)] * x0 + f[(0, 1)] * y0 + f[(0, 2)],
-                    f[(1, 0)] * x0 + f[(1, 1)] * y0 + f[(1, 2)],
-                    f[(2, 0)] * x0 + f[(2, 1)] * y0 + f[(2, 2)],
-                ];
-                let l0 = [
-                    f[(0, 0)] * x1 + f[(1, 0)] * y1 + f[(2, 0)],
-                    f[(0, 1)] * x1 + f[(1, 1)] * y1 + f[(2, 1)],
-                ];
-                let e = x1 * l1[0] + y1 * l1[1] + l1[2];
-                let g = l1[0] * l1[0] + l1[1] * l1[1] + l0[0] * l0[0] + l0[1] * l0[1];
-                let d = if g > 0.0 {
-                    e * e / g
-                } else if e == 0.0 {
-                    0.0
-                } else {
-                    f64::INFINITY
-                };
+                let d = sampson_sq(f, [x0, y0], [x1, y1]);
                 prefs[i * words + w] |= u64::from(d <= thr_sq) << shift;
             }
         }

@@ -377,39 +377,27 @@ fn segment_writes_masks_that_eval_scores() {
     assert!(status.status.success());
     // Colour alone: depth is not needed.
     fs::remove_dir_all(rec.join("depth")).unwrap();
-    let out = rec.join("seg");
-    let run = ipercept()
-        .args(["segment", "--method", "graph", "--window", "20", "--input"])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    for k in 0..50 {
-        let m =
-            ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
-        assert_eq!((m.width(), m.height()), (640, 480));
+    // The default and the fast HCS write the same layout.
+    for (dir, hcs) in [("seg-fast", "--fast-hcs"), ("seg", "--method=graph")] {
+        let run = ipercept()
+            .args(["segment", hcs, "--window", "20", "--input"])
+            .arg(&rec)
+            .arg("--out")
+            .arg(rec.join(dir))
+            .output()
+            .unwrap();
+        assert!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        for k in 0..50 {
+            let mask = rec.join(dir).join(format!("mask/{k:06}.png"));
+            let m = ipercept_rgbd::png_io::read_mask_png(&mask).unwrap();
+            assert_eq!((m.width(), m.height()), (640, 480));
+        }
     }
-    // The fast HCS writes the same layout.
-    let fast = rec.join("seg-fast");
-    let run = ipercept()
-        .args(["segment", "--fast-hcs", "--window", "20", "--input"])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&fast)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(fast.join("mask/000049.png").is_file());
+    let out = rec.join("seg");
     let clusters: Value =
         serde_json::from_str(&fs::read_to_string(out.join("clusters.json")).unwrap()).unwrap();
     assert_eq!(clusters["format"], "ipercept.clusters/1");
