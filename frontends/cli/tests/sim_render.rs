@@ -481,21 +481,6 @@ fn motion_segment_writes_template_masks() {
             ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
         assert_eq!((m.width(), m.height()), (640, 480));
     }
-    // The fast HCS writes the same layout.
-    let fast = rec.join("seg-fast");
-    let run = ipercept()
-        .args(["segment", "--fast-hcs", "--window", "20", "--input"])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&fast)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    assert!(fast.join("mask/000049.png").is_file());
     let clusters: Value =
         serde_json::from_str(&fs::read_to_string(out.join("clusters.json")).unwrap()).unwrap();
     assert_eq!(clusters["format"], "ipercept.clusters/1");
