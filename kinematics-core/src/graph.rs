@@ -1325,7 +1325,13 @@ fn is_highly_connected(
     params
         .rule
         .threshold(params.connectivity, node_count, edge_count, total_weight)
-        .is_some_and(|threshold| cut_weight > threshold * (1.0 + HC_REL_TOL))
+        .is_some_and(|threshold| exceeds(cut_weight, threshold))
+}
+
+/// Whether a cut or degree is above an HCS threshold, by more than [`HC_REL_TOL`].
+#[inline]
+fn exceeds(value: f64, threshold: f64) -> bool {
+    value > threshold * (1.0 + HC_REL_TOL)
 }
 
 /// Scratch of the low-degree peeling of [`hcs`].
@@ -1371,7 +1377,7 @@ impl Peel {
                 }
             }
             let Some((v, d)) = lowest else { break };
-            if d > threshold * (1.0 + HC_REL_TOL) {
+            if exceeds(d, threshold) {
                 break;
             }
             self.removed[v] = true;
@@ -1434,16 +1440,13 @@ mod tests {
         crate::math::abs(a - b) <= CUT_TOL * (1.0 + crate::math::abs(a).max(crate::math::abs(b)))
     }
 
-    fn hc(graph: &Graph, cut_weight: f64, connectivity: f64) -> bool {
+    fn hc(graph: &Graph, cut_weight: f64, params: &HcsParams) -> bool {
         is_highly_connected(
             graph.node_count(),
             graph.edge_count(),
             graph.total_weight(),
             cut_weight,
-            &HcsParams {
-                connectivity,
-                ..HcsParams::default()
-            },
+            params,
         )
     }
 
@@ -1600,13 +1603,7 @@ mod tests {
                 prop_assert!(cluster.windows(2).all(|p| p[0] < p[1]));
                 let sub = g.induced_subgraph(cluster).unwrap();
                 let cut = stoer_wagner(&sub.graph).unwrap();
-                prop_assert!(is_highly_connected(
-                    cluster.len(),
-                    sub.graph.edge_count(),
-                    sub.graph.total_weight(),
-                    cut.weight,
-                    &params,
-                ));
+                prop_assert!(hc(&sub.graph, cut.weight, &params));
             }
         }
     }
@@ -1639,7 +1636,7 @@ mod tests {
                     let (v, d) = (0..nodes.len())
                         .map(|v| (v, sub.graph.neighbours(v).map(|(_, w)| w).sum::<f64>()))
                         .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
-                    if d > threshold * (1.0 + HC_REL_TOL) {
+                    if exceeds(d, threshold) {
                         break;
                     }
                     out.noise.push(nodes.remove(v));
@@ -1659,13 +1656,7 @@ mod tests {
             }
             let sub = graph.induced_subgraph(&nodes).unwrap();
             let cut = cutter.min_cut(&sub.graph).unwrap();
-            if is_highly_connected(
-                nodes.len(),
-                sub.graph.edge_count(),
-                sub.graph.total_weight(),
-                cut.weight,
-                params,
-            ) {
+            if hc(&sub.graph, cut.weight, params) {
                 out.clusters.push(nodes);
             } else {
                 let map = |side: Vec<usize>| -> Vec<usize> {
@@ -2084,7 +2075,10 @@ mod tests {
             for c in &clusters {
                 let sub = g.induced_subgraph(c).unwrap();
                 let cut = stoer_wagner(&sub.graph).unwrap();
-                assert!(hc(&sub.graph, cut.weight, 1.0), "seed {seed}");
+                assert!(
+                    hc(&sub.graph, cut.weight, &HcsParams::default()),
+                    "seed {seed}"
+                );
             }
             let found = hcs(&g, &params).unwrap();
             assert_eq!(found.clusters, clusters, "seed {seed}");

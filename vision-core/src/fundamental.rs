@@ -1207,12 +1207,35 @@ mod tests {
         (a - b).norm().min((a + b).norm())
     }
 
-    /// The motion of a proptest case: rotation `axis_angle`, translation of length `len` along
-    /// `dir`; `None` when `dir` is too short to give a direction.
-    fn random_motion(axis_angle: [f64; 3], dir: [f64; 3], len: f64) -> Option<Motion> {
+    /// One view's image positions.
+    type Points = Vec<[f32; 2]>;
+
+    /// Noise-free views at t and t + 1 of `n` random points (seed `seed`) under a proptest
+    /// case's motion: rotation `axis_angle`, translation of length `len` along `dir`; `None`
+    /// when `dir` is too short to give a direction.
+    fn random_cloud(
+        seed: u64,
+        n: usize,
+        axis_angle: [f64; 3],
+        dir: [f64; 3],
+        len: f64,
+    ) -> Option<(Motion, Points, Points)> {
         let d = Vector3::from(dir);
         let t = (d.norm() > 0.1).then(|| d / d.norm() * len)?;
-        Some(Motion::new(axis_angle, [t.x, t.y, t.z]))
+        let motion = Motion::new(axis_angle, [t.x, t.y, t.z]);
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        let mut rng = SplitMix64::new(seed);
+        body(
+            &mut rng,
+            n,
+            [0.0, 0.0, 4.0],
+            [1.5, 1.0, 1.5],
+            &motion,
+            0.0,
+            &mut a,
+            &mut b,
+        );
+        Some((motion, a, b))
     }
 
     fn max_sampson_px(f: &Matrix3<f64>, at_t: &[[f32; 2]], at_t1: &[[f32; 2]]) -> f64 {
@@ -1754,12 +1777,9 @@ mod tests {
             dir in prop::array::uniform3(-1.0f64..1.0),
             len in 0.1f64..0.5,
         ) {
-            let motion = random_motion(axis_angle, dir, len);
-            prop_assume!(motion.is_some());
-            let motion = motion.unwrap();
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            let mut rng = SplitMix64::new(seed);
-            body(&mut rng, n, [0.0, 0.0, 4.0], [1.5, 1.0, 1.5], &motion, 0.0, &mut a, &mut b);
+            let cloud = random_cloud(seed, n, axis_angle, dir, len);
+            prop_assume!(cloud.is_some());
+            let (motion, a, b) = cloud.unwrap();
             let f = fundamental_8point(&a, &b).unwrap();
             prop_assert!(max_sampson_px(&f, &a, &b) < NOISE_FREE_PX,
                 "sampson {} px (true F: {} px)", max_sampson_px(&f, &a, &b),
@@ -1782,12 +1802,9 @@ mod tests {
             dir in prop::array::uniform3(-1.0f64..1.0),
             len in 0.1f64..0.5,
         ) {
-            let motion = random_motion(axis_angle, dir, len);
-            prop_assume!(motion.is_some());
-            let motion = motion.unwrap();
-            let (mut a, mut b) = (Vec::new(), Vec::new());
-            let mut rng = SplitMix64::new(seed);
-            body(&mut rng, n, [0.0, 0.0, 4.0], [1.5, 1.0, 1.5], &motion, 0.0, &mut a, &mut b);
+            let cloud = random_cloud(seed, n, axis_angle, dir, len);
+            prop_assume!(cloud.is_some());
+            let (motion, a, b) = cloud.unwrap();
             match fundamental_8point(&a, &b) {
                 Ok(f) => prop_assert!(max_sampson_px(&f, &a, &b) < NEAR_MINIMAL_PX,
                     "sampson {} px (true F: {} px)", max_sampson_px(&f, &a, &b),
