@@ -1,5 +1,6 @@
 //! Benches of fixation-based segmentation at 640×480: the edge map (once per frame, at half
-//! resolution by default), one segmentation, and the union over 20 and 30 fixation points (paper
+//! resolution by default), one segmentation (alone and keeping 300 outside points out), and
+//! the union over 20 and 30 fixation points (paper
 //! 000 segments each rigid-body cluster as the union over its features). The scene: a noisy
 //! background with five objects (discs and rectangles, two with a checker texture); the fixation
 //! points are drawn inside the objects with a fixed seed.
@@ -114,6 +115,25 @@ fn bench_fixation(c: &mut Criterion) {
     let mut mask = vec![0u8; W * H];
     group.bench_function("segment_one_640x480", |b| {
         b.iter(|| black_box(segmenter.segment(&edges, points[0], mask_view(&mut mask))))
+    });
+    // Paper 000's masks keep the other bodies' features out: 300 outside points, anywhere.
+    let outside: Vec<[f32; 2]> = (0..300)
+        .map(|_| {
+            [
+                rng.random_range(0.0..W as f32 - 1.0),
+                rng.random_range(0.0..H as f32 - 1.0),
+            ]
+        })
+        .collect();
+    group.bench_function("segment_one_excluding_300_640x480", |b| {
+        b.iter(|| {
+            black_box(segmenter.segment_excluding(
+                &edges,
+                points[0],
+                &outside,
+                mask_view(&mut mask),
+            ))
+        })
     });
     for n in [20, 30] {
         group.bench_with_input(BenchmarkId::new("union_640x480", n), &n, |b, &n| {

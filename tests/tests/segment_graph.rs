@@ -179,10 +179,11 @@ fn check(name: &str, expected_bodies: u8) {
 }
 
 /// Issue 6's full check per scene: bodies, purity, IoU. Measured (default noise, this
-/// version): drawer 1 body, purity 0.977, IoU 0.85; door 1, 0.868, 0.61; flapbox 2 (the flap
-/// is found again as a new body after all its features are lost while it turns edge-on),
-/// 0.946, 0.55; train 2, 0.930, 0.65 / 0.67; laptop (since its base slides, then turns) 3
-/// bodies (two small clusters of 6 and 3 features beside base + lid), purity 0.702.
+/// version): drawer 1 body, purity 0.988, IoU 0.860; door 1, 0.966, 0.765; flapbox 2 (the
+/// flap is found again as a new body after all its features are lost while it turns
+/// edge-on), 0.946, 0.626; train 2, 0.934, 0.901 / 0.630; laptop (since its base slides, then
+/// turns) 4 bodies (base and lid mostly in one, beside clusters of 27 and 6 features), purity
+/// 0.752.
 #[test]
 #[ignore = "issue 6 open: purity and mask IoU below target (see the numbers above)"]
 fn scenes_meet_issue_6_targets() {
@@ -198,10 +199,10 @@ fn drawer_meets_issue_6_targets() {
 }
 
 /// The number of moving rigid bodies, issue 6's first criterion, where it is met (not on the
-/// laptop: see above).
+/// laptop and the flap box: see above), and the purity where that is met too.
 #[test]
 fn moving_bodies_are_counted_right() {
-    for (name, expected) in [("drawer", 1), ("door", 1), ("train", 2)] {
+    for (name, expected, pure) in [("drawer", 1, true), ("door", 1, true), ("train", 2, false)] {
         let out = run(
             Scene::builtin(name).unwrap(),
             GraphSegmentParams::default(),
@@ -212,6 +213,9 @@ fn moving_bodies_are_counted_right() {
             out.bodies, out.purity, out.members
         );
         assert_eq!(out.bodies, expected, "{name}: {:?}", out.members);
+        if pure {
+            assert!(out.purity >= MIN_PURITY, "{name}: purity {:.3}", out.purity);
+        }
     }
 }
 

@@ -102,7 +102,7 @@ use core::fmt;
 use alloc::vec::Vec;
 
 use crate::image::{ImageView, ImageViewMut, Rgb8};
-use crate::math::{ceilf, expf, sin_cosf, sqrtf};
+use crate::math::{atan2f, ceilf, expf, sin_cosf, sqrtf};
 
 /// Largest [`EdgeParams::level`] (working resolution `1/16`).
 pub const MAX_EDGE_LEVEL: usize = 4;
@@ -210,6 +210,10 @@ pub struct FixationParams {
     /// of its strength (default 0.3; see the module docs for the trade-off). 0 turns it off
     /// (Mishra et al.); at most 1.
     pub radius_prior: f32,
+    /// Radius of the disc around each outside point of
+    /// [`segment_excluding`](FixationSegmenter::segment_excluding) that the contour keeps out
+    /// (px of the input image, default 3). Finite, at least 0.
+    pub exclusion_px: f32,
 }
 
 impl Default for FixationParams {
@@ -221,6 +225,7 @@ impl Default for FixationParams {
             max_step_bins: 2,
             step_cost: 0.02,
             radius_prior: 0.3,
+            exclusion_px: 3.0,
         }
     }
 }
@@ -255,6 +260,11 @@ impl FixationParams {
         if !(self.radius_prior >= 0.0 && self.radius_prior <= 1.0) {
             return Err(FixationError::BadParams {
                 field: "radius_prior",
+            });
+        }
+        if !(self.exclusion_px >= 0.0 && self.exclusion_px.is_finite()) {
+            return Err(FixationError::BadParams {
+                field: "exclusion_px",
             });
         }
         Ok(())
@@ -712,7 +722,32 @@ impl FixationSegmenter {
     ) -> Result<(), FixationError> {
         check_inputs(edges, core::slice::from_ref(&fixation), &mask)?;
         mask.fill(0);
-        self.contour_into(edges, fixation);
+        self.contour_into(edges, fixation, &[]);
+        self.fill(&mut mask);
+        Ok(())
+    }
+
+    /// As [`segment`](Self::segment), with points known to lie outside the region (features of
+    /// other bodies): the contour passes between the fixation and each of them, at least
+    /// [`FixationParams::exclusion_px`] short of it along the rays that pass within that
+    /// distance of it. Mishra et al. take the image border as the only known outside; where
+    /// the edges between two bodies are weak (alike textures), the contour otherwise runs on
+    /// into the neighbour. Points within `exclusion_px` plus half a working pixel of the
+    /// smallest contour radius (`min_radius_px` rounded up to whole working pixels) cannot be
+    /// kept out and do not constrain it, nor do points that are not finite.
+    ///
+    /// # Errors
+    /// As [`segment`](Self::segment).
+    pub fn segment_excluding(
+        &mut self,
+        edges: &EdgeMap,
+        fixation: [f32; 2],
+        outside: &[[f32; 2]],
+        mut mask: ImageViewMut<'_, u8>,
+    ) -> Result<(), FixationError> {
+        check_inputs(edges, core::slice::from_ref(&fixation), &mask)?;
+        mask.fill(0);
+        self.contour_into(edges, fixation, outside);
         self.fill(&mut mask);
         Ok(())
     }
@@ -729,7 +764,7 @@ impl FixationSegmenter {
         mut mask: ImageViewMut<'_, u8>,
     ) -> Result<(), FixationError> {
         check_inputs(edges, core::slice::from_ref(&fixation), &mask)?;
-        self.contour_into(edges, fixation);
+        self.contour_into(edges, fixation, &[]);
         self.fill(&mut mask);
         Ok(())
     }
@@ -750,7 +785,7 @@ impl FixationSegmenter {
         check_inputs(edges, fixations, &mask)?;
         mask.fill(0);
         for &f in fixations {
-            self.contour_into(edges, f);
+            self.contour_into(edges, f, &[]);
             self.fill(&mut mask);
         }
         Ok(())
@@ -793,11 +828,13 @@ impl FixationSegmenter {
         grid
     }
 
-    /// The contour around a (checked) fixation into `contour` and `vertices`.
-    fn contour_into(&mut self, edges: &EdgeMap, fixation: [f32; 2]) {
+    /// The contour around a (checked) fixation into `contour` and `vertices`, keeping the
+    /// `outside` points out.
+    fn contour_into(&mut self, edges: &EdgeMap, fixation: [f32; 2], outside: &[[f32; 2]]) {
         let grid = self.prepare(edges);
         self.polar_edges(edges, &grid, fixation);
         self.costs(&grid, self.params.radius_prior);
+        self.keep_out(&grid, fixation, outside);
         self.search(&grid);
         self.contour_from_path(&grid, fixation);
     }
@@ -854,6 +891,50 @@ impl FixationSegmenter {
             for (q, (&e, c)) in erow.iter().zip(crow.iter_mut()).enumerate() {
                 let j = (grid.j_min + q - 1) as f32;
                 *c = 1.0 - e * (1.0 - prior * (1.0 - j * inv_jmax));
+            }
+        }
+    }
+
+    /// Adds [`BLOCKED`] to the cost of every radius bin that could put the contour at or beyond
+    /// `r − ρ` (half a bin of sub-bin refinement included) along the rays within `ρ / r`
+    /// (`ρ` = `exclusion_px`) of the direction of an outside point at distance `r`, widened to
+    /// the angles that bracket that range. Between two such rays the polygon's edge is a
+    /// chord inside the circle of radius `r − ρ`, so no point within `ρ` of the outside point
+    /// is inside (for `ρ < r`, the rays through such a point lie within `asin(ρ / r)`, hence
+    /// within the bracket, of its direction only up to `ρ / r ≈ asin(ρ / r)`; the tests hold
+    /// the point's own pixel out).
+    fn keep_out(&mut self, grid: &Grid, fixation: [f32; 2], outside: &[[f32; 2]]) {
+        let n = self.params.angles;
+        let stride = grid.stride();
+        let s = grid.scale as f32;
+        let rho = self.params.exclusion_px;
+        let step = core::f32::consts::TAU / n as f32;
+        // The contour never reaches beyond `(j_max + ½) s`.
+        let reach = (grid.j_max as f32 + 0.5) * s + rho;
+        for p in outside {
+            let (dx, dy) = (p[0] - fixation[0], p[1] - fixation[1]);
+            let r = sqrtf(dx * dx + dy * dy);
+            if r.is_nan() || r > reach {
+                continue;
+            }
+            // The first bin whose refined radius (`(j ± ½) s`) can reach `r − ρ`. The smallest
+            // bin must stay free, else every radius of these angles costs the same.
+            let j = ceilf((r - rho) / s - 0.5);
+            if j <= grid.j_min as f32 {
+                continue;
+            }
+            // `r > ρ + 1.5 s` now, so `half < 1` and the casts below are exact.
+            let theta = atan2f(dy, dx) / step;
+            let half = rho / r / step;
+            let (lo, hi) = (floorf(theta - half) as i64, ceilf(theta + half) as i64);
+            // Bin j sits at `q = j − j_min + 1`.
+            let q0 = (j as usize + 1 - grid.j_min).min(stride);
+            let n_i = n as i64;
+            for i in lo..=hi {
+                let col = i.rem_euclid(n_i) as usize;
+                for c in &mut self.cost[col * stride + q0..(col + 1) * stride] {
+                    *c += BLOCKED;
+                }
             }
         }
     }
@@ -1057,6 +1138,15 @@ impl FixationSegmenter {
             }
         }
     }
+}
+
+/// The cost added to a radius bin that would take an outside point in: more than any contour
+/// of unblocked bins costs (at most `angles · (1 + μ K)`).
+const BLOCKED: f32 = 1.0e5;
+
+/// `⌊x⌋` from [`ceilf`].
+fn floorf(x: f32) -> f32 {
+    -ceilf(-x)
 }
 
 /// Index of the smallest value (the first of equal ones).
@@ -1810,8 +1900,108 @@ mod tests {
         );
     }
 
+    /// Two touching rectangles of one colour: a fixation in the left one takes in the right one
+    /// too; with features of the right one given as outside points, the contour keeps off it.
+    #[test]
+    fn outside_points_keep_the_contour_off_a_like_neighbour() {
+        let (w, h) = (200, 120);
+        let a = rect(30.0, 30.0, 90.0, 90.0);
+        let b = rect(90.0, 30.0, 150.0, 90.0);
+        let rgb = render(w, h, [90, 90, 90], 8, 11, |x, y| {
+            (a(x, y) || b(x, y)).then_some([200, 80, 60])
+        });
+        let (ta, tb) = (truth(w, h, &a), truth(w, h, &b));
+        let edges = EdgeMap::compute(
+            ImageView::new(w, h, w, &rgb).unwrap(),
+            &EdgeParams::default(),
+        )
+        .unwrap();
+        let mut seg = FixationSegmenter::new(FixationParams::default()).unwrap();
+        let f = [60.0, 60.0];
+        let mut mask = vec![0u8; w * h];
+        seg.segment(&edges, f, ImageViewMut::new(w, h, w, &mut mask).unwrap())
+            .unwrap();
+        let (in_a, in_b) = (covered(&mask, &ta), covered(&mask, &tb));
+        println!("alone: A {in_a:.3}, B {in_b:.3}");
+        assert!(in_a > 0.9 && in_b > 0.8, "A {in_a}, B {in_b}");
+        let outside: Vec<[f32; 2]> = (0..4)
+            .flat_map(|i| (0..4).map(move |j| [100.0 + 12.0 * i as f32, 38.0 + 14.0 * j as f32]))
+            .collect();
+        seg.segment_excluding(
+            &edges,
+            f,
+            &outside,
+            ImageViewMut::new(w, h, w, &mut mask).unwrap(),
+        )
+        .unwrap();
+        let (in_a, in_b) = (covered(&mask, &ta), covered(&mask, &tb));
+        println!("with B's points outside: A {in_a:.3}, B {in_b:.3}");
+        assert!(in_a > 0.9 && in_b < 0.25, "A {in_a}, B {in_b}");
+        for p in &outside {
+            assert_eq!(mask[p[1] as usize * w + p[0] as usize], 0, "{p:?}");
+        }
+        // No outside points: the same as `segment`.
+        let mut plain = vec![0u8; w * h];
+        seg.segment(&edges, f, ImageViewMut::new(w, h, w, &mut plain).unwrap())
+            .unwrap();
+        seg.segment_excluding(
+            &edges,
+            f,
+            &[],
+            ImageViewMut::new(w, h, w, &mut mask).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(mask, plain);
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Whatever the scene, the fixation and the outside points: the fixation's pixel is in
+        /// the mask and the pixel of every outside point that can be kept out (beyond the
+        /// smallest contour radius plus `exclusion_px` and half a working pixel) is not.
+        #[test]
+        fn outside_points_stay_outside(
+            w in 8usize..90,
+            h in 8usize..70,
+            fx in 0.0f32..1.0,
+            fy in 0.0f32..1.0,
+            seed in 0u64..1000,
+            level in 0usize..3,
+            max_radius in 3.0f32..60.0,
+            rho in 1.0f32..6.0,
+            noise in 0i32..60,
+            points in proptest::collection::vec((0.0f32..1.0, 0.0f32..1.0), 0..10),
+        ) {
+            let cx = seed as f32 % 40.0;
+            let obj = disc(cx, 20.0, 12.0);
+            let rgb = render(w, h, [40, 90, 200], noise, seed, |x, y| obj(x, y).then_some([250, 60, 30]));
+            let edges = EdgeMap::compute(
+                ImageView::new(w, h, w, &rgb).unwrap(),
+                &EdgeParams { level, ..EdgeParams::default() },
+            ).unwrap();
+            let params = FixationParams {
+                max_radius_px: max_radius,
+                exclusion_px: rho,
+                ..FixationParams::default()
+            };
+            let mut seg = FixationSegmenter::new(params).unwrap();
+            let at = |u: f32, v: f32| [u * (w as f32 - 0.002) - 0.499, v * (h as f32 - 0.002) - 0.499];
+            let f = at(fx, fy);
+            let outside: Vec<[f32; 2]> = points.iter().map(|&(u, v)| at(u, v)).collect();
+            let mut mask = vec![9u8; w * h];
+            seg.segment_excluding(&edges, f, &outside, ImageViewMut::new(w, h, w, &mut mask).unwrap()).unwrap();
+            let pixel = |p: [f32; 2]| libm::floorf(p[1] + 0.5) as usize * w + libm::floorf(p[0] + 0.5) as usize;
+            proptest::prop_assert_eq!(mask[pixel(f)], 1);
+            let s = (1usize << level) as f32;
+            let smallest = (libm::ceilf(params.min_radius_px / s).max(1.0) + 0.5) * s;
+            for p in &outside {
+                let r = ((p[0] - f[0]).powi(2) + (p[1] - f[1]).powi(2)).sqrt();
+                if r - rho > smallest {
+                    proptest::prop_assert_eq!(mask[pixel(*p)], 0, "{:?} at {} px", p, r);
+                }
+            }
+        }
 
         /// Whatever the scene and the fixation: the fixation's pixel is in the mask, the mask is 0
         /// or 1, nothing is set farther than the largest radius, and the padding of a strided mask

@@ -125,3 +125,18 @@ pub fn roundf(x: f32) -> f32 {
         libm::roundf(x)
     }
 }
+
+/// The angle of `(x, y)` from +x, in `[-π, π]` (`f32`; `fixation`, behind `alloc`).
+#[cfg(feature = "alloc")]
+#[inline]
+#[must_use]
+pub fn atan2f(y: f32, x: f32) -> f32 {
+    #[cfg(feature = "std")]
+    {
+        y.atan2(x)
+    }
+    #[cfg(not(feature = "std"))]
+    {
+        libm::atan2f(y, x)
+    }
+}

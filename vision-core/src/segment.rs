@@ -49,21 +49,51 @@ pub const STATIC_LABEL: u8 = 0;
 const MERGE_HYPOTHESES: usize = 200;
 
 /// A feature's label votes over the windows that clustered it: the moving body it was found on
-/// most often (ties: the lower label), else static.
+/// most often (ties: the lower label) among those it was found on more often than it
+/// contradicted their motion, else static.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Votes {
+    /// Whether a window clustered it.
+    clustered: bool,
     /// `(label, windows)`, moving labels only.
     moving: Vec<(u8, u32)>,
+    /// `(label, windows)`: windows in which the body moved while the feature, not yet found on
+    /// it, stood still off the body's epipolar geometry. A background feature that the body's
+    /// edge drags along as it occludes it moves with the body for a few frames before the
+    /// drift test drops it; these windows outweigh that one vote.
+    against: Vec<(u8, u32)>,
 }
 
 impl Votes {
     fn add(&mut self, label: u8) {
+        self.clustered = true;
         if label == STATIC_LABEL {
             return;
         }
         match self.moving.iter_mut().find(|(l, _)| *l == label) {
             Some(v) => v.1 += 1,
             None => self.moving.push((label, 1)),
+        }
+    }
+
+    /// A window in which body `label` moved and this feature stood still off its motion;
+    /// counted only while the feature has no vote for `label`.
+    fn contradict(&mut self, label: u8) {
+        if self.moving.iter().any(|v| v.0 == label) {
+            return;
+        }
+        match self.against.iter_mut().find(|(l, _)| *l == label) {
+            Some(v) => v.1 += 1,
+            None => self.against.push((label, 1)),
+        }
+    }
+
+    /// Whether this feature is known to be off body `label`: on another moving body, or
+    /// static and seen standing still against `label`'s motion.
+    fn keeps_out(&self, label: u8) -> bool {
+        match self.label() {
+            STATIC_LABEL => self.against.iter().any(|v| v.0 == label),
+            l => l != label,
         }
     }
 
@@ -82,8 +112,10 @@ impl Votes {
     }
 
     fn moving(&self) -> Option<u8> {
+        let against = |l: u8| self.against.iter().find(|v| v.0 == l).map_or(0, |v| v.1);
         self.moving
             .iter()
+            .filter(|v| v.1 > against(v.0))
             .max_by(|a, b| a.1.cmp(&b.1).then(b.0.cmp(&a.0)))
             .map(|v| v.0)
     }
@@ -145,6 +177,18 @@ pub struct GraphSegmentParams {
     /// A pixel is on a body when at least this share of its fixation regions hold it (default
     /// 0.3; the paper's union is any share above 0).
     pub fixation_share: f32,
+    /// Whether a body's fixation contours keep out the frame's features of other labels,
+    /// static ones included ([`FixationSegmenter::segment_excluding`]; default true). The
+    /// paper's contours know only the fixation; a cabinet's door and its carcass, alike in
+    /// colour, have too weak an edge between them to stop a contour.
+    pub exclude_other_features: bool,
+    /// Colour completion of the masks: a segment of the frame's colour segmentation
+    /// ([`colour`](Self::colour), Felzenszwalb–Huttenlocher) of which at least this share is
+    /// in a body's mask joins the mask whole (default `Some(0.5)`; `None`: off). Fixation
+    /// contours stop at strong edges inside a body (a drawer front's rim, a door's
+    /// blotches) that no fixation lies beyond; the segment they cut through is most often the
+    /// body's own. Costs one colour segmentation per masked frame.
+    pub colour_completion: Option<f32>,
 }
 
 impl GraphSegmentParams {
@@ -152,10 +196,11 @@ impl GraphSegmentParams {
     /// low-degree peeling ([`kinematics_core::graph`]'s module docs). On issue 6's 500-feature
     /// graph bench it clusters in ~6 ms instead of ~250 ms (box 61 of its 62 features kept,
     /// background 420 features, 19 noise; the exact default: 62, 182 and 256). On the rendered
-    /// scenes (purity; IoU per moving body), exact default → this: drawer 0.977; 0.851 →
-    /// 0.979; 0.848, door 0.868; 0.607 → 0.878; 0.602, flapbox 0.946; 0.549 → 0.922; 0.548,
-    /// train 0.930; 0.649, 0.674 → 0.943; 0.656, 0.734, laptop 0.702; 0.376, 0.479 → 0.720;
-    /// 0.313, 0.378. Not the default while the drawer's IoU falls below issue 6's 0.85 with it.
+    /// scenes (purity; IoU per moving body), exact default → this: drawer 0.988; 0.860 →
+    /// 0.988; 0.855, door 0.966; 0.765 → 0.953; 0.737, flapbox 0.946; 0.626 → 0.922; 0.631,
+    /// train 0.934; 0.901, 0.630 → 0.946; 0.840, 0.766, laptop 0.752; 0.361, 0.501 → 0.728;
+    /// 0.360, 0.499. Not the default: the paper's rule is `n / 2`, and neither is better on
+    /// every scene.
     pub const FAST_HCS: HcsParams = HcsParams {
         min_cluster_size: 5,
         connectivity: 0.75,
@@ -189,6 +234,8 @@ impl Default for GraphSegmentParams {
             fixation: FixationParams::default(),
             max_fixations: 48,
             fixation_share: 0.3,
+            exclude_other_features: true,
+            colour_completion: Some(0.5),
         }
     }
 }
@@ -307,6 +354,11 @@ pub struct GraphSegmenter {
     edge_map: EdgeMap,
     fixation: FixationSegmenter,
     points: Vec<[f32; 2]>,
+    /// A body's outside points in [`mask`](Self::mask).
+    outside: Vec<[f32; 2]>,
+    /// Per colour segment: its pixels, and those inside the body (colour completion).
+    segment_pixels: Vec<u32>,
+    segment_inside: Vec<u32>,
     body_mask: Vec<u8>,
     coverage: Vec<u16>,
 }
@@ -326,6 +378,17 @@ impl GraphSegmenter {
         }
         if !(params.static_px.is_finite() && params.static_px >= 0.0) {
             return Err(SegmentError::InvalidParams("static_px"));
+        }
+        if !(0.0..=1.0).contains(&params.fixation_share) {
+            return Err(SegmentError::InvalidParams("fixation_share (0 to 1)"));
+        }
+        if params
+            .colour_completion
+            .is_some_and(|c| !(c > 0.0 && c <= 1.0))
+        {
+            return Err(SegmentError::InvalidParams(
+                "colour_completion (above 0, at most 1)",
+            ));
         }
         params
             .predictors
@@ -364,6 +427,9 @@ impl GraphSegmenter {
             edge_map: EdgeMap::new(),
             fixation: FixationSegmenter::new(params.fixation).map_err(SegmentError::Fixation)?,
             points: Vec::new(),
+            outside: Vec::new(),
+            segment_pixels: Vec::new(),
+            segment_inside: Vec::new(),
             body_mask: Vec::new(),
             coverage: Vec::new(),
         })
@@ -391,12 +457,18 @@ impl GraphSegmenter {
     /// it has not been clustered.
     #[must_use]
     pub fn label_of(&self, id: u64) -> Option<u8> {
-        self.votes.get(&id).map(Votes::label)
+        self.votes
+            .get(&id)
+            .filter(|v| v.clustered)
+            .map(Votes::label)
     }
 
     /// Every labelled feature with its label, in id order.
     pub fn labels(&self) -> impl Iterator<Item = (u64, u8)> + '_ {
-        self.votes.iter().map(|(&id, v)| (id, v.label()))
+        self.votes
+            .iter()
+            .filter(|(_, v)| v.clustered)
+            .map(|(&id, v)| (id, v.label()))
     }
 
     /// The features of the last clustered window (ids) with their motion hypotheses (J-Linkage
@@ -579,20 +651,23 @@ impl GraphSegmenter {
                 groups.push((c.clone(), motion));
             }
         }
+        let mut moved_of: Vec<(u8, Vec<usize>)> = Vec::new();
         for (members, motion) in groups {
             let ids: Vec<u64> = members.iter().map(|&k| self.tracks.id(k)).collect();
             let label = if motion > self.params.static_px {
                 // Only the features that moved themselves vote for the body: a static feature
                 // that HCS left in a moving cluster is not taken along.
-                let moved: Vec<u64> = members
+                let moved_k: Vec<usize> = members
                     .iter()
-                    .filter(|&&k| self.displacement[k] > self.params.static_px)
-                    .map(|&k| self.tracks.id(k))
+                    .copied()
+                    .filter(|&k| self.displacement[k] > self.params.static_px)
                     .collect();
+                let moved: Vec<u64> = moved_k.iter().map(|&k| self.tracks.id(k)).collect();
                 let label = self.moving_label(&moved, &members);
                 for id in moved {
                     self.votes.entry(id).or_default().add(label);
                 }
+                moved_of.push((label, moved_k));
                 label
             } else {
                 for id in &ids {
@@ -607,6 +682,9 @@ impl GraphSegmenter {
             });
         }
         if on.fundamental {
+            for (label, moved) in &moved_of {
+                self.contradict(*label, moved);
+            }
             let moving: Vec<u8> = report
                 .clusters
                 .iter()
@@ -618,6 +696,28 @@ impl GraphSegmenter {
             }
         }
         Ok(report)
+    }
+
+    /// The window's features that stood still while body `label` moved (its features `moved`)
+    /// and that its epipolar geometry does not explain get a vote against it.
+    fn contradict(&mut self, label: u8, moved: &[usize]) {
+        if moved.len() < crate::fundamental::MIN_POINTS {
+            return;
+        }
+        let Some(f) = self.fit_motion(moved, &[]) else {
+            return;
+        };
+        let limit = self.params.merge_inlier_px * self.params.merge_inlier_px;
+        for k in 0..self.tracks.len() {
+            if self.displacement[k] <= self.params.static_px
+                && sampson_distance_sq(&f, self.first[k], self.last[k]) > limit
+            {
+                self.votes
+                    .entry(self.tracks.id(k))
+                    .or_default()
+                    .contradict(label);
+            }
+        }
     }
 
     /// A body some of whose features moved in this window while others, clustered as static,
@@ -785,11 +885,38 @@ impl GraphSegmenter {
         self.edge_map
             .update(rgb, &self.params.edges)
             .map_err(SegmentError::Fixation)?;
+        let segments = if self.params.colour_completion.is_some() {
+            self.fh
+                .segment_rgb(rgb, &mut self.colour_labels)
+                .map_err(SegmentError::Colour)?
+        } else {
+            0
+        };
+        self.segment_pixels.clear();
+        self.segment_pixels.resize(segments, 0);
+        for &l in &self.colour_labels[..if segments > 0 { w * h } else { 0 }] {
+            self.segment_pixels[l as usize] += 1;
+        }
         let inside = |p: [f32; 2]| {
             p[0] > -0.5 && p[1] > -0.5 && p[0] < w as f32 - 0.5 && p[1] < h as f32 - 0.5
         };
         for &body in bodies.iter().rev() {
             let votes = &self.votes;
+            self.outside.clear();
+            if self.params.exclude_other_features {
+                self.outside.extend(
+                    features
+                        .iter()
+                        .filter(|(id, p)| {
+                            votes
+                                .get(id)
+                                .filter(|v| v.clustered)
+                                .is_some_and(|v| v.keeps_out(body))
+                                && inside(*p)
+                        })
+                        .map(|(_, p)| *p),
+                );
+            }
             self.points.clear();
             self.points.extend(
                 features
@@ -810,7 +937,7 @@ impl GraphSegmenter {
                 let out =
                     ImageViewMut::new(w, h, w, &mut self.body_mask).map_err(SegmentError::Image)?;
                 self.fixation
-                    .segment(&self.edge_map, p, out)
+                    .segment_excluding(&self.edge_map, p, &self.outside, out)
                     .map_err(SegmentError::Fixation)?;
                 for (c, &m) in self.coverage.iter_mut().zip(&self.body_mask) {
                     *c += u16::from(m);
@@ -821,6 +948,9 @@ impl GraphSegmenter {
             let need = (crate::math::ceilf(self.params.fixation_share * self.points.len() as f32)
                 as u16)
                 .max(1);
+            if let Some(share) = self.params.colour_completion {
+                self.complete_by_colour(need, share);
+            }
             for y in 0..h {
                 let (Some(row), src) = (mask.row_mut(y), &self.coverage[y * w..y * w + w]) else {
                     continue;
@@ -833,6 +963,27 @@ impl GraphSegmenter {
             }
         }
         Ok(())
+    }
+}
+
+impl GraphSegmenter {
+    /// Colour completion of one body's coverage: every colour segment (`colour_labels`, with
+    /// `segment_pixels` counted) of which at least `share` has `need` fixation regions or more
+    /// gets `need` everywhere.
+    fn complete_by_colour(&mut self, need: u16, share: f32) {
+        self.segment_inside.clear();
+        self.segment_inside.resize(self.segment_pixels.len(), 0);
+        for (&l, &c) in self.colour_labels.iter().zip(&self.coverage) {
+            if c >= need {
+                self.segment_inside[l as usize] += 1;
+            }
+        }
+        for (c, &l) in self.coverage.iter_mut().zip(&self.colour_labels) {
+            let l = l as usize;
+            if self.segment_inside[l] as f32 >= share * self.segment_pixels[l] as f32 {
+                *c = (*c).max(need);
+            }
+        }
     }
 }
 
@@ -996,6 +1147,22 @@ mod tests {
         assert_eq!(v.label(), 3);
         v.relabel(3, 4);
         assert_eq!(v.label(), 4);
+        // Windows against a body outweigh as many votes for it; counted only before the first.
+        let mut v = Votes::default();
+        for _ in 0..3 {
+            v.contradict(1);
+        }
+        v.add(1);
+        assert_eq!(v.label(), STATIC_LABEL);
+        assert!(v.keeps_out(1) && !v.keeps_out(2));
+        for _ in 0..2 {
+            v.add(1);
+            v.contradict(1);
+        }
+        assert_eq!(v.label(), STATIC_LABEL);
+        v.add(1);
+        assert_eq!(v.label(), 1);
+        assert!(!v.keeps_out(1) && v.keeps_out(2));
         assert_eq!(majority([5, 1, 5, 1].into_iter()), Some(1));
         assert_eq!(majority(core::iter::empty::<u8>()), None);
         assert_eq!(median([3.0, f32::NAN, 1.0, 2.0].into_iter()), 2.0);
