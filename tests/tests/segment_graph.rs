@@ -166,7 +166,11 @@ fn run(mut scene: Scene, params: GraphSegmentParams, masks: bool) -> Outcome {
 
 fn check(name: &str, expected_bodies: u8) {
     let scene = Scene::builtin(name).unwrap();
-    let out = run(scene, GraphSegmentParams::default(), true);
+    let mut params = GraphSegmentParams::default();
+    if std::env::var_os("SEG_FAST").is_some() {
+        params.hcs = GraphSegmentParams::FAST_HCS;
+    }
+    let out = run(scene, params, true);
     println!(
         "{name}: {} moving bodies (expected {expected_bodies}), purity {:.3} ({} slid tracks left out), IoU {:?}, members {:?}",
         out.bodies, out.purity, out.slid, out.iou, out.members
@@ -179,15 +183,19 @@ fn check(name: &str, expected_bodies: u8) {
 }
 
 /// Issue 6's full check per scene: bodies, purity, IoU. Measured (default noise, this
-/// version): drawer 1 body, purity 0.988, IoU 0.860; door 1, 0.966, 0.765; flapbox 2 (the
-/// flap is found again as a new body after all its features are lost while it turns
-/// edge-on), 0.946, 0.626; train 2, 0.934, 0.901 / 0.630; laptop (since its base slides, then
-/// turns) 4 bodies (base and lid mostly in one, beside clusters of 27 and 6 features), purity
-/// 0.752.
+/// version): drawer 1 body, purity 0.988, IoU 0.860; door 1, 0.966, 0.765; flapbox 1 (the
+/// flap re-identified after all its features are lost while it turns edge-on), 0.946 (22
+/// flap features never moved: born by the hinge or after it stopped), 0.868; train 2, 0.934,
+/// 0.900 / 0.672; laptop (since its base slides, then turns) 3 bodies (base and lid mostly in
+/// one, beside a cluster of 27 features), purity 0.747. `SEG_ONLY=<scene>` runs one scene,
+/// `SEG_FAST=1` with [`GraphSegmentParams::FAST_HCS`].
 #[test]
 #[ignore = "issue 6 open: purity and mask IoU below target (see the numbers above)"]
 fn scenes_meet_issue_6_targets() {
     for (name, bodies) in [("door", 1), ("flapbox", 1), ("train", 2), ("laptop", 2)] {
+        if std::env::var("SEG_ONLY").ok().is_some_and(|o| o != name) {
+            continue;
+        }
         check(name, bodies);
     }
 }
@@ -199,7 +207,7 @@ fn drawer_meets_issue_6_targets() {
 }
 
 /// The number of moving rigid bodies, issue 6's first criterion, where it is met (not on the
-/// laptop and the flap box: see above), and the purity where that is met too.
+/// laptop; the flap box below), and the purity where that is met too.
 #[test]
 fn moving_bodies_are_counted_right() {
     for (name, expected, pure) in [("drawer", 1, true), ("door", 1, true), ("train", 2, false)] {
@@ -219,10 +227,29 @@ fn moving_bodies_are_counted_right() {
     }
 }
 
+/// The flap box: one body (found again after its flap turned edge-on) and its mask meet issue
+/// 6, its purity (0.946) not yet.
+#[test]
+fn the_flap_box_is_one_body_with_its_mask() {
+    let out = run(
+        Scene::builtin("flapbox").unwrap(),
+        GraphSegmentParams::default(),
+        true,
+    );
+    println!(
+        "flapbox: {} moving bodies, purity {:.3}, IoU {:?}, members {:?}",
+        out.bodies, out.purity, out.iou, out.members
+    );
+    assert_eq!(out.bodies, 1, "{:?}", out.members);
+    for (b, (l, iou)) in &out.iou {
+        assert!(*iou >= MIN_IOU, "body {b} IoU {iou:.3} (label {l})");
+    }
+}
+
 /// The same count with the fast HCS for local graphs (`GraphSegmentParams::FAST_HCS`).
 #[test]
 fn the_fast_hcs_counts_the_moving_bodies_right() {
-    for (name, expected) in [("drawer", 1), ("door", 1), ("train", 2)] {
+    for (name, expected) in [("drawer", 1), ("door", 1), ("train", 2), ("flapbox", 1)] {
         let params = GraphSegmentParams {
             hcs: GraphSegmentParams::FAST_HCS,
             ..GraphSegmentParams::default()

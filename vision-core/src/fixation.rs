@@ -212,7 +212,8 @@ pub struct FixationParams {
     pub radius_prior: f32,
     /// Radius of the disc around each outside point of
     /// [`segment_excluding`](FixationSegmenter::segment_excluding) that the contour keeps out
-    /// (px of the input image, default 3). Finite, at least 0.
+    /// (px of the input image, default 1: from 1 on, the point's own pixel is always out).
+    /// Finite, at least 0.
     pub exclusion_px: f32,
 }
 
@@ -225,7 +226,7 @@ impl Default for FixationParams {
             max_step_bins: 2,
             step_cost: 0.02,
             radius_prior: 0.3,
-            exclusion_px: 3.0,
+            exclusion_px: 1.0,
         }
     }
 }

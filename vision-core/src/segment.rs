@@ -189,6 +189,12 @@ pub struct GraphSegmentParams {
     /// blotches) that no fixation lies beyond; the segment they cut through is most often the
     /// body's own. Costs one colour segmentation per masked frame.
     pub colour_completion: Option<f32>,
+    /// Re-identification of lost bodies: a new moving cluster whose features' bounding box
+    /// meets, within this margin, that of a body none of whose features are left (px,
+    /// default 10) is that body again (the one of largest overlap). A flap turning edge-on
+    /// loses every feature and shows its other face a second later. `f32::NEG_INFINITY`
+    /// turns it off.
+    pub reidentify_px: f32,
 }
 
 impl GraphSegmentParams {
@@ -197,9 +203,9 @@ impl GraphSegmentParams {
     /// graph bench it clusters in ~6 ms instead of ~250 ms (box 61 of its 62 features kept,
     /// background 420 features, 19 noise; the exact default: 62, 182 and 256). On the rendered
     /// scenes (purity; IoU per moving body), exact default → this: drawer 0.988; 0.860 →
-    /// 0.988; 0.855, door 0.966; 0.765 → 0.953; 0.737, flapbox 0.946; 0.626 → 0.922; 0.631,
-    /// train 0.934; 0.901, 0.630 → 0.946; 0.840, 0.766, laptop 0.752; 0.361, 0.501 → 0.728;
-    /// 0.360, 0.499. Not the default: the paper's rule is `n / 2`, and neither is better on
+    /// 0.988; 0.857, door 0.966; 0.765 → 0.953; 0.755, flapbox 0.946; 0.868 → 0.922; 0.871,
+    /// train 0.934; 0.900, 0.672 → 0.946; 0.885, 0.814, laptop 0.747; 0.371, 0.503 → 0.728;
+    /// 0.365, 0.497. Not the default: the paper's rule is `n / 2`, and neither is better on
     /// every scene.
     pub const FAST_HCS: HcsParams = HcsParams {
         min_cluster_size: 5,
@@ -236,6 +242,7 @@ impl Default for GraphSegmentParams {
             fixation_share: 0.3,
             exclude_other_features: true,
             colour_completion: Some(0.5),
+            reidentify_px: 10.0,
         }
     }
 }
@@ -346,6 +353,9 @@ pub struct GraphSegmenter {
     votes: BTreeMap<u64, Votes>,
     /// Body → the body its left-behind features became.
     split_into: BTreeMap<u8, u8>,
+    /// Moving body → the bounding box `[x0, y0, x1, y1]` of its features at the end of the last
+    /// window that had any.
+    last_seen: BTreeMap<u8, [f32; 4]>,
     displacement: Vec<f32>,
     union_first: Vec<[f32; 2]>,
     union_last: Vec<[f32; 2]>,
@@ -378,6 +388,9 @@ impl GraphSegmenter {
         }
         if !(params.static_px.is_finite() && params.static_px >= 0.0) {
             return Err(SegmentError::InvalidParams("static_px"));
+        }
+        if params.reidentify_px.is_nan() {
+            return Err(SegmentError::InvalidParams("reidentify_px (not NaN)"));
         }
         if !(0.0..=1.0).contains(&params.fixation_share) {
             return Err(SegmentError::InvalidParams("fixation_share (0 to 1)"));
@@ -419,6 +432,7 @@ impl GraphSegmenter {
             graph: FeatureGraph::new(),
             votes: BTreeMap::new(),
             split_into: BTreeMap::new(),
+            last_seen: BTreeMap::new(),
             displacement: Vec::new(),
             union_first: Vec::new(),
             union_last: Vec::new(),
@@ -695,6 +709,7 @@ impl GraphSegmenter {
                 self.split_left_behind(label, &report);
             }
         }
+        self.note_last_seen();
         Ok(report)
     }
 
@@ -815,6 +830,76 @@ impl GraphSegmenter {
             && share(a.len()..a.len() + b.len()) >= self.params.merge_inliers
     }
 
+    /// A lost body (none of its features in this window) that the new cluster `members`
+    /// appears where it was last seen.
+    fn reidentify(&self, members: &[usize]) -> Option<u8> {
+        let mut here = [
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        for &k in members {
+            let p = self.first[k];
+            here = [
+                here[0].min(p[0]),
+                here[1].min(p[1]),
+                here[2].max(p[0]),
+                here[3].max(p[1]),
+            ];
+        }
+        // Bodies with at least a cluster's worth of features in this window (a few background
+        // tracks that a body's edge dragged along may keep its label).
+        let mut count: BTreeMap<u8, usize> = BTreeMap::new();
+        for id in self.tracks.ids() {
+            if let Some(l) = self.votes.get(id).and_then(Votes::moving) {
+                *count.entry(l).or_default() += 1;
+            }
+        }
+        let alive = |l: &u8| {
+            count
+                .get(l)
+                .is_some_and(|&n| n >= self.params.hcs.min_cluster_size)
+        };
+        let m = self.params.reidentify_px;
+        let mut best: Option<(f32, u8)> = None;
+        for (&l, b) in self.last_seen.iter().filter(|(l, _)| !alive(l)) {
+            let w = here[2].min(b[2] + m) - here[0].max(b[0] - m);
+            let h = here[3].min(b[3] + m) - here[1].max(b[1] - m);
+            if w >= 0.0 && h >= 0.0 && best.is_none_or(|(a, _)| w * h > a) {
+                best = Some((w * h, l));
+            }
+        }
+        best.map(|(_, l)| l)
+    }
+
+    /// Records where each moving body with at least a cluster's worth of features in this
+    /// window has them at its end.
+    fn note_last_seen(&mut self) {
+        let mut boxes: BTreeMap<u8, ([f32; 4], usize)> = BTreeMap::new();
+        for (k, id) in self.tracks.ids().iter().enumerate() {
+            let Some(l) = self.votes.get(id).and_then(Votes::moving) else {
+                continue;
+            };
+            let p = self.last[k];
+            let (b, n) = boxes.entry(l).or_insert(([p[0], p[1], p[0], p[1]], 0));
+            *b = [
+                b[0].min(p[0]),
+                b[1].min(p[1]),
+                b[2].max(p[0]),
+                b[3].max(p[1]),
+            ];
+            *n += 1;
+        }
+        let min = self.params.hcs.min_cluster_size;
+        self.last_seen.extend(
+            boxes
+                .into_iter()
+                .filter(|b| b.1 .1 >= min)
+                .map(|(l, (b, _))| (l, b)),
+        );
+    }
+
     /// The label of a moving cluster from its features that moved: the body most of them have
     /// voted for, else a new one.
     fn moving_label(&mut self, moved: &[u64], members: &[usize]) -> u8 {
@@ -841,6 +926,9 @@ impl GraphSegmenter {
                     return label;
                 }
             }
+        }
+        if let Some(l) = self.reidentify(members) {
+            return l;
         }
         if self.next_label < u8::MAX {
             self.next_label += 1;
@@ -1035,18 +1123,25 @@ mod tests {
     /// A textured background and a textured 120×100 square sliding right 2 px per frame from
     /// frame 10 on.
     fn frame(k: usize) -> Image<Rgb8> {
+        square_frame(Some(2.0 * k.saturating_sub(10) as f32), 7.0, true)
+    }
+
+    /// The background (textured or plain), with the square (texture `seed`) `shift` px right
+    /// of its start.
+    fn square_frame(shift: Option<f32>, seed: f32, textured: bool) -> Image<Rgb8> {
         let (w, h) = (320, 240);
-        let shift = 2.0 * k.saturating_sub(10) as f32;
         let data = (0..w * h)
             .map(|i| {
                 let (x, y) = ((i % w) as f32, (i / w) as f32);
-                let (sx, sy) = (x - 80.0 - shift, y - 70.0);
+                let (sx, sy) = (x - 80.0 - shift.unwrap_or(f32::NAN), y - 70.0);
                 if (0.0..120.0).contains(&sx) && (0.0..100.0).contains(&sy) {
-                    let t = texture(1.5 * sx, 1.5 * sy, 7.0);
+                    let t = texture(1.5 * sx, 1.5 * sy, seed);
                     [t, 255 - t, 60]
-                } else {
+                } else if textured {
                     let t = texture(x, y, 1.0);
                     [t, t, t / 2]
+                } else {
+                    [120, 120, 60]
                 }
             })
             .collect();
@@ -1109,6 +1204,43 @@ mod tests {
         // The square's centre is on the body, a far corner of the background is not.
         assert_eq!(mask.get(140 + 58, 120), Some(1));
         assert_eq!(mask.get(5, 5), Some(0));
+    }
+
+    /// The square slides over a plain background, vanishes (its features lost) and comes back
+    /// where it was with its other face: the same body again, unless re-identification is
+    /// off.
+    #[test]
+    fn a_body_that_comes_back_where_it_was_lost_is_the_same_body() {
+        let run = |reidentify_px: f32| {
+            let params = GraphSegmentParams {
+                features: 200,
+                window_frames: 15,
+                reidentify_px,
+                ..GraphSegmentParams::default()
+            };
+            let mut seg = GraphSegmenter::new(params).unwrap();
+            let mut left = usize::MAX;
+            for k in 0..85usize {
+                let img = match k {
+                    0..30 => square_frame(Some(2.0 * k.saturating_sub(5) as f32), 7.0, false),
+                    30..45 => square_frame(None, 7.0, false),
+                    _ => square_frame(Some(50.0 + 2.0 * (k - 45) as f32), 3.0, false),
+                };
+                seg.push_frame(img.view()).unwrap();
+                if k == 44 {
+                    left = seg
+                        .features()
+                        .iter()
+                        .filter(|f| seg.label_of(f.id) == Some(1))
+                        .count();
+                }
+            }
+            (left, seg.bodies())
+        };
+        let (left, bodies) = run(10.0);
+        assert_eq!(left, 0, "features of the body left while it is gone");
+        assert_eq!(bodies, 1);
+        assert_eq!(run(f32::NEG_INFINITY).1, 2);
     }
 
     #[test]
