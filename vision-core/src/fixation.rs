@@ -719,13 +719,9 @@ impl FixationSegmenter {
         &mut self,
         edges: &EdgeMap,
         fixation: [f32; 2],
-        mut mask: ImageViewMut<'_, u8>,
+        mask: ImageViewMut<'_, u8>,
     ) -> Result<(), FixationError> {
-        check_inputs(edges, core::slice::from_ref(&fixation), &mask)?;
-        mask.fill(0);
-        self.contour_into(edges, fixation, &[]);
-        self.fill(&mut mask);
-        Ok(())
+        self.segment_excluding(edges, fixation, &[], mask)
     }
 
     /// As [`segment`](Self::segment), with points known to lie outside the region (features of
@@ -1955,6 +1951,23 @@ mod tests {
         assert_eq!(mask, plain);
     }
 
+    /// The proptests' scene: a red disc somewhere on the left of a blue `w × h` image, ±`noise`,
+    /// and its edge map at `level`.
+    fn disc_edges(w: usize, h: usize, seed: u64, noise: i32, level: usize) -> EdgeMap {
+        let obj = disc(seed as f32 % 40.0, 20.0, 12.0);
+        let rgb = render(w, h, [40, 90, 200], noise, seed, |x, y| {
+            obj(x, y).then_some([250, 60, 30])
+        });
+        EdgeMap::compute(
+            ImageView::new(w, h, w, &rgb).unwrap(),
+            &EdgeParams {
+                level,
+                ..EdgeParams::default()
+            },
+        )
+        .unwrap()
+    }
+
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
 
@@ -1974,13 +1987,7 @@ mod tests {
             noise in 0i32..60,
             points in proptest::collection::vec((0.0f32..1.0, 0.0f32..1.0), 0..10),
         ) {
-            let cx = seed as f32 % 40.0;
-            let obj = disc(cx, 20.0, 12.0);
-            let rgb = render(w, h, [40, 90, 200], noise, seed, |x, y| obj(x, y).then_some([250, 60, 30]));
-            let edges = EdgeMap::compute(
-                ImageView::new(w, h, w, &rgb).unwrap(),
-                &EdgeParams { level, ..EdgeParams::default() },
-            ).unwrap();
+            let edges = disc_edges(w, h, seed, noise, level);
             let params = FixationParams {
                 max_radius_px: max_radius,
                 exclusion_px: rho,
@@ -2018,13 +2025,7 @@ mod tests {
             max_radius in 3.0f32..60.0,
             noise in 0i32..60,
         ) {
-            let cx = seed as f32 % 40.0;
-            let obj = disc(cx, 20.0, 12.0);
-            let rgb = render(w, h, [40, 90, 200], noise, seed, |x, y| obj(x, y).then_some([250, 60, 30]));
-            let edges = EdgeMap::compute(
-                ImageView::new(w, h, w, &rgb).unwrap(),
-                &EdgeParams { level, ..EdgeParams::default() },
-            ).unwrap();
+            let edges = disc_edges(w, h, seed, noise, level);
             let params = FixationParams { max_radius_px: max_radius, ..FixationParams::default() };
             let mut seg = FixationSegmenter::new(params).unwrap();
             // Anywhere in the pixel area (-0.5, n - 0.5): from -0.499 to n - 0.501 (not
