@@ -1681,6 +1681,27 @@ mod tests {
         )
         .unwrap();
         assert!(ok[0] == 1 && ok[w * h - 1] == 1);
+        // Outside points that are not finite, or on the fixation, constrain nothing.
+        let mut plain = vec![0u8; w * h];
+        seg.segment(
+            &edges,
+            [78.0, 62.0],
+            ImageViewMut::new(w, h, w, &mut plain).unwrap(),
+        )
+        .unwrap();
+        seg.segment_excluding(
+            &edges,
+            [78.0, 62.0],
+            &[
+                [f32::NAN, 10.0],
+                [10.0, f32::INFINITY],
+                [f32::NEG_INFINITY, f32::NAN],
+                [78.0, 62.0],
+            ],
+            ImageViewMut::new(w, h, w, &mut ok).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(ok, plain);
         let mut small = vec![3u8; 10 * 10];
         assert_eq!(
             seg.segment(
@@ -1862,6 +1883,20 @@ mod tests {
                     ..d
                 },
                 "radius_prior",
+            ),
+            (
+                FixationParams {
+                    exclusion_px: -1.0,
+                    ..d
+                },
+                "exclusion_px",
+            ),
+            (
+                FixationParams {
+                    exclusion_px: f32::INFINITY,
+                    ..d
+                },
+                "exclusion_px",
             ),
             (
                 FixationParams {

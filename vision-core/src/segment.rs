@@ -1245,14 +1245,37 @@ mod tests {
 
     #[test]
     fn bad_input_is_refused() {
-        let bad = GraphSegmentParams {
-            window_frames: 1,
-            ..GraphSegmentParams::default()
-        };
-        assert!(matches!(
-            GraphSegmenter::new(bad),
-            Err(SegmentError::InvalidParams(_))
-        ));
+        let d = GraphSegmentParams::default();
+        for bad in [
+            GraphSegmentParams {
+                window_frames: 1,
+                ..d
+            },
+            GraphSegmentParams {
+                fixation_share: 1.5,
+                ..d
+            },
+            GraphSegmentParams {
+                colour_completion: Some(0.0),
+                ..d
+            },
+            GraphSegmentParams {
+                colour_completion: Some(f32::NAN),
+                ..d
+            },
+            GraphSegmentParams {
+                reidentify_px: f32::NAN,
+                ..d
+            },
+        ] {
+            assert!(
+                matches!(
+                    GraphSegmenter::new(bad),
+                    Err(SegmentError::InvalidParams(_))
+                ),
+                "{bad:?}"
+            );
+        }
         let mut seg = GraphSegmenter::new(GraphSegmentParams::default()).unwrap();
         seg.push_frame(frame(0).view()).unwrap();
         let small = Image::new(10, 10, [0u8; 3]).unwrap();
