@@ -1223,6 +1223,13 @@ mod tests {
         let d = Vector3::from(dir);
         let t = (d.norm() > 0.1).then(|| d / d.norm() * len)?;
         let motion = Motion::new(axis_angle, [t.x, t.y, t.z]);
+        let (a, b) = cloud(seed, n, &motion);
+        Some((motion, a, b))
+    }
+
+    /// Noise-free views at t and t + 1 of `n` random points (seed `seed`) of a 3 × 2 × 3 box
+    /// 4 m in front of the camera under `motion`.
+    fn cloud(seed: u64, n: usize, motion: &Motion) -> (Points, Points) {
         let (mut a, mut b) = (Vec::new(), Vec::new());
         let mut rng = SplitMix64::new(seed);
         body(
@@ -1230,12 +1237,12 @@ mod tests {
             n,
             [0.0, 0.0, 4.0],
             [1.5, 1.0, 1.5],
-            &motion,
+            motion,
             0.0,
             &mut a,
             &mut b,
         );
-        Some((motion, a, b))
+        (a, b)
     }
 
     fn max_sampson_px(f: &Matrix3<f64>, at_t: &[[f32; 2]], at_t1: &[[f32; 2]]) -> f64 {
@@ -1248,18 +1255,7 @@ mod tests {
     #[test]
     fn eight_point_recovers_a_known_f() {
         let motion = Motion::new([0.02, -0.05, 0.01], [0.3, 0.05, -0.1]);
-        let (mut a, mut b) = (Vec::new(), Vec::new());
-        let mut rng = SplitMix64::new(1);
-        body(
-            &mut rng,
-            40,
-            [0.0, 0.0, 4.0],
-            [1.5, 1.0, 1.5],
-            &motion,
-            0.0,
-            &mut a,
-            &mut b,
-        );
+        let (a, b) = cloud(1, 40, &motion);
         let f = fundamental_8point(&a, &b).unwrap();
         assert!(max_sampson_px(&f, &a, &b) < NOISE_FREE_PX);
         assert!(sign_aligned_diff(&f, &motion.fundamental()) < F_TOL);

@@ -833,37 +833,20 @@ impl GraphSegmenter {
     /// A lost body (none of its features in this window) that the new cluster `members`
     /// appears where it was last seen.
     fn reidentify(&self, members: &[usize]) -> Option<u8> {
-        let mut here = [
-            f32::INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NEG_INFINITY,
-        ];
+        let mut here = EMPTY_BOX;
         for &k in members {
-            let p = self.first[k];
-            here = [
-                here[0].min(p[0]),
-                here[1].min(p[1]),
-                here[2].max(p[0]),
-                here[3].max(p[1]),
-            ];
+            grow(&mut here, self.first[k]);
         }
-        // Bodies with at least a cluster's worth of features in this window (a few background
-        // tracks that a body's edge dragged along may keep its label).
-        let mut count: BTreeMap<u8, usize> = BTreeMap::new();
-        for id in self.tracks.ids() {
-            if let Some(l) = self.votes.get(id).and_then(Votes::moving) {
-                *count.entry(l).or_default() += 1;
-            }
-        }
-        let alive = |l: &u8| {
-            count
-                .get(l)
-                .is_some_and(|&n| n >= self.params.hcs.min_cluster_size)
-        };
+        // Bodies with at least a cluster's worth of features in this window are alive (a few
+        // background tracks that a body's edge dragged along may keep its label).
+        let alive = self.body_boxes();
         let m = self.params.reidentify_px;
         let mut best: Option<(f32, u8)> = None;
-        for (&l, b) in self.last_seen.iter().filter(|(l, _)| !alive(l)) {
+        for (&l, b) in self
+            .last_seen
+            .iter()
+            .filter(|(l, _)| !alive.contains_key(l))
+        {
             let w = here[2].min(b[2] + m) - here[0].max(b[0] - m);
             let h = here[3].min(b[3] + m) - here[1].max(b[1] - m);
             if w >= 0.0 && h >= 0.0 && best.is_none_or(|(a, _)| w * h > a) {
@@ -876,28 +859,27 @@ impl GraphSegmenter {
     /// Records where each moving body with at least a cluster's worth of features in this
     /// window has them at its end.
     fn note_last_seen(&mut self) {
+        let boxes = self.body_boxes();
+        self.last_seen.extend(boxes);
+    }
+
+    /// Per moving body with at least a cluster's worth of features in this window: the
+    /// bounding box `[x0, y0, x1, y1]` of their positions at its end.
+    fn body_boxes(&self) -> BTreeMap<u8, [f32; 4]> {
         let mut boxes: BTreeMap<u8, ([f32; 4], usize)> = BTreeMap::new();
         for (k, id) in self.tracks.ids().iter().enumerate() {
-            let Some(l) = self.votes.get(id).and_then(Votes::moving) else {
-                continue;
-            };
-            let p = self.last[k];
-            let (b, n) = boxes.entry(l).or_insert(([p[0], p[1], p[0], p[1]], 0));
-            *b = [
-                b[0].min(p[0]),
-                b[1].min(p[1]),
-                b[2].max(p[0]),
-                b[3].max(p[1]),
-            ];
-            *n += 1;
+            if let Some(l) = self.votes.get(id).and_then(Votes::moving) {
+                let (b, n) = boxes.entry(l).or_insert((EMPTY_BOX, 0));
+                grow(b, self.last[k]);
+                *n += 1;
+            }
         }
         let min = self.params.hcs.min_cluster_size;
-        self.last_seen.extend(
-            boxes
-                .into_iter()
-                .filter(|b| b.1 .1 >= min)
-                .map(|(l, (b, _))| (l, b)),
-        );
+        boxes
+            .into_iter()
+            .filter(|(_, (_, n))| *n >= min)
+            .map(|(l, (b, _))| (l, b))
+            .collect()
     }
 
     /// The label of a moving cluster from its features that moved: the body most of them have
@@ -982,8 +964,10 @@ impl GraphSegmenter {
         };
         self.segment_pixels.clear();
         self.segment_pixels.resize(segments, 0);
-        for &l in &self.colour_labels[..if segments > 0 { w * h } else { 0 }] {
-            self.segment_pixels[l as usize] += 1;
+        if segments > 0 {
+            for &l in &self.colour_labels {
+                self.segment_pixels[l as usize] += 1;
+            }
         }
         let inside = |p: [f32; 2]| {
             p[0] > -0.5 && p[1] > -0.5 && p[0] < w as f32 - 0.5 && p[1] < h as f32 - 0.5
@@ -1073,6 +1057,24 @@ impl GraphSegmenter {
             }
         }
     }
+}
+
+/// The bounding box `[x0, y0, x1, y1]` of no point.
+const EMPTY_BOX: [f32; 4] = [
+    f32::INFINITY,
+    f32::INFINITY,
+    f32::NEG_INFINITY,
+    f32::NEG_INFINITY,
+];
+
+/// Grows bounding box `b` to hold `p`.
+fn grow(b: &mut [f32; 4], p: [f32; 2]) {
+    *b = [
+        b[0].min(p[0]),
+        b[1].min(p[1]),
+        b[2].max(p[0]),
+        b[3].max(p[1]),
+    ];
 }
 
 /// Keeps at most `max` of `points`, evenly spaced in their order.

@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::fs;
+use std::path::Path;
 
 use ipercept_rgbd::{CameraInfo, TumReader};
 use vision_core::source::FrameSource;
@@ -361,6 +362,49 @@ fn run_on_a_recording_finds_the_drawer_and_keeps_its_model_when_a_frame_is_corru
     let _ = fs::remove_dir_all(&rec);
 }
 
+/// Runs `ipercept segment ARGS --input REC --out OUT`, which must succeed and write a 640×480
+/// mask for each of the first `frames` frames.
+fn segment_into(rec: &Path, out: &Path, args: &[&str], frames: usize) {
+    let run = ipercept()
+        .arg("segment")
+        .args(args)
+        .arg("--input")
+        .arg(rec)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for k in 0..frames {
+        let m =
+            ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
+        assert_eq!((m.width(), m.height()), (640, 480));
+    }
+}
+
+/// `ipercept eval --masks OUT/mask --groundtruth REC/groundtruth.json`, which must succeed: its
+/// JSON.
+fn eval_masks(out: &Path, rec: &Path) -> serde_json::Value {
+    let eval = ipercept()
+        .arg("eval")
+        .arg("--masks")
+        .arg(out.join("mask"))
+        .arg("--groundtruth")
+        .arg(rec.join("groundtruth.json"))
+        .output()
+        .unwrap();
+    assert!(
+        eval.status.success(),
+        "{}",
+        String::from_utf8_lossy(&eval.stderr)
+    );
+    serde_json::from_slice(&eval.stdout).unwrap()
+}
+
 /// `ipercept segment --method graph` on a rendered recording writes one 8-bit mask per frame
 /// and `clusters.json`, which `eval --masks` scores without a model; a missing input exits 2
 /// naming it.
@@ -379,23 +423,7 @@ fn segment_writes_masks_that_eval_scores() {
     fs::remove_dir_all(rec.join("depth")).unwrap();
     // The default and the fast HCS write the same layout.
     for (dir, hcs) in [("seg-fast", "--fast-hcs"), ("seg", "--method=graph")] {
-        let run = ipercept()
-            .args(["segment", hcs, "--window", "20", "--input"])
-            .arg(&rec)
-            .arg("--out")
-            .arg(rec.join(dir))
-            .output()
-            .unwrap();
-        assert!(
-            run.status.success(),
-            "{}",
-            String::from_utf8_lossy(&run.stderr)
-        );
-        for k in 0..50 {
-            let mask = rec.join(dir).join(format!("mask/{k:06}.png"));
-            let m = ipercept_rgbd::png_io::read_mask_png(&mask).unwrap();
-            assert_eq!((m.width(), m.height()), (640, 480));
-        }
+        segment_into(&rec, &rec.join(dir), &[hcs, "--window", "20"], 50);
     }
     let out = rec.join("seg");
     let clusters: Value =
@@ -406,20 +434,7 @@ fn segment_writes_masks_that_eval_scores() {
         !clusters["windows"].as_array().unwrap().is_empty(),
         "{clusters}"
     );
-    let eval = ipercept()
-        .arg("eval")
-        .arg("--masks")
-        .arg(out.join("mask"))
-        .arg("--groundtruth")
-        .arg(rec.join("groundtruth.json"))
-        .output()
-        .unwrap();
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
-    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let m = eval_masks(&out, &rec);
     let drawer = &m["bodies"][1];
     assert_eq!(drawer["name"], "drawer", "{m}");
     let iou = drawer["iou"].as_f64().unwrap();
@@ -457,30 +472,7 @@ fn motion_segment_writes_template_masks() {
     fs::remove_dir_all(rec.join("depth")).unwrap();
     let out = rec.join("seg");
     // T_manip from the finger's size (proprioception): about 2900 px of image.
-    let run = ipercept()
-        .args([
-            "segment",
-            "--method",
-            "motion",
-            "--t-manip",
-            "1450",
-            "--input",
-        ])
-        .arg(&rec)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    for k in 0..48 {
-        let m =
-            ipercept_rgbd::png_io::read_mask_png(&out.join(format!("mask/{k:06}.png"))).unwrap();
-        assert_eq!((m.width(), m.height()), (640, 480));
-    }
+    segment_into(&rec, &out, &["--method", "motion", "--t-manip", "1450"], 48);
     let clusters: Value =
         serde_json::from_str(&fs::read_to_string(out.join("clusters.json")).unwrap()).unwrap();
     assert_eq!(clusters["format"], "ipercept.clusters/1");
@@ -488,20 +480,7 @@ fn motion_segment_writes_template_masks() {
     assert_eq!(clusters["frames"], 48);
     let templates = clusters["templates"].as_array().unwrap();
     assert!(templates.len() >= 2, "{clusters}");
-    let eval = ipercept()
-        .arg("eval")
-        .arg("--masks")
-        .arg(out.join("mask"))
-        .arg("--groundtruth")
-        .arg(rec.join("groundtruth.json"))
-        .output()
-        .unwrap();
-    assert!(
-        eval.status.success(),
-        "{}",
-        String::from_utf8_lossy(&eval.stderr)
-    );
-    let m: Value = serde_json::from_slice(&eval.stdout).unwrap();
+    let m = eval_masks(&out, &rec);
     // The finger (body 1) is template 1 and is found.
     let finger = &m["bodies"][1];
     assert_eq!(finger["name"], "finger", "{m}");
